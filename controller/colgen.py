@@ -25,6 +25,7 @@ from controller.formulation import (
     Prepared,
     soc_trajectory,
 )
+from controller.rounding_cuts import rounding_cuts
 
 INF = highspy.kHighsInf
 
@@ -93,12 +94,25 @@ def solve_colgen(
     base = pp.p_load_kw - pp.p_pv_kw
     ramp = np.flatnonzero(~pp.pv_on_off)
     onoff = np.flatnonzero(pp.pv_on_off)
-    # rows: G convexity, |km| min rows, |kx| max rows
+    # rows: G convexity, |km| min rows, |kx| max rows, then the rounding cuts (equal powers only)
     r_min0 = g
     r_max0 = g + km.size
-    n_rows = r_max0 + kx.size
-    row_lo = np.concatenate([np.ones(g), pp.p_min_kw - base[km], np.full(kx.size, -INF)])
-    row_hi = np.concatenate([np.ones(g), np.full(km.size, INF), pp.p_max_kw - base[kx]])
+    r_cut0 = r_max0 + kx.size
+    cuts = rounding_cuts(pp, steps_max, steps_min)
+    cm, cx = cuts.step_min.size, cuts.step_max.size
+    n_rows = r_cut0 + cm + cx
+    row_lo = np.concatenate(
+        [np.ones(g), pp.p_min_kw - base[km], np.full(kx.size, -INF), cuts.rhs_min_kw, np.full(cx, -INF)]
+    )
+    row_hi = np.concatenate(
+        [np.ones(g), np.full(km.size, INF), pp.p_max_kw - base[kx], np.full(cm, INF), cuts.rhs_max_kw]
+    )
+    cut_min_row = {int(k): r_cut0 + c for c, k in enumerate(cuts.step_min)}
+    cut_max_row = {int(k): r_cut0 + cm + c for c, k in enumerate(cuts.step_max)}
+    # on-state coefficient of every cut row, and the step it belongs to
+    cut_rows = np.arange(r_cut0, n_rows)
+    cut_steps = np.concatenate([cuts.step_min, cuts.step_max]).astype(int)
+    cut_coef = np.concatenate([cuts.coef_min_kw, cuts.coef_max_kw])
     h = highspy._core._Highs()
     h.setOptionValue("output_flag", False)
     h.setOptionValue("threads", 1)
@@ -118,7 +132,9 @@ def solve_colgen(
     ramp_tot = pp.pv_kw[ramp].sum(axis=0) if ramp.size else np.zeros(n)
     ramp_cols: list[tuple[int, int]] = []
     for i, k in enumerate(km):
-        rows = [r_min0 + i] + ([pos_max[int(k)]] if int(k) in pos_max else [])
+        # shedding and the under-slack enter the min row, the max row (shed only) and the min cut
+        cut = [cut_min_row[int(k)]] if int(k) in cut_min_row else []
+        rows = [r_min0 + i] + ([pos_max[int(k)]] if int(k) in pos_max else []) + cut
         if ramp.size:
             ramp_cols.append((len(aux_cost), int(k)))
             aux_cost.append(pp.c_shed_eur_per_kwh * dt)
@@ -126,19 +142,21 @@ def solve_colgen(
             aux_cols.append((rows, [1.0] * len(rows)))
         aux_cost.append(PENALTY_GRID_EUR_PER_KWH * dt)  # under
         aux_up.append(INF)
-        aux_cols.append(([r_min0 + i], [1.0]))
+        aux_cols.append(([r_min0 + i, *cut], [1.0] * (1 + len(cut))))
     z_index: list[tuple[int, int, int]] = []
     for s in onoff:
         for i, k in enumerate(km):
-            rows = [r_min0 + i] + ([pos_max[int(k)]] if int(k) in pos_max else [])
+            cut = [cut_min_row[int(k)]] if int(k) in cut_min_row else []
+            rows = [r_min0 + i] + ([pos_max[int(k)]] if int(k) in pos_max else []) + cut
             z_index.append((len(aux_cost), int(s), int(k)))
             aux_cost.append(pp.c_shed_eur_per_kwh * dt * float(pp.pv_kw[s, k]))
             aux_up.append(1.0)
             aux_cols.append((rows, [float(pp.pv_kw[s, k])] * len(rows)))
-    for j, _k in enumerate(kx):
+    for j, k in enumerate(kx):
+        cut = [cut_max_row[int(k)]] if int(k) in cut_max_row else []
         aux_cost.append(PENALTY_GRID_EUR_PER_KWH * dt)  # over
         aux_up.append(INF)
-        aux_cols.append(([r_max0 + j], [-1.0]))
+        aux_cols.append(([r_max0 + j, *cut], [-1.0] * (1 + len(cut))))
 
     def add_cols(costs: list[float], ups: list[float], cols: list[tuple[list[int], list[float]]]) -> None:
         if not costs:
@@ -177,6 +195,9 @@ def solve_colgen(
                 if b[k]:
                     rows.append(r_max0 + j)
                     vals.append(float(pp.p_ewh_kw[gg]))
+            on_cut = b[cut_steps]
+            rows += cut_rows[on_cut].tolist()
+            vals += cut_coef[on_cut].tolist()
             cs.append(float(c))
             us.append(
                 INF
@@ -202,7 +223,8 @@ def solve_colgen(
         mu = y[:g]
         extra_on = np.zeros((g, n))
         extra_on[:, km] -= pp.p_ewh_kw[:, None] * y[r_min0:r_max0][None, :]
-        extra_on[:, kx] -= pp.p_ewh_kw[:, None] * y[r_max0:][None, :]
+        extra_on[:, kx] -= pp.p_ewh_kw[:, None] * y[r_max0:r_cut0][None, :]
+        np.subtract.at(extra_on, (slice(None), cut_steps), (cut_coef * y[r_cut0:])[None, :])
         extra = np.stack([np.zeros((g, n)), extra_on], axis=2)
         on_new, c_red = dp.solve_groups(pp, extra)
         rc = c_red - mu

@@ -28,6 +28,7 @@ from controller.formulation import Prepared, binding_steps, build_result
 from controller.highs_route import build, solve_model
 from controller.problem import SolverOptions
 from controller.result import SolveResult, SolveStatus
+from controller.rounding_cuts import rounding_cuts
 
 #: Tolerance of the a-posteriori screen on eq. (1) [kW].
 P_TOL_KW = 1e-7
@@ -66,6 +67,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             time.perf_counter() - t0, "fast",
         )  # fmt: skip
     can_max, can_min = binding_steps(pp)
+    cuts = rounding_cuts(pp, can_max, can_min)
     starts = [on_dp]
     if options.mip_start_ewh_on is not None:
         prev = np.asarray(np.rint(options.mip_start_ewh_on), dtype=bool).reshape(pp.g, pp.n)
@@ -95,10 +97,12 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
         )
         slack = np.full(pp.g, max(cg.upper_eur - cg.lagrangian_eur, 0.0))
         graph = prune(graph, adj, slack, pp.g)
-        model = build(pp, flow=True, graph=graph, rows_max=can_max, rows_min=can_min, aggregate_ramp=True)
+        model = build(
+            pp, flow=True, graph=graph, rows_max=can_max, rows_min=can_min, aggregate_ramp=True, cuts=cuts
+        )
         label = f"pruned state graph ({graph.arc_src.size} arcs)"
     else:
-        model = build(pp, rounded=True, rows_max=can_max, rows_min=can_min, aggregate_ramp=True)
+        model = build(pp, rounded=True, rows_max=can_max, rows_min=can_min, aggregate_ramp=True, cuts=cuts)
         label = "compact"
     remaining = options.time_limit_s - (time.perf_counter() - t0)
     if remaining < MIN_MILP_S and best is not None:

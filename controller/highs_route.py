@@ -37,6 +37,7 @@ from controller.formulation import (
     soc_trajectory,
 )
 from controller.result import SolveResult, SolveStatus
+from controller.rounding_cuts import RoundingCuts
 
 INF = highspy.kHighsInf
 
@@ -83,6 +84,7 @@ def build(
     aggregate_ramp: bool = False,
     flow: bool = False,
     graph: StateGraph | None = None,
+    cuts: RoundingCuts | None = None,
 ) -> MilpModel:
     """Build the bulk MILP of a prepared problem.
 
@@ -94,6 +96,8 @@ def build(
         (default: every step, unless ``pp.ignore_grid``).
     aggregate_ramp : one shedding column per step for all ramp PV groups together (bounded by their summed
         forecast; exact, since every kW shed costs the same), split back pro rata to the forecasts.
+    cuts : rounding cuts on eq. (1) (:mod:`controller.rounding_cuts`) to add as rows; their steps must be
+        among ``rows_min`` / ``rows_max``. Valid for every integer plan, so the optimum is unchanged.
     """
     g, n = pp.g, pp.n
     all_steps = np.ones(n, dtype=bool)
@@ -297,6 +301,45 @@ def build(
         rlo.append(lo_tr)
         rhi.append(hi_tr)
         r0 += m
+    if cuts is not None and cuts.size:
+        # lower-limit cuts: coef * sum_g B + shed (ramp, on/off) + under >= rhs
+        pos_min = np.full(n, -1, dtype=np.int64)
+        pos_min[steps_min] = np.arange(nb)
+        pos_max = np.full(n, -1, dtype=np.int64)
+        pos_max[steps_max] = np.arange(steps_max.size)
+        for step, coef, rhs, pos, slack, sign, is_min in (
+            (cuts.step_min, cuts.coef_min_kw, cuts.rhs_min_kw, pos_min, lay_under, 1.0, True),
+            (cuts.step_max, cuts.coef_max_kw, cuts.rhs_max_kw, pos_max, lay_over, -1.0, False),
+        ):
+            c = step.size
+            if c == 0:
+                continue
+            jj = pos[step]
+            if np.any(jj < 0):
+                raise ValueError("a rounding cut lies on a step whose eq. (1) row is not in the model")
+            rr = r0 + np.arange(c)
+            for gg in range(g):
+                rows_i.append(rr)
+                cols_i.append(lay_b + gg * n + step)
+                vals.append(coef.astype(float))
+            rows_i.append(rr)
+            cols_i.append(slack + jj)
+            vals.append(np.full(c, sign))
+            if is_min:
+                for j in range(n_ramp_cols):
+                    rows_i.append(rr)
+                    cols_i.append(lay_shed + j * nb + jj)
+                    vals.append(np.ones(c))
+                for j, s_ in enumerate(onoff_idx):
+                    rows_i.append(rr)
+                    cols_i.append(lay_z + j * nb + jj)
+                    vals.append(pp.pv_kw[s_, step])
+                rlo.append(rhs)
+                rhi.append(np.full(c, INF))
+            else:
+                rlo.append(np.full(c, -INF))
+                rhi.append(rhs)
+            r0 += c
     n_rows = r0
     a = sp.csc_matrix(
         (np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))), shape=(n_rows, n_cols)
