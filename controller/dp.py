@@ -49,37 +49,50 @@ def solve_groups(
     soft = pp.soc_soft[idx]
     csw = pp.c_sw_eur
     on_cost = pp.p_ewh_kw[idx][:, None] * pp.price_eur_per_kwh[None, :] * pp.dt_h  # (g, n)
+    # step costs of ending step k off / on in state j, (n, g, w); inf outside the count bounds
     if extra_cost_eur is None:
-        extra = np.zeros((g, n, 2))
+        add0 = np.zeros((n, g, 1))
+        add1 = on_cost.T[:, :, None]
     else:
         extra = np.asarray(extra_cost_eur, dtype=float).reshape(g, n, 2)
-    shift = lo[:, 1:] - lo[:, :-1]  # (g, n), 0 or 1
-    rows = np.arange(g)[:, None]
-    v = np.full((g, w, 2), inf)
-    v[np.arange(g), 0, pp.on_before[idx].astype(int)] = 0.0
-    choice = np.zeros((n, g, w, 2), dtype=np.int8)  # previous state b at the optimum
-    any_soft = bool(soft.any())
-    pad = np.full((g, 1, 2), inf)
+        add0 = extra[:, :, 0].T[:, :, None]
+        add1 = (on_cost + extra[:, :, 1]).T[:, :, None]
+    if soft.any():
+        soc = (
+            soc0[None]
+            + e[None] * (lo[:, 1:].T[:, :, None] + jj[None])
+            - pp.cum_draw_kwh[idx, 1:].T[:, :, None]
+        )
+        pen = np.where(soft[None, :, None], PENALTY_SOC_EUR_PER_KWH * np.maximum(-soc, 0.0), 0.0)
+        add0 = add0 + pen
+        add1 = add1 + pen
+    outside = jj[None, :, :] > (hi[:, 1:] - lo[:, 1:]).T[:, :, None]
+    add0 = np.where(outside, inf, add0)
+    add1 = np.where(outside, inf, add1)
+    shift = (lo[:, 1:] - lo[:, :-1]).astype(bool)  # (g, n): the lower count bound rises by 1 at step k
+    # value buffers padded with inf: v_b[:, j] is stored at pad_b[:, j + 1] (b = last on/off state)
+    pad0 = np.full((g, w + 3), inf)
+    pad1 = np.full((g, w + 3), inf)
+    ob = pp.on_before[idx].astype(bool)
+    pad0[~ob, 1] = 0.0
+    pad1[ob, 1] = 0.0
+    came_on = np.zeros((n, g, w), dtype=bool)  # off at the optimum of (k, j, off): came from "on"
+    stayed_on = np.zeros((n, g, w), dtype=bool)  # on at the optimum of (k, j, on): came from "on"
+    inner = slice(1, w + 1)
     for k in range(n):
-        vp = np.concatenate([pad, v, pad, pad], axis=1)  # vp[:, j + 1] = v[:, j]
-        s_k = shift[:, k][:, None]
-        src_off = jj + s_k + 1  # C[k] = C[k+1]
-        src_on = jj + s_k  # C[k] = C[k+1] - 1
-        off0 = vp[rows, src_off, 0]
-        off1 = vp[rows, src_off, 1] + csw
-        on1 = vp[rows, src_on, 1]
-        on0 = vp[rows, src_on, 0] + csw
-        nv0 = np.minimum(off0, off1) + extra[:, k, 0][:, None]
-        nv1 = np.minimum(on1, on0) + (on_cost[:, k] + extra[:, k, 1])[:, None]
-        ok = jj <= (hi[:, k + 1] - lo[:, k + 1])[:, None]
-        if any_soft:
-            soc = soc0 + e * (lo[:, k + 1][:, None] + jj) - pp.cum_draw_kwh[idx, k + 1][:, None]
-            pen = np.where(soft[:, None], PENALTY_SOC_EUR_PER_KWH * np.maximum(-soc, 0.0), 0.0)
-            nv0 = nv0 + pen
-            nv1 = nv1 + pen
-        v = np.stack([np.where(ok, nv0, inf), np.where(ok, nv1, inf)], axis=2)
-        choice[k, :, :, 0] = off1 < off0
-        choice[k, :, :, 1] = on1 <= on0
+        s = shift[:, k][:, None]
+        # off: C[k] = C[k+1] (source j + s); on: C[k] = C[k+1] - 1 (source j + s - 1)
+        off0 = np.where(s, pad0[:, 2 : w + 2], pad0[:, inner])
+        off1 = np.where(s, pad1[:, 2 : w + 2], pad1[:, inner]) + csw
+        on0 = np.where(s, pad0[:, inner], pad0[:, 0:w]) + csw
+        on1 = np.where(s, pad1[:, inner], pad1[:, 0:w])
+        c0 = off1 < off0
+        c1 = on1 <= on0
+        came_on[k] = c0
+        stayed_on[k] = c1
+        np.add(np.where(c0, off1, off0), add0[k], out=pad0[:, inner])
+        np.add(np.where(c1, on1, on0), add1[k], out=pad1[:, inner])
+    v = np.stack([pad0[:, inner], pad1[:, inner]], axis=2)
     t_soft = pp.term_soft[idx]
     if t_soft.any():
         soc_n = soc0 + e * (lo[:, n][:, None] + jj) - pp.cum_draw_kwh[idx, n][:, None]
@@ -92,9 +105,10 @@ def solve_groups(
     b = best % 2
     on = np.zeros((g, n), dtype=bool)
     r = np.arange(g)
+    shift_i = shift.astype(np.int64)
     for k in range(n - 1, -1, -1):
         on[:, k] = b == 1
-        pb = choice[k, r, j, b]
-        j = j + shift[:, k] - b
-        b = pb.astype(np.int64)
+        prev_on = np.where(b == 1, stayed_on[k, r, j], came_on[k, r, j])
+        j = j + shift_i[:, k] - b
+        b = prev_on.astype(np.int64)
     return on, cost
