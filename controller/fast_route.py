@@ -8,7 +8,11 @@
    grid slacks cost >= 0), so if its plan already satisfies eq. (1) at every step with nothing shed, it is
    optimal for the full problem (gap 0). This covers ``no_dr``, nights, winter days and most of the MPC
    re-solves after the PV peak.
-3. Otherwise the coupled MILP is built with the rounded bounds and eq. (1) only at the steps where it can
+3. Without a switching penalty the rounded compact LP is exact for each group on its own, so the coupled
+   MILP is built compactly with the rounding cuts of :mod:`controller.rounding_cuts` and solved first
+   (HiGHS proves most of these at the root); only if that does not close the gap within its share of the
+   time limit does step 4 follow.
+4. Otherwise the coupled MILP is built with the rounded bounds and eq. (1) only at the steps where it can
    bind (:func:`controller.formulation.binding_steps`; the other rows are redundant), started from the best
    of the DP plan and the caller's start (e.g. the previous MPC plan shifted by one hour), each improved by
    exact best-response DP moves, and solved by HiGHS to the requested gap.
@@ -34,6 +38,8 @@ from controller.rounding_cuts import rounding_cuts
 P_TOL_KW = 1e-7
 #: Share of the time limit given to column generation before the compact MILP takes over [-].
 COLGEN_SHARE = 0.5
+#: Share of the time limit given to the compact MILP first when there is no switching penalty [-].
+COMPACT_SHARE = 0.5
 #: Below this remaining time [s] the column-generation incumbent is returned without the final MILP.
 MIN_MILP_S = 0.05
 
@@ -42,6 +48,15 @@ def _plan_ok(pp: Prepared, on: np.ndarray) -> bool:
     """Whether a plan respects every hard SoC limit (count bounds) of the problem."""
     c = np.concatenate([np.zeros((pp.g, 1)), np.cumsum(on, axis=1)], axis=1)
     return bool(np.all(c >= pp.lo) and np.all(c <= pp.hi))
+
+
+def _better(a: SolveResult, b: SolveResult | None) -> SolveResult:
+    """The result with the lower objective (incl. slack penalties); ``a`` if ``b`` has no solution."""
+    if b is None or not b.has_solution:
+        return a
+    if not a.has_solution:
+        return b
+    return b if b.objective_eur + b.slack_penalty_eur < a.objective_eur + a.slack_penalty_eur else a
 
 
 def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
@@ -73,7 +88,25 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
         prev = np.asarray(np.rint(options.mip_start_ewh_on), dtype=bool).reshape(pp.g, pp.n)
         if _plan_ok(pp, prev):
             starts.append(prev)
-    budget = options.time_limit_s * COLGEN_SHARE
+    compact: SolveResult | None = None
+    if pp.c_sw_eur == 0.0:
+        # without a switching penalty the rounded compact LP is exact for every group on its own, and with
+        # the rounding cuts HiGHS usually proves the coupled optimum at the root; the state graph (built for
+        # switching) would be large and degenerate here
+        model = build(pp, rounded=True, rows_max=can_max, rows_min=can_min, aggregate_ramp=True, cuts=cuts)
+        compact = solve_model(
+            model,
+            options.time_limit_s * COMPACT_SHARE,
+            options.mip_rel_gap,
+            options.threads,
+            route="fast",
+            t0=t0,
+        )
+        if compact.status == SolveStatus.OPTIMAL:
+            return dataclasses.replace(
+                compact, termination=f"compact milp with rounding cuts: {compact.termination}"
+            )
+    budget = (options.time_limit_s - (time.perf_counter() - t0)) * COLGEN_SHARE
     cg = solve_colgen(pp, can_max, can_min, starts, budget, options.mip_rel_gap)
     best: SolveResult | None = None
     if cg.on is not None:
@@ -89,7 +122,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             return best
     # gap not closed by column generation: reduced-cost fixing on the state graphs, then the exact MILP
     if best is not None and options.time_limit_s - (time.perf_counter() - t0) < MIN_MILP_S:
-        return best
+        return _better(best, compact)
     if best is not None and cg.extra_on_eur is not None and np.isfinite(cg.lagrangian_eur):
         graph = build_graph(pp)
         adj = graph.arc_cost_eur + np.where(
@@ -106,8 +139,9 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
         label = "compact"
     remaining = options.time_limit_s - (time.perf_counter() - t0)
     if remaining < MIN_MILP_S and best is not None:
-        return best
+        return _better(best, compact)
     res = solve_model(model, max(remaining, 0.01), options.mip_rel_gap, options.threads, route="fast", t0=t0)
+    res = _better(res, compact)
     if best is None:
         return res
     ub = best.objective_eur + best.slack_penalty_eur
