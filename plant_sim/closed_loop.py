@@ -385,7 +385,8 @@ class ClosedLoop:
             prices = year.price_eur_per_mwh[d * 24 : (d + 1) * 24]
             self.client.put_prices(sc.feeder_id, day_date, [float(x) for x in prices])
             http_s += time.perf_counter() - t0
-            for hour in range(24):
+            hour = 0
+            while hour < 24:
                 if self._asks(hour):
                     asked += 1
                     req = self._request(d, hour, soc, p_tr_last)
@@ -401,10 +402,18 @@ class ClosedLoop:
                         fallback += int(diag.fallback_used)
                         sources[diag.decision_source] = sources.get(diag.decision_source, 0) + 1
                     http_s += time.perf_counter() - t0
-                on_g, limit, _ = self._hour_commands(plan, plan_day, d, hour)
+                # one plant block up to the next hour at which the controller is asked (the commands of
+                # the hours in between are already known; every minute is simulated the same way)
+                end = hour + 1
+                while end < 24 and not self._asks(end):
+                    end += 1
+                cmds = [self._hour_commands(plan, plan_day, d, h) for h in range(hour, end)]
+                on_g = np.concatenate([c[0] for c in cmds], axis=0)
+                limit = np.concatenate([c[1] for c in cmds], axis=0)
                 m0 = di * MINUTES_PER_DAY + hour * 60
-                rows = slice(m0, m0 + 60)
-                src = slice(d * MINUTES_PER_DAY + hour * 60, d * MINUTES_PER_DAY + hour * 60 + 60)
+                m1 = di * MINUTES_PER_DAY + end * 60
+                rows = slice(m0, m1)
+                src = slice(d * MINUTES_PER_DAY + hour * 60, d * MINUTES_PER_DAY + end * 60)
                 t0 = time.perf_counter()
                 blk = run_block(
                     cfg,
@@ -414,22 +423,23 @@ class ClosedLoop:
                     year.q_load_kvar[src],
                     year.pv_p_kw_per_kwp[src],
                     year.pv_q_kvar_per_kwp[src],
-                    self.draw_day_kwh[hour * 60 : hour * 60 + 60],
+                    self.draw_day_kwh[hour * 60 : end * 60],
                     on_g,
                     limit,
                 )
                 pf_s += time.perf_counter() - t0
                 soc = blk.soc_kwh[-1].copy()
-                soc_rec[m0 + 1 : m0 + 61] = blk.soc_kwh[1:]
+                soc_rec[m0 + 1 : m1 + 1] = blk.soc_kwh[1:]
                 for name in _RECORDED:
                     value = getattr(blk, name)
                     if name not in rec:
                         rec[name] = np.zeros((t_len, *value.shape[1:]), dtype=value.dtype)
                     rec[name][rows] = value
                 cmd_rec[rows] = (on_g.astype(np.int8) @ g_mat.astype(np.int8)) > 0
-                p_tr_last = float(blk.p_transformer_kw.mean())
+                p_tr_last = float(blk.p_transformer_kw[-60:].mean())  # the last hour's mean
+                hour = end
                 if progress is not None:
-                    progress(di * 24 + hour + 1, total_hours)
+                    progress(di * 24 + hour, total_hours)
         first = days.start * MINUTES_PER_DAY
         sl = slice(first, first + t_len)
         minute_times = year.minute_times[sl]
