@@ -59,6 +59,11 @@ def _r(x: float) -> float:
     return round(float(x), 6)
 
 
+def _rl(a: np.ndarray) -> list[float]:
+    """``a`` rounded to 6 decimals as a list of floats (the API's resolution)."""
+    return np.round(np.asarray(a, dtype=float), 6).tolist()
+
+
 @dataclass
 class PreparedControl:
     """A validated control request, ready to solve (or a stored answer to replay)."""
@@ -179,9 +184,10 @@ class Service:
         self, feeder_id: str, body: s.ControlRequestCreate, idempotency_key: str | None
     ) -> PreparedControl:
         """Validate against the feeder, decide replay / conflict, and build the controller problem."""
-        canon = body.model_dump(mode="json", exclude={"deadline_s"})
-        canon["interval_start"] = body.interval_start.astimezone(dt.UTC).isoformat()
-        digest = hashlib.sha256(json.dumps(canon, sort_keys=True).encode()).hexdigest()
+        # canonical content: the body in field order (pydantic's serialiser) with the start in UTC
+        canon = body.model_dump_json(exclude={"deadline_s", "interval_start"})
+        start_iso = body.interval_start.astimezone(dt.UTC).isoformat()
+        digest = hashlib.sha256(f"{start_iso}|{canon}".encode()).hexdigest()
         start_utc = body.interval_start.astimezone(dt.UTC)
         deadline_s = body.deadline_s if body.deadline_s is not None else self.deadline_default_s
         if deadline_s > self.deadline_max_s:
@@ -554,25 +560,24 @@ class Service:
                 s.EwhPlan(
                     group_id=g.group_id,
                     on_before=problem.ewh_groups[j].on_before,
-                    on=[bool(x) for x in on[j]],
-                    soc_kwh=[_r(x) for x in sch.soc_kwh[j]],
+                    on=on[j].tolist(),
+                    soc_kwh=_rl(sch.soc_kwh[j]),
                 )
             )
-            ewh_cmds.append(s.EwhCommand(group_id=g.group_id, on=[bool(x) for x in on[j, :h]]))
+            ewh_cmds.append(s.EwhCommand(group_id=g.group_id, on=on[j, :h].tolist()))
         for j, g in enumerate(cfg.pv_groups):
             fc = np.asarray(problem.pv_groups[j].p_forecast_kw, dtype=float)
             sh = np.clip(shed[j], 0.0, fc)
             curtailed = sh > _SHED_EPS_KW
             if g.control == "ramp":
-                setpoint = [(_r(fc[k] - sh[k]) if curtailed[k] else None) for k in range(n)]
+                left = _rl(fc - sh)
+                setpoint = [x if c else None for x, c in zip(left, curtailed.tolist(), strict=True)]
                 off = [False] * n
             else:
-                setpoint = [(0.0 if curtailed[k] else None) for k in range(n)]
-                off = [bool(c) for c in curtailed]
+                setpoint = [0.0 if c else None for c in curtailed.tolist()]
+                off = curtailed.tolist()
             pv_plans.append(
-                s.PvPlan(
-                    group_id=g.group_id, control=g.control, shed_kw=[_r(x) for x in sh], setpoint_kw=setpoint
-                )
+                s.PvPlan(group_id=g.group_id, control=g.control, shed_kw=_rl(sh), setpoint_kw=setpoint)
             )
             pv_cmds.append(
                 s.PvCommand(group_id=g.group_id, control=g.control, setpoint_kw=setpoint[:h], off=off[:h])
@@ -587,7 +592,7 @@ class Service:
             n_steps=n,
             ewh=ewh_plans,
             pv=pv_plans,
-            p_transformer_kw=[_r(x) for x in sch.p_transformer_kw],
+            p_transformer_kw=_rl(sch.p_transformer_kw),
         )
         commands = s.CommandSet(
             interval_period=s.IntervalPeriod(start=start, duration=s.iso_duration(h * s.STEP_MIN)),
@@ -647,8 +652,8 @@ class Service:
                     }
                     for kind, gid, k, ewh_on, sp, off in cmds
                 ]
-                if rows:
-                    session.execute(insert(CommandRow), rows)
+                if rows:  # Core executemany: the ORM's bulk path costs several times more per row
+                    session.execute(insert(CommandRow.__table__), rows)
                 session.commit()
             except IntegrityError:
                 session.rollback()
