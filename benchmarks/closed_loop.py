@@ -7,7 +7,8 @@ same code path as ``pvdr simulate --controller-url``. Prints ``wall_seconds`` (t
 the feeder to the last minute), ``solve_seconds`` (solver time reported by the service),
 ``http_seconds`` (time spent waiting for answers, solve included), ``powerflow_seconds`` (the plant's
 minute blocks: EWH physics, guard and AC power flow), ``startup_seconds`` (service start) and the
-summary numbers of :func:`plant_sim.summary.summarise`.
+summary numbers of :func:`plant_sim.summary.summarise` and ``invariants`` (every check of
+:mod:`plant_sim.invariants` over the whole run, with ``all_hold``).
 
 Usage::
 
@@ -39,6 +40,7 @@ import _service  # noqa: E402
 from api.client import ControllerClient  # noqa: E402
 from plant_sim.closed_loop import ClosedLoop, Scenario  # noqa: E402
 from plant_sim.feeder_io import load_reference_feeder  # noqa: E402
+from plant_sim.invariants import invariants_report  # noqa: E402
 from plant_sim.reference_data import load_reference_year  # noqa: E402
 from plant_sim.summary import summarise  # noqa: E402
 
@@ -108,6 +110,7 @@ def main() -> int:
         "executor": f"{args.executor} x{args.workers}",
         "cpu_count": os.cpu_count(),
         **{k: v for k, v in summary.items() if not k.endswith("_seconds")},
+        "invariants": invariants_report(result, feeder.has_ewh),
     }
     if args.json:
         print(json.dumps(out))

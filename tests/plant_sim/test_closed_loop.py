@@ -7,6 +7,8 @@ The plant talks to the controller through :class:`api.client.ControllerClient` b
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,7 @@ from api.client import ControllerClient
 from api.inprocess import in_process_client
 from plant_sim.closed_loop import MODES, ClosedLoop, LoopResult, Scenario
 from plant_sim.feeder_io import load_reference_feeder
+from plant_sim.invariants import invariants_report
 from plant_sim.reference_data import load_reference_year
 from plant_sim.summary import summarise
 
@@ -204,3 +207,23 @@ def test_no_plan_for_the_day_leaves_heaters_to_their_thermostats(year, feeder):
     assert float(res.shed_planned_kw.sum()) == 0.0
     assert np.all(res.p_transformer_kw >= P_MIN_KW - 0.01 - 1e-6)
     assert np.array_equal(res.ewh_p_kw > 0, res.ewh_forced_on)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_invariants_module_holds_on_every_mode(runs, feeder, mode):
+    report = invariants_report(runs[mode][0], feeder.has_ewh)
+    assert report["all_hold"], report
+
+
+def test_invariants_module_detects_broken_results(runs, feeder):
+    res = runs["mpc"][0]
+    broken = dataclasses.replace(res, p_transformer_kw=res.p_transformer_kw + 0.01)
+    assert not invariants_report(broken, feeder.has_ewh)["energy_balance"]["ok"]
+    cmd = res.ewh_cmd.copy()
+    on_minutes = np.argwhere(res.ewh_p_kw > 0)
+    cmd[tuple(on_minutes[0])] = False  # heating although commanded off
+    broken = dataclasses.replace(res, ewh_cmd=cmd)
+    assert not invariants_report(broken, feeder.has_ewh)["commands_applied"]["ok"]
+    soc = res.soc_kwh.copy()
+    soc[5, 0] = -0.1
+    assert not invariants_report(dataclasses.replace(res, soc_kwh=soc), feeder.has_ewh)["soc_bounds"]["ok"]

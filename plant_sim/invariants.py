@@ -1,0 +1,95 @@
+"""Physical invariants of a closed-loop run, checked minute by minute.
+
+Used by the tests on short runs and by ``benchmarks/closed_loop.py`` on whole years, so a year run in any
+mode says in its output whether every invariant held:
+
+- ``energy_balance``: passive + EWH - PV fed in + line losses = transformer power, every minute [kW];
+- ``pv_split``: PV fed in = available - planned shed - real-time shed, shed and feed-in >= 0 [kW];
+- ``soc_bounds``: 0 <= SoC <= capacity for every heater and minute boundary [kWh];
+- ``hot_water``: no unmet hot-water demand [kWh];
+- ``commands_applied``: a heater heats only when commanded (or forced on by its safety thermostat, which
+  only happens while commanded off), at full rated power unless its tank is full; members of a group
+  get the group's command.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from plant_sim.closed_loop import LoopResult
+
+#: Tolerance of the energy balance [kW] (the power flow solves to far tighter mismatches).
+BALANCE_TOL_KW = 1e-5
+
+
+@dataclass(frozen=True)
+class Invariant:
+    """One checked invariant: ``ok`` and the largest violation found (0 if none) in ``unit``."""
+
+    name: str
+    ok: bool
+    max_violation: float
+    unit: str
+
+    def to_dict(self) -> dict[str, object]:
+        return {"ok": self.ok, "max_violation": self.max_violation, "unit": self.unit}
+
+
+def check_invariants(res: LoopResult, has_ewh: np.ndarray) -> list[Invariant]:
+    """Every invariant of the module docstring on ``res``; ``has_ewh`` (n_bus,) marks buses with a heater."""
+    out: list[Invariant] = []
+    balance = (res.p_load_kw + res.ewh_p_kw - res.pv_kw).sum(axis=1) + res.p_loss_kw
+    err = float(np.max(np.abs(balance - res.p_transformer_kw), initial=0.0))
+    neg_loss = float(max(-np.min(res.p_loss_kw, initial=0.0), 0.0))
+    out.append(
+        Invariant("energy_balance", err <= BALANCE_TOL_KW and neg_loss == 0.0, max(err, neg_loss), "kW")
+    )
+
+    split = float(
+        np.max(
+            np.abs(res.pv_kw - (res.pv_avail_kw - res.shed_planned_kw - res.shed_realtime_kw)), initial=0.0
+        )
+    )
+    neg = float(
+        max(
+            -np.min(res.shed_planned_kw, initial=0.0),
+            -np.min(res.shed_realtime_kw, initial=0.0),
+            -np.min(res.pv_kw, initial=0.0),
+            0.0,
+        )
+    )
+    out.append(Invariant("pv_split", split <= 1e-9 and neg <= 1e-12, max(split, neg), "kW"))
+
+    below = float(max(-np.min(res.soc_kwh, initial=0.0), 0.0))
+    above = float(max(np.max(res.soc_kwh - res.soc_max_kwh[None, :], initial=0.0), 0.0))
+    out.append(Invariant("soc_bounds", below <= 1e-12 and above <= 1e-9, max(below, above), "kWh"))
+
+    unmet = float(np.sum(res.unmet_hot_water_kwh))
+    out.append(Invariant("hot_water", unmet == 0.0, unmet, "kWh"))
+
+    has = np.asarray(has_ewh, dtype=bool)
+    cmd, p_kw, rated = res.ewh_cmd[:, has], res.ewh_p_kw[:, has], res.ewh_p_rated_kw[has]
+    forced, cap = res.ewh_forced_on[:, has], res.soc_max_kwh[has]
+    soc_after = res.soc_kwh[1:, has]
+    heating = p_kw > 0
+    bad = int(np.sum(heating & ~cmd & ~forced)) + int(np.sum(forced & cmd))
+    short = cmd & (p_kw < rated[None, :] - 1e-9)
+    not_full = np.abs(soc_after - cap[None, :]) > 1e-9
+    bad += int(np.sum(short & not_full))
+    full_power = cmd & ~short
+    bad += int(np.sum(np.abs(p_kw - rated[None, :])[full_power] > 1e-9))
+    for members in res.ewh_groups:
+        bad += int(np.sum(res.ewh_cmd[:, members] != res.ewh_cmd[:, members[:1]]))
+    out.append(Invariant("commands_applied", bad == 0, float(bad), "heater-minutes"))
+    return out
+
+
+def invariants_report(res: LoopResult, has_ewh: np.ndarray) -> dict[str, object]:
+    """``{"all_hold": bool, name: {...}}`` for JSON output."""
+    checks = check_invariants(res, has_ewh)
+    return {"all_hold": all(c.ok for c in checks), **{c.name: c.to_dict() for c in checks}}
+
+
+__all__ = ["BALANCE_TOL_KW", "Invariant", "check_invariants", "invariants_report"]
