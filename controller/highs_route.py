@@ -340,6 +340,31 @@ def build(
                 rlo.append(np.full(c, -INF))
                 rhi.append(rhs)
             r0 += c
+        # whole-group shedding cuts: sum_g P_g B + ramp shed + under + coef * (groups off) >= rhs
+        c = cuts.step_shed.size
+        if c:
+            jj = pos_min[cuts.step_shed]
+            if np.any(jj < 0):
+                raise ValueError("a rounding cut lies on a step whose eq. (1) row is not in the model")
+            rr = r0 + np.arange(c)
+            for gg in range(g):
+                rows_i.append(rr)
+                cols_i.append(lay_b + gg * n + cuts.step_shed)
+                vals.append(np.full(c, float(pp.p_ewh_kw[gg])))
+            for j in range(n_ramp_cols):
+                rows_i.append(rr)
+                cols_i.append(lay_shed + j * nb + jj)
+                vals.append(np.ones(c))
+            rows_i.append(rr)
+            cols_i.append(lay_under + jj)
+            vals.append(np.ones(c))
+            for j in range(onoff_idx.size):
+                rows_i.append(rr)
+                cols_i.append(lay_z + j * nb + jj)
+                vals.append(cuts.coef_shed_kw.astype(float))
+            rlo.append(cuts.rhs_shed_kw.astype(float))
+            rhi.append(np.full(c, INF))
+            r0 += c
     n_rows = r0
     a = sp.csc_matrix(
         (np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))), shape=(n_rows, n_cols)

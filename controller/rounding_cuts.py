@@ -18,7 +18,7 @@ still be met with fewer than all groups on).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -46,11 +46,14 @@ class RoundingCuts:
     step_max: np.ndarray
     coef_max_kw: np.ndarray
     rhs_max_kw: np.ndarray
+    step_shed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    coef_shed_kw: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    rhs_shed_kw: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def size(self) -> int:
         """Number of cuts."""
-        return int(self.step_min.size + self.step_max.size)
+        return int(self.step_min.size + self.step_max.size + self.step_shed.size)
 
 
 def _empty() -> RoundingCuts:
@@ -59,19 +62,50 @@ def _empty() -> RoundingCuts:
     return RoundingCuts(i, e, e, i, e, e)
 
 
+def shed_cuts(pp: Prepared, steps_min: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """MIR cuts on the whole-group PV shedding (on_off groups of one forecast at the step).
+
+    With ``M`` on_off groups of forecast ``pv`` each at step ``k``, ``m`` of them off, and everything else
+    that raises the transformer power lumped into ``c = sum_g P_g B_g + ramp shed + under >= 0``, the row
+    reads ``pv*m + c >= need``; with ``q = need/pv``, ``f = q - floor(q)`` every integer ``m`` satisfies
+    ``c + pv*f*m >= pv*f*ceil(q)`` (valid for any EWH powers).
+
+    Returns
+    -------
+    steps, coef_kw (per group off), rhs_kw : (C,) each.
+    """
+    idx = np.flatnonzero(pp.pv_on_off)
+    km = np.flatnonzero(steps_min)
+    if idx.size == 0 or km.size == 0:
+        return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
+    f_pv = pp.pv_kw[idx][:, km]
+    same = np.all(np.abs(f_pv - f_pv[:1]) <= 1e-9, axis=0) & (f_pv[0] > 1e-6)
+    km, pv = km[same], f_pv[0, same]
+    need = pp.p_min_kw - (pp.p_load_kw[km] - pp.p_pv_kw[km])
+    q = need / pv
+    f = q - np.floor(q)
+    keep = (f > MIN_FRACTION) & (f < 1 - MIN_FRACTION) & (q < idx.size) & (q > 0)
+    km, pv, q, f = km[keep], pv[keep], q[keep], f[keep]
+    return km, pv * f, pv * f * np.ceil(q)
+
+
 def rounding_cuts(pp: Prepared, steps_max: np.ndarray, steps_min: np.ndarray) -> RoundingCuts:
-    """MIR cuts at the steps where eq. (1) can bind; none if the groups' rated powers differ.
+    """MIR cuts at the steps where eq. (1) can bind.
+
+    The heater-count cuts need equal EWH powers (none otherwise); the whole-group shedding cuts of
+    :func:`shed_cuts` need on_off PV groups of one forecast at the step.
 
     Parameters
     ----------
     pp : prepared problem.
     steps_max, steps_min : (N,) bool steps at which the upper / lower limit can bind.
     """
-    if pp.g == 0 or not np.allclose(pp.p_ewh_kw, pp.p_ewh_kw[0], rtol=0.0, atol=1e-9):
-        return _empty()
+    ks, cs, rs = shed_cuts(pp, steps_min)
+    if pp.g == 0 or not np.allclose(pp.p_ewh_kw, pp.p_ewh_kw[0], rtol=0.0, atol=1e-9) or pp.p_ewh_kw[0] <= 0:
+        e = np.zeros(0)
+        i = np.zeros(0, dtype=int)
+        return RoundingCuts(i, e, e, i, e, e, ks, cs, rs)
     p = float(pp.p_ewh_kw[0])
-    if p <= 0:
-        return _empty()
     base = pp.p_load_kw - pp.p_pv_kw
     km = np.flatnonzero(steps_min)
     q = (pp.p_min_kw - base[km]) / p
@@ -90,6 +124,9 @@ def rounding_cuts(pp: Prepared, steps_max: np.ndarray, steps_min: np.ndarray) ->
         step_max=kx,
         coef_max_kw=p * (1 - fx),
         rhs_max_kw=p * (1 - fx) * np.floor(qx),
+        step_shed=ks,
+        coef_shed_kw=cs,
+        rhs_shed_kw=rs,
     )
 
 
@@ -110,7 +147,16 @@ def cuts_hold(
     lhs_min = shed_kw.sum(axis=0)[s] + under[s] + cuts.coef_min_kw * k_on[s]
     x = cuts.step_max
     lhs_max = cuts.coef_max_kw * k_on[x] - over[x]
-    return bool(np.all(lhs_min >= cuts.rhs_min_kw - tol) and np.all(lhs_max <= cuts.rhs_max_kw + tol))
+    k = cuts.step_shed
+    onoff = np.flatnonzero(pp.pv_on_off)
+    m_off = (shed_kw[onoff][:, k] > 0).sum(axis=0) if onoff.size else np.zeros(k.size)
+    ramp_shed = shed_kw[~pp.pv_on_off].sum(axis=0)
+    lhs_shed = (pp.p_ewh_kw @ on)[k] + ramp_shed[k] + under[k] + cuts.coef_shed_kw * m_off
+    return bool(
+        np.all(lhs_min >= cuts.rhs_min_kw - tol)
+        and np.all(lhs_max <= cuts.rhs_max_kw + tol)
+        and np.all(lhs_shed >= cuts.rhs_shed_kw - tol)
+    )
 
 
 __all__ = ["RoundingCuts", "cuts_hold", "rounding_cuts"]

@@ -56,6 +56,25 @@ def test_hand_case_cut_closes_the_lp_gap(monkeypatch: pytest.MonkeyPatch) -> Non
     assert without.upper_eur == pytest.approx(0.2)
 
 
+def test_whole_group_shedding_cut_hand_case() -> None:
+    # two on_off PV groups of 2 kW, need 3 kW, one 1 kW heater: q = 1.5 groups, f = 0.5, so
+    # heaters + ramp shed + under + 1.0 * (groups off) >= 2.0 (one group off leaves 1 kW to the heater)
+    ewh = (EwhGroup(1.0, 0.0, 5.0, np.zeros(1), 0.0, False),)
+    pv = tuple(PvGroup(2.0, np.array([2.0]), PvControl.ON_OFF) for _ in range(2))
+    p = ControlProblem(
+        start_step=23, price_eur_per_mwh=np.array([100.0]), p_load_kw=np.zeros(1), ewh_groups=ewh,
+        pv_groups=pv, p_min_kw=-1.0, p_max_kw=50.0, c_sw_eur=0.0, dt_min=60.0,
+    )  # fmt: skip
+    pp = prepare(p)
+    cuts = rounding_cuts(pp, *binding_steps(pp))
+    assert cuts.step_shed.tolist() == [0]
+    assert cuts.coef_shed_kw[0] == pytest.approx(1.0)
+    assert cuts.rhs_shed_kw[0] == pytest.approx(2.0)
+    # heater on + one group off (0.1 + 0.684 EUR) beats two groups off (1.368 EUR)
+    r = solve(p, SolverOptions(mip_rel_gap=GAP))
+    assert r.objective_eur == pytest.approx(0.1 + 0.342 * 2.0)
+
+
 def test_no_cuts_for_unequal_powers_or_integral_rows() -> None:
     p = one_step_problem(1.0)  # need is a whole number of heaters: the row is integral already
     pp = prepare(p)
@@ -87,10 +106,12 @@ def equal_power_problems(draw: st.DrawFn) -> ControlProblem:
                 on_before=bool(rng.integers(2)),
             )
         )
+    identical = draw(st.booleans())  # equal PV groups of one profile: the whole-group shedding cuts apply
     pv = []
+    f0 = rng.uniform(0, 4, n) * (rng.random(n) < 0.8)
     for _ in range(draw(st.integers(1, 3))):
-        f = rng.uniform(0, 7, n) * (rng.random(n) < 0.8)
-        pv.append(PvGroup(float(f.max()), f, PvControl.ON_OFF if grouped_pv else PvControl.RAMP))
+        f = f0.copy() if identical else rng.uniform(0, 7, n) * (rng.random(n) < 0.8)
+        pv.append(PvGroup(float(max(f.max(), 0.1)), f, PvControl.ON_OFF if grouped_pv else PvControl.RAMP))
     return ControlProblem(
         start_step=24 - n,
         price_eur_per_mwh=rng.uniform(-20, 120, n),
