@@ -10,8 +10,8 @@
    re-solves after the PV peak.
 3. Without a switching penalty the rounded compact LP is exact for each group on its own, so the coupled
    MILP is built compactly with the rounding cuts of :mod:`controller.rounding_cuts` and solved first
-   (HiGHS proves most of these at the root); only if that does not close the gap within its share of the
-   time limit does step 4 follow.
+   (HiGHS proves most of these at the root); its answer is returned (optimal, or the incumbent at its share
+   of the time limit); only if it found no solution at all does step 4 follow.
 4. Otherwise the coupled MILP is built with the rounded bounds and eq. (1) only at the steps where it can
    bind (:func:`controller.formulation.binding_steps`; the other rows are redundant), started from the best
    of the DP plan and the caller's start (e.g. the previous MPC plan shifted by one hour), each improved by
@@ -38,8 +38,9 @@ from controller.rounding_cuts import rounding_cuts
 P_TOL_KW = 1e-7
 #: Share of the time limit given to column generation before the compact MILP takes over [-].
 COLGEN_SHARE = 0.5
-#: Share of the time limit given to the compact MILP first when there is no switching penalty [-].
-COMPACT_SHARE = 0.5
+#: Share of the time limit given to the compact MILP when there is no switching penalty [-] (the rest is
+#: the column-generation path's, used only if the compact MILP found no solution at all).
+COMPACT_SHARE = 0.8
 #: Below this remaining time [s] the column-generation incumbent is returned without the final MILP.
 MIN_MILP_S = 0.05
 
