@@ -12,7 +12,10 @@ import typer
 from plant_sim.errors import PlantSimError
 
 app = typer.Typer(
-    no_args_is_help=True, add_completion=False, help="pvdr: PV hosting capacity with demand response."
+    no_args_is_help=True,
+    add_completion=False,
+    help="pvdr: PV hosting capacity with demand response.",
+    rich_markup_mode=None,  # help texts carry units in brackets ([kW]), not rich markup
 )
 
 
