@@ -9,8 +9,8 @@ The variants (:class:`Variant`) fix the days and the sweep points:
 
 ========= =============================================================================================
 full      the whole kept year as one block; every sweep point of the issue; 3 forecast seeds
-quick     1 ordinary day per season for the sweeps, each season's sunniest day for the hosting
-          searches (:func:`season_weeks`), 2 days for Table II; fewer points; 2 forecast seeds
+quick     1 week per season for the sweeps, each season's 3 sunniest-centred days for the hosting
+          searches (:func:`season_weeks`), the April and July weeks for Table II; fewer points; 2 seeds
 smoke     two June days; 2-3 points per sweep; coarse searches (CI only, the numbers mean little)
 ========= =============================================================================================
 """
@@ -271,34 +271,30 @@ def mid_season_blocks(day_start: np.ndarray, days_per_block: int = 4):
 def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) -> Variant:
     """The variant ``name`` (``full``, ``quick`` or ``smoke``) on the given year.
 
-    The quick variant's sweeps run on one ordinary day per season (the 15th of January, April, July,
-    October), its searches on each season's sunniest day and Table II on the April and July days. One
-    day per season, not the one or two weeks first planned: the controller's solve time at 60-80 %
-    penetration (about 7 s per perfect-forecast day and up to 6 s per MPC hour, measured on this
-    machine) would not fit 10 minutes on two cores otherwise.
+    The quick variant's sweeps run on one week per season (from the 15th of January, April, July,
+    October), its searches on each season's three sunniest-centred days and Table II on the April and July
+    weeks. (Session 1 had to cut this to one day per season while the controller needed seconds per
+    perfect-forecast day; with the faster controller the weeks fit the 10 minutes again.)
     """
     if name == "full":
         whole = ((0, len(day_start)),)
         return Variant("full", whole, whole, whole, notes=("the whole kept year as one block",))
     if name == "quick":
+        weeks = mid_season_blocks(day_start, 7)
         return Variant(
             "quick",
-            mid_season_blocks(day_start, 1),
-            season_weeks(day_start, pv_p_kw_per_kwp, 1),
-            tuple(
-                b
-                for b in mid_season_blocks(day_start, 1)
-                if b[0] in (day_near(day_start, 4, 15), day_near(day_start, 7, 15))
-            ),
+            weeks,
+            season_weeks(day_start, pv_p_kw_per_kwp, 3),
+            tuple(b for b in weeks if b[0] in (day_near(day_start, 4, 15), day_near(day_start, 7, 15))),
             search_hi_pct=80.0,
             loss_penetrations_pct=(0, 20, 30, 40, 60, 80),
             n_groups=(1, 2, 5, 20),
             c_sw_eur=(0.0, 0.01, 0.03, 0.1, 0.3, 1.0),
             forecast_seeds=(0, 1),
             notes=(
-                "sweeps and losses on one ordinary day per season (the 15th of January, April, July, "
-                "October); hosting-capacity searches on each season's sunniest day; Table II on the April "
-                "and July days; fewer sweep points; 2 forecast seeds",
+                "sweeps and losses on one week per season (from the 15th of January, April, July, October); "
+                "hosting-capacity searches on each season's sunniest day and its two neighbours; Table II on "
+                "the April and July weeks; fewer sweep points; 2 forecast seeds",
             ),
         )
     if name == "smoke":
