@@ -65,20 +65,29 @@ class ResultCache:
 
 
 #: Relative cost of a task's mode (MPC asks the controller 24 times a day, the others once).
-_MODE_COST = {"mpc": 24.0, "day_ahead": 2.0, "perfect": 1.0, "no_dr": 0.1}
+_MODE_COST = {"mpc": 12.0, "day_ahead": 1.0, "perfect": 1.0, "no_dr": 0.8}
+#: Extra factor for runs with 3 or more whole-group (on/off) PV groups: their coupled days are the hardest
+#: MILPs of the reproduction (tens of seconds where individual PV takes a fraction of one).
+_ONOFF_PV_COST = 20.0
 
 
 def cost_rank(task: Task) -> float:
     """A rough relative cost of ``task`` (for submitting the longest tasks first) [-].
 
-    Closed loops cost about (mode factor) x days x (penetration + 0.1); load-correlation steps are a power
-    flow each (the no-DR schedule is memoised per worker).
+    Closed loops cost about (mode factor) x days x (penetration + 0.1), times :data:`_ONOFF_PV_COST` with 3
+    or more on/off PV groups (factors from the year runs of docs/benchmarks.md: an MPC year about 12
+    perfect-forecast years); load-correlation steps are a power flow each (the no-DR schedule is memoised
+    per worker).
     """
     p = task.params
     days = sum(n for _, n in task.blocks)
     if task.kind != "loop":
         return 0.01 * days
-    return _MODE_COST.get(str(p.get("mode")), 1.0) * days * (float(p.get("penetration", 0.0)) + 0.1)
+    cost = _MODE_COST.get(str(p.get("mode")), 1.0) * days * (float(p.get("penetration", 0.0)) + 0.1)
+    n_pv = int(p.get("n_pv_groups", 20))
+    if 3 <= n_pv < 20 and p.get("pv_control", "auto") in ("auto", "on_off"):
+        cost *= _ONOFF_PV_COST
+    return cost
 
 
 class CachedRunner:
