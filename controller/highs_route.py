@@ -302,18 +302,21 @@ def build(
         rhi.append(hi_tr)
         r0 += m
     if cuts is not None and cuts.size:
-        # lower-limit cuts: coef * sum_g B + shed (ramp, on/off) + under >= rhs
         pos_min = np.full(n, -1, dtype=np.int64)
         pos_min[steps_min] = np.arange(nb)
         pos_max = np.full(n, -1, dtype=np.int64)
         pos_max[steps_max] = np.arange(steps_max.size)
-        for step, coef, rhs, pos, slack, sign, is_min in (
-            (cuts.step_min, cuts.coef_min_kw, cuts.rhs_min_kw, pos_min, lay_under, 1.0, True),
-            (cuts.step_max, cuts.coef_max_kw, cuts.rhs_max_kw, pos_max, lay_over, -1.0, False),
-        ):
+
+        def cut_rows(step, pos, b_coef, slack, sign, shed_coef, lo, hi) -> None:
+            """Rows ``lo <= b_coef[g] B[g, step] + sign slack + shed parts <= hi``, one per cut.
+
+            ``b_coef`` is (G, C); ``shed_coef`` is None (no shed columns) or a function of the on/off
+            group giving its (C,) coefficients (ramp shed columns then enter with 1).
+            """
+            nonlocal r0
             c = step.size
             if c == 0:
-                continue
+                return
             jj = pos[step]
             if np.any(jj < 0):
                 raise ValueError("a rounding cut lies on a step whose eq. (1) row is not in the model")
@@ -321,50 +324,38 @@ def build(
             for gg in range(g):
                 rows_i.append(rr)
                 cols_i.append(lay_b + gg * n + step)
-                vals.append(coef.astype(float))
+                vals.append(np.asarray(b_coef[gg], dtype=float))
             rows_i.append(rr)
             cols_i.append(slack + jj)
             vals.append(np.full(c, sign))
-            if is_min:
-                for j in range(n_ramp_cols):
+            if shed_coef is not None:
+                for jr in range(n_ramp_cols):
                     rows_i.append(rr)
-                    cols_i.append(lay_shed + j * nb + jj)
+                    cols_i.append(lay_shed + jr * nb + jj)
                     vals.append(np.ones(c))
-                for j, s_ in enumerate(onoff_idx):
+                for jz, s_ in enumerate(onoff_idx):
                     rows_i.append(rr)
-                    cols_i.append(lay_z + j * nb + jj)
-                    vals.append(pp.pv_kw[s_, step])
-                rlo.append(rhs)
-                rhi.append(np.full(c, INF))
-            else:
-                rlo.append(np.full(c, -INF))
-                rhi.append(rhs)
+                    cols_i.append(lay_z + jz * nb + jj)
+                    vals.append(np.asarray(shed_coef(s_), dtype=float))
+            rlo.append(np.asarray(lo, dtype=float))
+            rhi.append(np.asarray(hi, dtype=float))
             r0 += c
+
+        cm, cx, cs = cuts.step_min, cuts.step_max, cuts.step_shed
+        # heater-count cuts: coef K + shed (ramp, on/off) + under >= rhs;  coef K - over <= rhs
+        cut_rows(
+            cm, pos_min, np.tile(cuts.coef_min_kw, (g, 1)), lay_under, 1.0,
+            lambda s_: pp.pv_kw[s_, cm], cuts.rhs_min_kw, np.full(cm.size, INF),
+        )  # fmt: skip
+        cut_rows(
+            cx, pos_max, np.tile(cuts.coef_max_kw, (g, 1)), lay_over, -1.0, None,
+            np.full(cx.size, -INF), cuts.rhs_max_kw,
+        )  # fmt: skip
         # whole-group shedding cuts: sum_g P_g B + ramp shed + under + coef * (groups off) >= rhs
-        c = cuts.step_shed.size
-        if c:
-            jj = pos_min[cuts.step_shed]
-            if np.any(jj < 0):
-                raise ValueError("a rounding cut lies on a step whose eq. (1) row is not in the model")
-            rr = r0 + np.arange(c)
-            for gg in range(g):
-                rows_i.append(rr)
-                cols_i.append(lay_b + gg * n + cuts.step_shed)
-                vals.append(np.full(c, float(pp.p_ewh_kw[gg])))
-            for j in range(n_ramp_cols):
-                rows_i.append(rr)
-                cols_i.append(lay_shed + j * nb + jj)
-                vals.append(np.ones(c))
-            rows_i.append(rr)
-            cols_i.append(lay_under + jj)
-            vals.append(np.ones(c))
-            for j in range(onoff_idx.size):
-                rows_i.append(rr)
-                cols_i.append(lay_z + j * nb + jj)
-                vals.append(cuts.coef_shed_kw.astype(float))
-            rlo.append(cuts.rhs_shed_kw.astype(float))
-            rhi.append(np.full(c, INF))
-            r0 += c
+        cut_rows(
+            cs, pos_min, np.repeat(pp.p_ewh_kw[:, None], cs.size, axis=1), lay_under, 1.0,
+            lambda _s: cuts.coef_shed_kw, cuts.rhs_shed_kw, np.full(cs.size, INF),
+        )  # fmt: skip
     n_rows = r0
     a = sp.csc_matrix(
         (np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))), shape=(n_rows, n_cols)
