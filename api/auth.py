@@ -65,6 +65,21 @@ def create_api_key(factory: sessionmaker, scope: str, feeders: list[str], name: 
     return key_id, f"{TOKEN_PREFIX}_{key_id}_{secret}"
 
 
+def provision_key(database_url: str, scope: str, feeders: list[str], name: str = "") -> tuple[str, str]:
+    """Create or upgrade the database at ``database_url`` and add a key to it: ``(key_id, token)``.
+
+    What ``pvdr api-key create``, the demo and the benchmarks do before starting ``pvdr serve``.
+    """
+    from api import db
+
+    engine = db.make_engine(database_url)
+    try:
+        db.upgrade(engine)
+        return create_api_key(db.make_sessionmaker(engine), scope, feeders, name)
+    finally:
+        engine.dispose()
+
+
 def authenticate(session: Session, token: str) -> Principal | None:
     """The principal of ``token``, or ``None`` for a malformed, unknown, revoked or wrong token."""
     parts = token.split("_", 2)

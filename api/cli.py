@@ -62,8 +62,7 @@ def api_key_create(
     database_url: DbOpt = None,
 ) -> None:
     """Create an API key and print its token once (only its SHA-256 digest is stored)."""
-    from api import db
-    from api.auth import ALL_FEEDERS, SCOPES, create_api_key
+    from api.auth import ALL_FEEDERS, SCOPES, provision_key
 
     if admin:
         scope, feeders = "admin", [ALL_FEEDERS]
@@ -74,9 +73,7 @@ def api_key_create(
     if not feeders:
         raise typer.BadParameter("give at least one --feeder, or --admin", param_hint="--feeder")
     settings = _settings(database_url)
-    engine = db.make_engine(settings.database_url)
-    db.upgrade(engine)
-    key_id, token = create_api_key(db.make_sessionmaker(engine), scope, feeders, name)
+    key_id, token = provision_key(settings.database_url, scope, feeders, name)
     typer.echo(token)
     typer.echo(
         f"key {key_id}: scope {scope}, feeders {','.join(feeders)} (the token is not stored)", err=True

@@ -18,8 +18,7 @@ from pathlib import Path
 
 import httpx
 
-from api import db
-from api.auth import ALL_FEEDERS, create_api_key
+from api.auth import ALL_FEEDERS, provision_key
 
 
 @dataclass
@@ -41,10 +40,7 @@ def free_port() -> int:
 def start(tmp: Path, serve_args: list[str], env: dict[str, str] | None = None) -> Service:
     """Create the database and key under ``tmp``, start the service, return once it is running."""
     url = f"sqlite:///{tmp / 'bench.sqlite'}"
-    engine = db.make_engine(url)
-    db.upgrade(engine)
-    _, token = create_api_key(db.make_sessionmaker(engine), "admin", [ALL_FEEDERS], "bench")
-    engine.dispose()
+    _, token = provision_key(url, "admin", [ALL_FEEDERS], "bench")
     port = free_port()
     pvdr = Path(sys.executable).with_name("pvdr")
     cmd = [str(pvdr) if pvdr.exists() else "pvdr", "serve", "--host", "127.0.0.1", "--port", str(port)]

@@ -130,33 +130,4 @@ def rounding_cuts(pp: Prepared, steps_max: np.ndarray, steps_min: np.ndarray) ->
     )
 
 
-def cuts_hold(
-    cuts: RoundingCuts, pp: Prepared, on: np.ndarray, shed_kw: np.ndarray, tol: float = 1e-7
-) -> bool:
-    """Whether an integer plan satisfies every cut (a test helper: valid cuts hold on every feasible plan).
-
-    ``on`` is (G, N) bool, ``shed_kw`` (S, N); the grid slacks are the smallest that make eq. (1) hold.
-    """
-    on = np.asarray(on, dtype=float)
-    k_on = on.sum(axis=0)
-    base = pp.p_load_kw - pp.p_pv_kw
-    p_tr = base + pp.p_ewh_kw @ on + shed_kw.sum(axis=0)
-    under = np.maximum(pp.p_min_kw - p_tr, 0.0)
-    over = np.maximum(p_tr - pp.p_max_kw, 0.0)
-    s = cuts.step_min
-    lhs_min = shed_kw.sum(axis=0)[s] + under[s] + cuts.coef_min_kw * k_on[s]
-    x = cuts.step_max
-    lhs_max = cuts.coef_max_kw * k_on[x] - over[x]
-    k = cuts.step_shed
-    onoff = np.flatnonzero(pp.pv_on_off)
-    m_off = (shed_kw[onoff][:, k] > 0).sum(axis=0) if onoff.size else np.zeros(k.size)
-    ramp_shed = shed_kw[~pp.pv_on_off].sum(axis=0)
-    lhs_shed = (pp.p_ewh_kw @ on)[k] + ramp_shed[k] + under[k] + cuts.coef_shed_kw * m_off
-    return bool(
-        np.all(lhs_min >= cuts.rhs_min_kw - tol)
-        and np.all(lhs_max <= cuts.rhs_max_kw + tol)
-        and np.all(lhs_shed >= cuts.rhs_shed_kw - tol)
-    )
-
-
-__all__ = ["RoundingCuts", "cuts_hold", "rounding_cuts"]
+__all__ = ["RoundingCuts", "rounding_cuts", "shed_cuts"]

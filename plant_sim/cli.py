@@ -277,16 +277,12 @@ def demo(
 
     import httpx
 
-    from api import db
-    from api.auth import ALL_FEEDERS, create_api_key
+    from api.auth import ALL_FEEDERS, provision_key
 
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="pvdr-demo-") as tmp:
         url_db = f"sqlite:///{Path(tmp) / 'controller.sqlite'}"
-        engine = db.make_engine(url_db)
-        db.upgrade(engine)
-        _, token = create_api_key(db.make_sessionmaker(engine), "admin", [ALL_FEEDERS], "demo")
-        engine.dispose()
+        _, token = provision_key(url_db, "admin", [ALL_FEEDERS], "demo")
         port = _free_port()
         url = f"http://127.0.0.1:{port}"
         typer.echo(f"... starting the controller service: pvdr serve --port {port}", err=True)

@@ -13,8 +13,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from api import db
-from api.auth import create_api_key
+from api.auth import provision_key
 from api.client import ControllerClient
 from api.errors import ConflictError
 from api.schemas import ControlRequestCreate, FeederCreate
@@ -67,10 +66,7 @@ def _kill(proc: subprocess.Popen) -> None:
 @pytest.mark.skipif(not PVDR.exists(), reason="pvdr entry point not installed in this environment")
 def test_sigkill_between_two_hours_resumes_from_stored_state(tmp_path):
     url = f"sqlite:///{tmp_path / 'svc.sqlite'}"
-    engine = db.make_engine(url)
-    db.upgrade(engine)
-    _, token = create_api_key(db.make_sessionmaker(engine), "admin", ["*"])
-    engine.dispose()
+    _, token = provision_key(url, "admin", ["*"])
     port = _free_port()
     log = tmp_path / "server.log"
     proc = _start(url, port, log)
