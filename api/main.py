@@ -220,7 +220,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.engine = engine
     app.state.service = Service(
-        factory, settings.deadline_default_s, settings.deadline_max_s, settings.solver_route
+        factory,
+        settings.deadline_default_s,
+        settings.deadline_max_s,
+        settings.solver_route,
+        command_log=settings.command_log,
     )
     app.state.runner = runner
     app.state.metrics = metrics

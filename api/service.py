@@ -64,6 +64,17 @@ def _rl(a: np.ndarray) -> list[float]:
     return np.round(np.asarray(a, dtype=float), 6).tolist()
 
 
+def _command_steps(commands: s.CommandSet) -> list[tuple[str, str, int, object, object, object]]:
+    """``(kind, group_id, step, ewh_on, pv_setpoint_kw, pv_off)`` per group and step of ``commands``."""
+    out: list[tuple[str, str, int, object, object, object]] = []
+    for c in commands.ewh:
+        out.extend(("ewh", c.group_id, k, v, None, None) for k, v in enumerate(c.on))
+    for c in commands.pv:
+        for k, (sp, off) in enumerate(zip(c.setpoint_kw, c.off, strict=True)):
+            out.append(("pv", c.group_id, k, None, sp, off))
+    return out
+
+
 @dataclass
 class PreparedControl:
     """A validated control request, ready to solve (or a stored answer to replay)."""
@@ -87,8 +98,16 @@ class PreparedControl:
 class Service:
     """Feeder configuration, prices, control requests, plans and the command audit log."""
 
-    def __init__(self, factory: sessionmaker, deadline_default_s: float, deadline_max_s: float, route: str):
+    def __init__(
+        self,
+        factory: sessionmaker,
+        deadline_default_s: float,
+        deadline_max_s: float,
+        route: str,
+        command_log: bool = True,
+    ):
         self.factory = factory
+        self.command_log = command_log
         self.deadline_default_s = deadline_default_s
         self.deadline_max_s = deadline_max_s
         self.route = route
@@ -624,13 +643,7 @@ class Service:
             response_json=answer.model_dump_json(),
             created_at=answer.created_at,
         )
-        cmds = []
-        for c in answer.commands.ewh:
-            for k, v in enumerate(c.on):
-                cmds.append(("ewh", c.group_id, k, v, None, None))
-        for c in answer.commands.pv:
-            for k, (sp, off) in enumerate(zip(c.setpoint_kw, c.off, strict=True)):
-                cmds.append(("pv", c.group_id, k, None, sp, off))
+        cmds = _command_steps(answer.commands) if self.command_log else []
         start = prep.interval_start_utc
         with self._write_lock, self.factory() as session:
             session.add(row)
@@ -685,6 +698,8 @@ class Service:
         limit: int,
         offset: int,
     ) -> s.CommandPage:
+        if not self.command_log:
+            raise NotFound("this service keeps no command log (started with command_log off)")
         with self.factory() as session:
             if session.get(FeederRow, feeder_id) is None:
                 raise NotFound(f"feeder {feeder_id!r} is not registered")

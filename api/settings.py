@@ -23,6 +23,8 @@ class Settings(BaseSettings):
     solver_route : :class:`controller.problem.SolverOptions` route.
     solver_executor : ``"process"`` (a spawn process pool: parallel solves) or ``"thread"``.
     solver_workers : size of the solver pool.
+    command_log : keep the per-step audit log of issued commands (``GET .../commands``); in-process
+        simulations that never read it switch it off (it is most of the cost of storing an answer).
     max_body_bytes : largest request body accepted; larger bodies get 413 [bytes].
     log_level : level of the ``pvdr.api`` JSON logger.
     """
@@ -37,6 +39,7 @@ class Settings(BaseSettings):
     solver_route: str = "fast"
     solver_executor: Literal["process", "thread"] = "process"
     solver_workers: int = Field(default=2, ge=1, le=64)
+    command_log: bool = True
     max_body_bytes: int = Field(default=1_000_000, ge=1024)
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
 

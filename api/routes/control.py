@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import time
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Response, status
 from fastapi.concurrency import run_in_threadpool
 from pydantic import AwareDatetime
 
+from api.answer import answer_control
 from api.deps import (
     MetricsDep,
     ReadableFeeder,
@@ -22,9 +22,6 @@ from api.problems import problem_responses
 from api.schemas import CommandPage, ControlRequestCreate, ControlResponse, PlanPublic
 
 router = APIRouter(prefix="/v1/feeders/{feeder_id}", tags=["control"])
-
-#: Time kept back from the deadline for the fallback rule and storing the answer [s].
-RESERVE_S = 0.25
 
 
 @router.post(
@@ -50,28 +47,26 @@ async def create_control_request(
         str | None, Header(alias="Idempotency-Key", min_length=1, max_length=200)
     ] = None,
 ) -> ControlResponse:
-    t0 = time.monotonic()
-    prep = await run_in_threadpool(service.prepare_control, feeder_id, body, idempotency_key)
-    if prep.replay is not None:
-        response.status_code = status.HTTP_200_OK
-        response.headers["Idempotent-Replayed"] = "true"
-        return prep.replay
-    outcome = None
-    if not prep.warnings:  # warnings at this point mean the solver cannot run (e.g. no prices)
-        reserve_s = min(RESERVE_S, 0.2 * prep.deadline_s)
-        wait_s = (prep.deadline_s - reserve_s) * settings.solver_time_fraction - (time.monotonic() - t0)
-        outcome = await runner.run(solve_fn, prep.problem, prep.options, wait_s)
-        if outcome.status == "ok":
-            metrics.solve_time.observe(outcome.elapsed_s)
-        elif outcome.status in ("timeout", "error"):
-            metrics.errors.labels(kind=f"solver_{outcome.status}").inc()
-    answer = await run_in_threadpool(service.decide, prep, outcome)
-    stored, replayed = await run_in_threadpool(service.store_control, prep, answer)
-    source = stored.diagnostics.decision_source
-    if replayed:
+    ans = await answer_control(
+        service,
+        runner,
+        solve_fn,
+        settings.solver_time_fraction,
+        feeder_id,
+        body,
+        idempotency_key,
+        offload=run_in_threadpool,
+    )
+    stored, outcome = ans.response, ans.outcome
+    if outcome is not None and outcome.status == "ok":
+        metrics.solve_time.observe(outcome.elapsed_s)
+    elif outcome is not None and outcome.status in ("timeout", "error"):
+        metrics.errors.labels(kind=f"solver_{outcome.status}").inc()
+    if ans.replayed:
         response.status_code = status.HTTP_200_OK
         response.headers["Idempotent-Replayed"] = "true"
     else:
+        source = stored.diagnostics.decision_source
         metrics.decisions.labels(source=source).inc()
         if stored.diagnostics.fallback_used:
             metrics.fallbacks.labels(source=source).inc()

@@ -1,8 +1,9 @@
 """Run one :class:`~plant_sim.reproduce.scenarios.Task` and return its summary (a JSON-able dict).
 
 ``kind="loop"``: the closed loop of :mod:`plant_sim.closed_loop` against a fresh in-process controller
-(:func:`api.inprocess.in_process_client`) for every block of days, summarised by
-:func:`plant_sim.summary.summarise` and combined over the blocks (:func:`combine_summaries`).
+(:func:`api.inprocess.direct_client`: the service layer without HTTP, the same answers as over HTTP at
+half the overhead per request, tested in ``tests/api/test_inprocess.py``) for every block of days,
+summarised by :func:`plant_sim.summary.summarise` and combined over the blocks (:func:`combine_summaries`).
 
 ``kind="load_correlation"``: the hosting capacity "by load correlation" (SPEC §5) needs the actual load
 and PV with the EWHs on the no-DR schedule and no guard, so that violations are counted. In ``no_dr`` mode
@@ -105,12 +106,12 @@ def combine_summaries(parts: list[dict[str, object]]) -> dict[str, object]:
 
 def _loop_results(task: Task, **override: object):
     """Yield the :class:`~plant_sim.closed_loop.LoopResult` of every block of ``task``."""
-    from api.inprocess import in_process_client
+    from api.inprocess import direct_client
     from plant_sim.closed_loop import ClosedLoop, Scenario
 
     year, feeder = _year(task.data_seed), _feeder()
     params = {**task.params, **override}
-    with in_process_client() as client:
+    with direct_client() as client:
         for start_day, n_days in task.blocks:
             sc = Scenario(**params, start_day=start_day, n_days=n_days)
             yield ClosedLoop(year, feeder, sc, client).run()
