@@ -95,7 +95,8 @@ class CachedRunner:
 
     Parameters
     ----------
-    engine : anything with ``map(fn, tasks, on_done) -> results`` (:mod:`plant_sim.reproduce.engine`).
+    engine : an engine of :mod:`plant_sim.reproduce.engine` (``map``; ``submit``/``wait_first`` for
+        :class:`plant_sim.reproduce.queue.TaskQueue`).
     cache : the result cache, or ``None`` for no caching.
     fn : the task function (default :func:`plant_sim.reproduce.runner.run_task`).
     on_done : called as ``on_done(task, result, cached)`` for every task of every batch.
@@ -120,6 +121,23 @@ class CachedRunner:
         self.n_run = 0
         self.n_cached = 0
 
+    def lookup(self, task: Task) -> dict[str, object] | None:
+        """The cached result of ``task`` (counted and reported as cached), or ``None``."""
+        hit = self.cache.get(task) if self.cache is not None else None
+        if hit is not None:
+            self.n_cached += 1
+            if self.on_done is not None:
+                self.on_done(task, hit, True)
+        return hit
+
+    def record(self, task: Task, result: dict[str, object]) -> None:
+        """Store a freshly computed result (counted and reported as run)."""
+        if self.cache is not None:
+            self.cache.put(task, result)
+        self.n_run += 1
+        if self.on_done is not None:
+            self.on_done(task, result, False)
+
     def run(self, tasks: Sequence[Task]) -> list[dict[str, object]]:
         """Results of ``tasks`` in order; duplicates run once, cached ones not at all."""
         results: dict[Task, dict[str, object]] = {}
@@ -127,24 +145,13 @@ class CachedRunner:
         for t in tasks:
             if t in results or t in missing:
                 continue
-            hit = self.cache.get(t) if self.cache is not None else None
+            hit = self.lookup(t)
             if hit is not None:
                 results[t] = hit
-                self.n_cached += 1
-                if self.on_done is not None:
-                    self.on_done(t, hit, True)
             else:
                 missing.append(t)
-
-        def done(task: Task, result: dict[str, object]) -> None:
-            if self.cache is not None:
-                self.cache.put(task, result)
-            self.n_run += 1
-            if self.on_done is not None:
-                self.on_done(task, result, False)
-
         if missing:
             missing.sort(key=cost_rank, reverse=True)  # longest first: no long task left alone at the end
-            for t, r in zip(missing, self.engine.map(self.fn, missing, done), strict=True):
+            for t, r in zip(missing, self.engine.map(self.fn, missing, self.record), strict=True):
                 results[t] = r
         return [results[t] for t in tasks]

@@ -1,8 +1,10 @@
 """Where tasks run: in this process, in a local process pool, or on a Dask cluster (local or remote).
 
 Every engine has ``map(fn, tasks, on_done) -> results`` (results in task order; ``on_done(task, result)``
-is called in this process as each task finishes, so the cache is written while the batch runs) and is a
-context manager that releases its workers. The task function and the tasks are plain picklable values,
+is called in this process as each task finishes, so the cache is written while the batch runs),
+``submit(fn, task) -> future`` with ``wait_first(futures) -> done futures`` (for
+:class:`plant_sim.reproduce.queue.TaskQueue`, which decides what runs next) and is a context manager that
+releases its workers. The task function and the tasks are plain picklable values,
 so a remote cluster (``--dask-scheduler tcp://HOST:PORT``) runs exactly what the local engines run; its
 workers need this package installed (``pip install -e .``) and the same data.
 
@@ -18,7 +20,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, as_completed, wait
 
 ENGINES = ("dask", "pool", "serial")
 
@@ -45,6 +47,19 @@ class SerialEngine:
                 on_done(t, r)
             out.append(r)
         return out
+
+    def submit(self, fn: Callable, task: object) -> Future:
+        """Run ``fn(task)`` now; a finished future."""
+        f: Future = Future()
+        try:
+            f.set_result(fn(task))
+        except Exception as exc:  # noqa: BLE001 - handed to the caller through the future
+            f.set_exception(exc)
+        return f
+
+    def wait_first(self, futures: Sequence) -> list:
+        """The futures of ``futures`` that are done (blocks until at least one is)."""
+        return list(wait(futures, return_when=FIRST_COMPLETED).done)
 
     def close(self) -> None:
         pass
@@ -74,6 +89,9 @@ class PoolEngine(SerialEngine):
             if on_done is not None:
                 on_done(tasks[i], out[i])
         return out
+
+    def submit(self, fn: Callable, task: object) -> Future:
+        return self._pool.submit(fn, task)
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -123,6 +141,14 @@ class DaskEngine(SerialEngine):
             if on_done is not None:
                 on_done(tasks[i], out[i])
         return out
+
+    def submit(self, fn: Callable, task: object):  # type: ignore[no-untyped-def]
+        return self.client.submit(fn, task, pure=False)
+
+    def wait_first(self, futures: Sequence) -> list:
+        from distributed import wait as dask_wait
+
+        return list(dask_wait(list(futures), return_when="FIRST_COMPLETED").done)
 
     def close(self) -> None:
         self.client.close()

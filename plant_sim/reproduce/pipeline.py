@@ -1,10 +1,10 @@
 """The whole reproduction: which tasks run in which round, and every number of ``results.json``.
 
-Round 1 sends every independent run (losses, grouping, switching penalty, Table II at 70 %) together
-with the first points of both hosting-capacity searches, so the workers are busy from the start; the
-following rounds carry the searches' next ``k`` points each (``k`` = workers); the last round is Table II
-at the DR hosting capacity, which needs the search's answer. The searches themselves are generators
-(:func:`plant_sim.reproduce.hosting.k_section`), so they advance side by side.
+Every independent run (losses, grouping, switching penalty, Table II at 70 %) and the first ``k`` points
+(``k`` = workers) of both hosting-capacity searches go into one :class:`~plant_sim.reproduce.queue.TaskQueue`.
+The searches are generators (:func:`plant_sim.reproduce.hosting.k_section`): as soon as a search round's
+points are answered its next round is queued, ahead of the sweeps; when the DR search ends, Table II at
+the DR hosting capacity is queued (next in line). So no worker waits for a round while work is left.
 """
 
 from __future__ import annotations
@@ -20,7 +20,11 @@ from plant_sim.ewh import EwhParams
 from plant_sim.reproduce import sweeps
 from plant_sim.reproduce.cache import CachedRunner
 from plant_sim.reproduce.hosting import SearchResult, k_section
+from plant_sim.reproduce.queue import TaskQueue
 from plant_sim.reproduce.scenarios import REFERENCE_P_MIN_KW, STUDY_PENETRATION, Variant, make_variant
+
+#: Queue priorities (lower runs first): the searches' chains, the runs that wait for a search, the sweeps.
+PRIORITY_SEARCH, PRIORITY_AFTER_SEARCH, PRIORITY_SWEEP = 0, 1, 2
 
 #: The paper's numbers (SPEC §6), for the report's "paper" column.
 PAPER = {
@@ -127,7 +131,7 @@ def reproduce(
     dachcz = dachcz_hosting_capacity(feeder)
     dachcz_pct = 100.0 * penetration(dachcz.kwp_per_household, cf, cons)
 
-    # Round 1: every independent run plus the searches' first points.
+    # The independent runs (queued with the searches below).
     loss_t = sweeps.losses_tasks(blocks, base, v.loss_penetrations_pct)
     group_t = sweeps.grouping_tasks(blocks, base, v.n_groups)
     sw_t = sweeps.switching_tasks(blocks, base, v.c_sw_eur)
@@ -137,7 +141,6 @@ def reproduce(
     hi = v.search_hi_pct / 100.0
     res = v.resolution_pct / 100.0
     searches = {"load_correlation": k_section(0.0, hi, res, k), "dr": k_section(0.0, hi, res, k)}
-    pending = {name: next(gen) for name, gen in searches.items()}
     make = {
         "load_correlation": lambda p: sweeps.load_correlation_task(v.search_blocks, base, p),
         "dr": lambda p: sweeps.dr_task(v.search_blocks, base, p),
@@ -147,40 +150,61 @@ def reproduce(
         "dr": lambda r: sweeps.dr_passes(r, st.shed_tolerance_kwh),
     }
     search_runs: dict[str, list[dict[str, object]]] = {"load_correlation": [], "dr": []}
+    search_rounds = {"load_correlation": 0, "dr": 0}
     found: dict[str, SearchResult] = {}
-    first = True
-    rnd = 0
-    independent_results: list[dict[str, object]] = []
+    got: dict[str, list[dict[str, object]]] = {}
     every: list[dict[str, object]] = []
-    while pending:
-        rnd += 1
-        batch = list(independent) if first else []
-        spans = {}
-        for name, points in pending.items():
-            spans[name] = (len(batch), len(points))
-            batch.extend(make[name](p) for p in points)
-        say(f"round {rnd}: {len(batch)} tasks (searches: {', '.join(pending)})")
-        out = runner.run(batch)
-        every.extend(out)
-        if first:
-            independent_results = out[: len(independent)]
-            first = False
-        outcomes = {}
-        for name, (i0, n) in spans.items():
-            outs = out[i0 : i0 + n]
-            for p, r in zip(pending[name], outs, strict=True):
-                search_runs[name].append(
-                    {
-                        "penetration_pct": 100.0 * p,
-                        "passed": bool(passes[name](r)),
-                        "violation_minutes": int(r["violation_minutes"]),
-                        "energy_shed_kwh": float(r.get("energy_shed_kwh", 0.0)),
-                        "max_voltage_rise_pu": float(r["max_voltage_rise_pu"]),
-                    }
-                )
-            outcomes[name] = [passes[name](r) for r in outs]
-        found.update(_drive(searches, pending, outcomes))
+    queue = TaskQueue(runner)
 
+    def collect(name: str) -> Callable[[list[dict[str, object]]], None]:
+        def done(out: list[dict[str, object]]) -> None:
+            got[name] = out
+            every.extend(out)
+
+        return done
+
+    def search_round(name: str, points: list[float]) -> None:
+        search_rounds[name] += 1
+        pts = ", ".join(f"{100 * p:.2f}" for p in points)
+        say(f"{name} search, round {search_rounds[name]}: {pts} %")
+        queue.add(
+            [make[name](p) for p in points],
+            PRIORITY_SEARCH,
+            lambda outs: search_answered(name, points, outs),
+        )
+
+    def search_answered(name: str, points: list[float], outs: list[dict[str, object]]) -> None:
+        every.extend(outs)
+        for p, r in zip(points, outs, strict=True):
+            search_runs[name].append(
+                {
+                    "penetration_pct": 100.0 * p,
+                    "passed": bool(passes[name](r)),
+                    "violation_minutes": int(r["violation_minutes"]),
+                    "energy_shed_kwh": float(r.get("energy_shed_kwh", 0.0)),
+                    "max_voltage_rise_pu": float(r["max_voltage_rise_pu"]),
+                }
+            )
+        try:
+            nxt = searches[name].send([passes[name](r) for r in outs])
+        except StopIteration as stop:
+            found[name] = stop.value
+            say(f"{name} search done: {100 * stop.value.value:.2f} %")
+            if name == "dr" and stop.value.value > 0:
+                # Table II at the DR hosting capacity, as soon as it is known
+                tasks = sweeps.forecast_tasks(v.forecast_blocks, base, stop.value.value, v.forecast_seeds)
+                say(f"Table II at the DR hosting capacity: {len(tasks)} tasks")
+                queue.add(tasks, PRIORITY_AFTER_SEARCH, collect("fc_dr"))
+            return
+        search_round(name, nxt)
+
+    say(f"{len(independent)} independent runs queued, searches start")
+    queue.add(independent, PRIORITY_SWEEP, collect("independent"))
+    for name, gen in searches.items():
+        search_round(name, next(gen))
+    queue.run()
+
+    independent_results = got["independent"]
     n_l, n_g, n_s = len(loss_t), len(group_t), len(sw_t)
     loss_r = independent_results[:n_l]
     group_r = independent_results[n_l : n_l + n_g]
@@ -192,16 +216,12 @@ def reproduce(
         "load_correlation": 100.0 * found["load_correlation"].value,
         "dr": 100.0 * found["dr"].value,
     }
-    # Last round: Table II at the DR hosting capacity.
     p_dr = found["dr"].value
-    fc_dr_t = sweeps.forecast_tasks(v.forecast_blocks, base, p_dr, v.forecast_seeds) if p_dr > 0 else []
-    say(f"round {rnd + 1}: {len(fc_dr_t)} tasks (Table II at the DR hosting capacity)")
-    fc_dr_r = runner.run(fc_dr_t)
-    every.extend(fc_dr_r)
+    fc_dr_r = got.get("fc_dr", [])
 
     loss_rows = sweeps.losses_rows(v.loss_penetrations_pct, loss_r)
     fc70 = sweeps.forecast_rows(STUDY_PENETRATION, v.forecast_seeds, fc70_r)
-    fc_dr = sweeps.forecast_rows(p_dr, v.forecast_seeds, fc_dr_r) if fc_dr_t else None
+    fc_dr = sweeps.forecast_rows(p_dr, v.forecast_seeds, fc_dr_r) if fc_dr_r else None
     zero = [r for r in loss_rows if r["penetration_pct"] == 0.0]
     no_dr = sw_r[-1]
 
@@ -264,6 +284,6 @@ def reproduce(
             "wall_seconds": time.perf_counter() - t0,
             "tasks_run": runner.n_run,
             "tasks_cached": runner.n_cached,
-            "rounds": rnd + 1,
+            "search_rounds": search_rounds,
         },
     }

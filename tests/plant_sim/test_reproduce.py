@@ -12,6 +12,7 @@ import pytest
 from plant_sim.reproduce.cache import CachedRunner, ResultCache
 from plant_sim.reproduce.engine import SerialEngine
 from plant_sim.reproduce.hosting import k_section, search
+from plant_sim.reproduce.queue import TaskQueue
 from plant_sim.reproduce.report import FIGURES
 from plant_sim.reproduce.runner import combine_summaries, run_task
 from plant_sim.reproduce.scenarios import code_version, make_task, season_weeks, task_key
@@ -141,6 +142,73 @@ def test_cache_runs_duplicates_once_and_ignores_damaged_entries(tmp_path):
     assert cache.get(t) is None
     CachedRunner(eng, cache, fn=_fake).run([t])
     assert len(eng.ran) == 2 and cache.get(t) == {"value": 1.0}
+
+
+# -------------------------------------------------------------------------------------------- queue
+class OrderEngine(SerialEngine):
+    """Records the order of submitted tasks; ``n_workers`` tasks may run at once (futures stay pending
+    until :meth:`wait_first` finishes the oldest one), so priorities decide what starts next."""
+
+    def __init__(self, n_workers):
+        self.n_workers = n_workers
+        self.started = []
+        self._pending = []
+
+    def submit(self, fn, task):
+        from concurrent.futures import Future
+
+        self.started.append(task)
+        f = Future()
+        self._pending.append((f, fn, task))
+        return f
+
+    def wait_first(self, futures):
+        f, fn, task = self._pending.pop(0)
+        f.set_result(fn(task))
+        return [f]
+
+
+def _pen(p, **kw):
+    return make_task("loop", JUNE_20, mode="perfect", penetration=p, **kw)
+
+
+def test_task_queue_runs_a_chain_ahead_of_the_sweeps_and_each_task_once(tmp_path):
+    sweep = [_pen(0.1 * i) for i in range(1, 7)]
+    eng = OrderEngine(n_workers=2)
+    runner = CachedRunner(eng, ResultCache(tmp_path, "v1"), fn=_fake)
+    queue = TaskQueue(runner)
+    got = {}
+    chain = [_pen(0.05, c_sw_eur=0.1), _pen(0.05, c_sw_eur=0.2), _pen(0.05, c_sw_eur=0.3)]
+
+    def link(i):
+        def done(out):
+            got.setdefault("chain", []).append(out[0]["value"])
+            if i + 1 < len(chain):
+                queue.add([chain[i + 1]], 0, link(i + 1))
+
+        return done
+
+    queue.add([*sweep, sweep[0]], 2, lambda out: got.setdefault("sweeps", []).append(out))
+    queue.add([chain[0]], 0, link(0))
+    queue.add([sweep[1]], 1, lambda out: got.__setitem__("dup", out))  # queued already: not run twice
+    queue.run()
+    assert got["chain"] == [0.6, 0.7, 0.8]
+    assert got["sweeps"] == [[_fake(t) for t in [*sweep, sweep[0]]]]  # once, in task order
+    assert got["dup"] == [_fake(sweep[1])]
+    assert len(eng.started) == len(set(eng.started)) == len(sweep) + len(chain)
+    # the chain's first link starts at once; each next link starts as soon as a worker is free, before
+    # the sweeps still waiting (one worker is always on a sweep, the other picks the chain up)
+    starts = [eng.started.index(t) for t in chain]
+    assert starts == [0, 2, 4]
+    # the sweeps longest (highest penetration) first
+    order = [t for t in eng.started if t in sweep]
+    assert order == sorted(sweep, key=lambda t: -t.params["penetration"])
+    # a second queue on the same cache runs nothing
+    eng2 = OrderEngine(n_workers=2)
+    again = TaskQueue(CachedRunner(eng2, ResultCache(tmp_path, "v1"), fn=_fake))
+    again.add(sweep, 2, lambda out: got.__setitem__("again", out))
+    again.run()
+    assert eng2.started == [] and got["again"] == got["sweeps"][0][:-1]
 
 
 # ------------------------------------------------------------------------------------------- runner
