@@ -127,6 +127,20 @@ def _check_array(issues: list[ValidationIssue], name: str, a: object, n: int, no
         issues.append(ValidationIssue(name, f"must be >= 0, min is {float(arr.min()):g}"))
 
 
+def _check_arrays(issues: list[ValidationIssue], fields: list[tuple[str, object, bool]], n: int) -> None:
+    """:func:`_check_array` on every ``(name, array, nonneg)``; one stacked test when all are fine."""
+    try:
+        stack = np.asarray([a for _, a, _ in fields], dtype=float)
+    except (TypeError, ValueError):  # ragged or not numeric: field by field below
+        stack = None
+    if stack is not None and stack.shape == (len(fields), n) and np.isfinite(stack).all():
+        nonneg = np.array([nn for _, _, nn in fields], dtype=bool)
+        if not (stack[nonneg] < 0).any():
+            return
+    for name, a, nonneg in fields:
+        _check_array(issues, name, a, n, nonneg)
+
+
 def _check_scalar(issues: list[ValidationIssue], name: str, x: float, nonneg: bool = True) -> None:
     if not isinstance(x, int | float | np.floating | np.integer) or not math.isfinite(float(x)):
         issues.append(ValidationIssue(name, f"must be a finite number, got {x!r}"))
@@ -158,8 +172,10 @@ def validate_problem(p: ControlProblem) -> list[ValidationIssue]:
     if n < 1:
         issues.append(ValidationIssue("price_eur_per_mwh", "horizon is empty"))
         return issues
-    _check_array(issues, "price_eur_per_mwh", p.price_eur_per_mwh, n, nonneg=False)
-    _check_array(issues, "p_load_kw", p.p_load_kw, n, nonneg=True)
+    arrays: list[tuple[str, object, bool]] = [
+        ("price_eur_per_mwh", p.price_eur_per_mwh, False),
+        ("p_load_kw", p.p_load_kw, True),
+    ]
     _check_scalar(issues, "p_min_kw", p.p_min_kw, nonneg=False)
     _check_scalar(issues, "p_max_kw", p.p_max_kw, nonneg=False)
     if not issues and p.p_min_kw >= p.p_max_kw:
@@ -172,7 +188,7 @@ def validate_problem(p: ControlProblem) -> list[ValidationIssue]:
         f = f"ewh_groups[{i}]"
         for name in ("p_rated_kw", "soc_kwh", "soc_max_kwh", "soc_terminal_min_kwh"):
             _check_scalar(issues, f"{f}.{name}", getattr(g, name))
-        _check_array(issues, f"{f}.draw_kwh", g.draw_kwh, n, nonneg=True)
+        arrays.append((f"{f}.draw_kwh", g.draw_kwh, True))
         if (
             all(math.isfinite(float(x)) for x in (g.soc_kwh, g.soc_max_kwh))
             and g.soc_kwh > g.soc_max_kwh + 1e-9
@@ -183,9 +199,10 @@ def validate_problem(p: ControlProblem) -> list[ValidationIssue]:
     for s, g in enumerate(p.pv_groups):
         f = f"pv_groups[{s}]"
         _check_scalar(issues, f"{f}.p_rated_kw", g.p_rated_kw)
-        _check_array(issues, f"{f}.p_forecast_kw", g.p_forecast_kw, n, nonneg=True)
+        arrays.append((f"{f}.p_forecast_kw", g.p_forecast_kw, True))
         if not isinstance(g.control, PvControl):
             issues.append(ValidationIssue(f"{f}.control", f"must be one of {[c.value for c in PvControl]}"))
+    _check_arrays(issues, arrays, n)
     return issues
 
 

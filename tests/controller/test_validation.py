@@ -68,3 +68,19 @@ def test_bad_options() -> None:
     with pytest.raises(ProblemValidationError) as e:
         solve(base(), SolverOptions(route="cplex", time_limit_s=0.0, mip_start_ewh_on=np.zeros((2, 3))))
     assert {"options.route", "options.time_limit_s", "options.mip_start_ewh_on"} <= fields(e)
+
+
+def test_array_checks_name_each_bad_field_and_allow_negative_prices() -> None:
+    from controller.problem import validate_problem
+
+    ok = dataclasses.replace(base(), price_eur_per_mwh=np.array([-20.0, 10.0, 30.0]))
+    assert validate_problem(ok) == []  # negative spot prices are real
+    g0 = base().ewh_groups[0]
+    bad = dataclasses.replace(
+        ok,
+        ewh_groups=(g0, dataclasses.replace(g0, draw_kwh=np.array([0.1, -0.2, 0.0]))),
+        p_load_kw=np.array([1.0, np.inf, 0.0]),
+    )
+    issues = {i.field: i.problem for i in validate_problem(bad)}
+    assert set(issues) == {"ewh_groups[1].draw_kwh", "p_load_kw"}
+    assert "min is -0.2" in issues["ewh_groups[1].draw_kwh"] and "infinite" in issues["p_load_kw"]
