@@ -356,6 +356,18 @@ def build(
             cs, pos_min, np.repeat(pp.p_ewh_kw[:, None], cs.size, axis=1), lay_under, 1.0,
             lambda _s: cuts.coef_shed_kw, cuts.rhs_shed_kw, np.full(cs.size, INF),
         )  # fmt: skip
+        # two-integer cuts: coef_on K + coef_off (groups of the class off) + other shed + under >= rhs
+        ch = cuts.step_hull
+
+        def hull_coef(s_: int) -> np.ndarray:
+            """Per cut: ``coef_off`` for a group of the cut's class, its forecast [kW] for any other."""
+            f = pp.pv_kw[s_, ch]
+            return np.where(f == cuts.pv_hull_kw, cuts.coef_hull_off_kw, f)
+
+        cut_rows(
+            ch, pos_min, np.tile(cuts.coef_hull_on_kw, (g, 1)), lay_under, 1.0, hull_coef,
+            cuts.rhs_hull_kw, np.full(ch.size, INF),
+        )  # fmt: skip
     n_rows = r0
     a = sp.csc_matrix(
         (np.concatenate(vals), (np.concatenate(rows_i), np.concatenate(cols_i))), shape=(n_rows, n_cols)

@@ -14,6 +14,10 @@ but they cut off the fractional mixes of plans that make the LP bound of the cou
 summer days of the MPC benchmark they close the Lagrangian gap of the column generation from 1e-4..1e-2 to
 machine precision in most hours. A cut is only made where it is not redundant (``0 < f`` and the limit can
 still be met with fewer than all groups on).
+
+With whole-group (on_off) PV shedding the lower limit couples two integers per step, the heater count
+``K`` and the number ``m`` of equal PV groups off; :func:`hull_cuts` gives the facets of the convex hull of
+that two-integer set (the one-integer MIR cuts are its projections, much weaker when both matter).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from controller.formulation import Prepared
 
@@ -38,6 +43,13 @@ class RoundingCuts:
     coef_min_kw, coef_max_kw : (Cm,), (Cx,) coefficient of each group's on-state [kW] (``P*f``, ``P*(1-f)``).
     rhs_min_kw : (Cm,) right-hand side of ``shed + under + coef*K >= rhs`` [kW].
     rhs_max_kw : (Cx,) right-hand side of ``coef*K - over <= rhs`` [kW].
+    step_shed, coef_shed_kw, rhs_shed_kw : (Cs,) cuts of :func:`shed_cuts`.
+    step_hull : (Ch,) int, steps of the two-integer cuts of :func:`hull_cuts`.
+    pv_hull_kw : (Ch,) forecast of one group of the cut's class [kW] (the on_off groups whose forecast
+        at the step equals it exactly).
+    coef_hull_on_kw, coef_hull_off_kw : (Ch,) coefficient per heater on / per group of the class off [kW].
+    rhs_hull_kw : (Ch,) right-hand side of
+        ``coef_on*K + coef_off*m + ramp shed + other on_off shed + under >= rhs`` [kW].
     """
 
     step_min: np.ndarray
@@ -49,11 +61,16 @@ class RoundingCuts:
     step_shed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     coef_shed_kw: np.ndarray = field(default_factory=lambda: np.zeros(0))
     rhs_shed_kw: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    step_hull: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    pv_hull_kw: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    coef_hull_on_kw: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    coef_hull_off_kw: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    rhs_hull_kw: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def size(self) -> int:
         """Number of cuts."""
-        return int(self.step_min.size + self.step_max.size + self.step_shed.size)
+        return int(self.step_min.size + self.step_max.size + self.step_shed.size + self.step_hull.size)
 
 
 def _empty() -> RoundingCuts:
@@ -89,11 +106,90 @@ def shed_cuts(pp: Prepared, steps_min: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return km, pv * f, pv * f * np.ceil(q)
 
 
+def envelope_facets(
+    p_kw: float, n_on: int, pv_kw: float, n_off: int, need_kw: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Facets ``a*K + b*m + w >= c`` of the convex hull of the two-integer knapsack set
+    ``{(K, m, w): K in 0..n_on, m in 0..n_off integer, w >= 0, p*K + pv*m + w >= need}``.
+
+    The hull is the epigraph of the convex envelope of ``phi(K, m) = max(0, need - p*K - pv*m)`` over the
+    integer box; its lower facets are read off the 3-D convex hull of the points ``(K, m, phi)`` (lifted by
+    vertical copies). Each right-hand side is then recomputed exactly as ``min over the box of
+    phi + a*K + b*m``, so every returned cut is valid whatever the rounding of the hull computation. The
+    row itself and ``w >= 0`` are left out.
+
+    Parameters
+    ----------
+    p_kw : power per heater on [kW]; n_on : number of heaters [-].
+    pv_kw : forecast per PV group off [kW]; n_off : number of such groups [-].
+    need_kw : power the heaters, shedding and slack must add [kW].
+
+    Returns
+    -------
+    a, b, c : (F,) each [kW per heater, kW per group, kW].
+    """
+    kk, mm = np.meshgrid(np.arange(n_on + 1.0), np.arange(n_off + 1.0), indexing="ij")
+    kk, mm = kk.ravel(), mm.ravel()
+    phi = np.maximum(need_kw - p_kw * kk - pv_kw * mm, 0.0)
+    top = phi + max(need_kw, 1.0)
+    pts = np.column_stack([np.concatenate([kk, kk]), np.concatenate([mm, mm]), np.concatenate([phi, top])])
+    empty = np.zeros(0)
+    try:
+        eq = ConvexHull(pts).equations  # normal . x + offset <= 0 inside
+    except (QhullError, ValueError):
+        return empty, empty, empty
+    low = eq[:, 2] < -1e-9
+    a = np.round(eq[low, 0] / eq[low, 2], 12)
+    b = np.round(eq[low, 1] / eq[low, 2], 12)
+    ab = np.unique(np.column_stack([a, b]), axis=0)
+    c = (phi[None, :] + ab[:, :1] * kk[None, :] + ab[:, 1:] * mm[None, :]).min(axis=1)
+    scale = max(abs(need_kw), 1.0)
+    trivial = (np.abs(ab[:, 0]) <= 1e-9 * scale) & (np.abs(ab[:, 1]) <= 1e-9 * scale)
+    row = (np.abs(ab[:, 0] - p_kw) <= 1e-9 * scale) & (np.abs(ab[:, 1] - pv_kw) <= 1e-9 * scale)
+    keep = ~trivial & ~row & (c > 1e-9 * scale)
+    return ab[keep, 0], ab[keep, 1], c[keep] - 1e-9 * scale
+
+
+def hull_cuts(pp: Prepared, steps_min: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Two-integer cuts on the lower limit of eq. (1) with equal EWH powers and whole-group shedding.
+
+    At a step ``k`` with ``need = p_min - (load - pv) > 0``, the heater count ``K`` (power ``P`` each) and
+    the number ``m`` of the on_off groups of one forecast ``pv`` that are off satisfy
+    ``P*K + pv*m + w >= need`` with ``w = ramp shed + other on_off shed + under >= 0``. Every facet
+    ``a*K + b*m + w >= c`` of the convex hull of that set (:func:`envelope_facets`) holds for every integer
+    plan; the LP of the coupled problem otherwise mixes fractional heaters and fractional groups off.
+    One family per step and distinct forecast value of the on_off groups.
+
+    Returns
+    -------
+    steps, pv_kw, coef_on_kw, coef_off_kw, rhs_kw : (C,) each (see :class:`RoundingCuts`).
+    """
+    idx = np.flatnonzero(pp.pv_on_off)
+    km = np.flatnonzero(steps_min)
+    out: list[list[float]] = [[], [], [], [], []]
+    if idx.size == 0 or km.size == 0 or pp.g == 0:
+        return tuple(np.asarray(o, dtype=int if i == 0 else float) for i, o in enumerate(out))
+    p = float(pp.p_ewh_kw[0])
+    need = pp.p_min_kw - (pp.p_load_kw - pp.p_pv_kw)
+    for k in km:
+        if need[k] <= 0:
+            continue
+        f = pp.pv_kw[idx, k]
+        for v in np.unique(f):
+            if v <= 1e-6:
+                continue
+            a, b, c = envelope_facets(p, pp.g, float(v), int(np.sum(f == v)), float(need[k]))
+            for col, val in zip(out, (np.full(a.size, k), np.full(a.size, v), a, b, c), strict=True):
+                col.extend(val.tolist())
+    return tuple(np.asarray(o, dtype=int if i == 0 else float) for i, o in enumerate(out))
+
+
 def rounding_cuts(pp: Prepared, steps_max: np.ndarray, steps_min: np.ndarray) -> RoundingCuts:
     """MIR cuts at the steps where eq. (1) can bind.
 
-    The heater-count cuts need equal EWH powers (none otherwise); the whole-group shedding cuts of
-    :func:`shed_cuts` need on_off PV groups of one forecast at the step.
+    The heater-count cuts and the two-integer cuts of :func:`hull_cuts` need equal EWH powers (none
+    otherwise); the whole-group shedding cuts of :func:`shed_cuts` need on_off PV groups of one forecast
+    at the step.
 
     Parameters
     ----------
@@ -117,6 +213,7 @@ def rounding_cuts(pp: Prepared, steps_max: np.ndarray, steps_min: np.ndarray) ->
     fx = qx - np.floor(qx)
     keepx = (fx > MIN_FRACTION) & (fx < 1 - MIN_FRACTION) & (qx < pp.g)
     kx, qx, fx = kx[keepx], qx[keepx], fx[keepx]
+    kh, vh, ah, bh, ch = hull_cuts(pp, steps_min)
     return RoundingCuts(
         step_min=km,
         coef_min_kw=p * f,
@@ -127,7 +224,12 @@ def rounding_cuts(pp: Prepared, steps_max: np.ndarray, steps_min: np.ndarray) ->
         step_shed=ks,
         coef_shed_kw=cs,
         rhs_shed_kw=rs,
+        step_hull=kh,
+        pv_hull_kw=vh,
+        coef_hull_on_kw=ah,
+        coef_hull_off_kw=bh,
+        rhs_hull_kw=ch,
     )
 
 
-__all__ = ["RoundingCuts", "rounding_cuts", "shed_cuts"]
+__all__ = ["RoundingCuts", "envelope_facets", "hull_cuts", "rounding_cuts", "shed_cuts"]

@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from scipy.optimize import linprog
 
 import controller.colgen as colgen
 from controller.formulation import Prepared, binding_steps, prepare
 from controller.highs_route import build, solve_model
 from controller.problem import ControlProblem, EwhGroup, PvControl, PvGroup, SolverOptions
-from controller.rounding_cuts import RoundingCuts, rounding_cuts
+from controller.rounding_cuts import RoundingCuts, envelope_facets, rounding_cuts
 from controller.solve import solve
 from tests.controller.helpers import check_invariants
 
@@ -42,10 +43,17 @@ def cuts_hold(
     m_off = (shed_kw[onoff][:, k] > 0).sum(axis=0) if onoff.size else np.zeros(k.size)
     ramp_shed = shed_kw[~pp.pv_on_off].sum(axis=0)
     lhs_shed = (pp.p_ewh_kw @ on)[k] + ramp_shed[k] + under[k] + cuts.coef_shed_kw * m_off
+    h = cuts.step_hull
+    f_h = pp.pv_kw[:, h]
+    in_class = pp.pv_on_off[:, None] & (f_h == cuts.pv_hull_kw[None, :])
+    m_class = ((shed_kw[:, h] > 0) & in_class).sum(axis=0)
+    other_shed = np.where(in_class, 0.0, shed_kw[:, h]).sum(axis=0)
+    lhs_hull = cuts.coef_hull_on_kw * k_on[h] + cuts.coef_hull_off_kw * m_class + other_shed + under[h]
     return bool(
         np.all(lhs_min >= cuts.rhs_min_kw - tol)
         and np.all(lhs_max <= cuts.rhs_max_kw + tol)
         and np.all(lhs_shed >= cuts.rhs_shed_kw - tol)
+        and np.all(lhs_hull >= cuts.rhs_hull_kw - tol)
     )
 
 
@@ -102,6 +110,38 @@ def test_whole_group_shedding_cut_hand_case() -> None:
     # heater on + one group off (0.1 + 0.684 EUR) beats two groups off (1.368 EUR)
     r = solve(p, SolverOptions(mip_rel_gap=GAP))
     assert r.objective_eur == pytest.approx(0.1 + 0.342 * 2.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.floats(0.5, 5.0),
+    st.integers(1, 8),
+    st.floats(0.5, 20.0),
+    st.integers(1, 5),
+    st.floats(0.1, 60.0),
+    st.integers(0, 2**31 - 1),
+)
+def test_envelope_facets_are_the_convex_hull(
+    p_kw: float, n_on: int, pv_kw: float, n_off: int, need_kw: float, seed: int
+) -> None:
+    # valid: every integer point with its smallest slack satisfies every facet
+    a, b, c = envelope_facets(p_kw, n_on, pv_kw, n_off, need_kw)
+    kk, mm = np.meshgrid(np.arange(n_on + 1.0), np.arange(n_off + 1.0), indexing="ij")
+    kk, mm = kk.ravel(), mm.ravel()
+    w = np.maximum(need_kw - p_kw * kk - pv_kw * mm, 0.0)
+    assert np.all(a[:, None] * kk + b[:, None] * mm + w >= c[:, None] - 1e-9)
+    # tight: with the facets the LP over the box has the integer optimum for any non-negative costs
+    rng = np.random.default_rng(seed)
+    for _ in range(5):
+        cost = np.array([*rng.uniform(0, 3, 2), rng.uniform(0.01, 3)])
+        a_ub = -np.column_stack(
+            [np.concatenate([[p_kw], a]), np.concatenate([[pv_kw], b]), np.ones(a.size + 1)]
+        )
+        b_ub = -np.concatenate([[need_kw], c])
+        lp = linprog(cost, a_ub, b_ub, bounds=[(0, n_on), (0, n_off), (0, None)], method="highs")
+        assert lp.status == 0
+        best = float(np.min(cost[0] * kk + cost[1] * mm + cost[2] * w))
+        assert lp.fun == pytest.approx(best, rel=1e-7, abs=1e-7)
 
 
 def test_no_cuts_for_unequal_powers_or_integral_rows() -> None:
