@@ -167,7 +167,8 @@ def hull_cuts(pp: Prepared, steps_min: np.ndarray) -> tuple[np.ndarray, ...]:
     idx = np.flatnonzero(pp.pv_on_off)
     km = np.flatnonzero(steps_min)
     out: list[list[float]] = [[], [], [], [], []]
-    if idx.size == 0 or km.size == 0 or pp.g == 0:
+    equal = pp.g > 0 and np.allclose(pp.p_ewh_kw, pp.p_ewh_kw[0], rtol=0.0, atol=1e-9)
+    if idx.size == 0 or km.size == 0 or not equal or pp.p_ewh_kw[0] <= 0:
         return tuple(np.asarray(o, dtype=int if i == 0 else float) for i, o in enumerate(out))
     p = float(pp.p_ewh_kw[0])
     need = pp.p_min_kw - (pp.p_load_kw - pp.p_pv_kw)
