@@ -103,7 +103,9 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             route="fast",
             t0=t0,
         )
-        if compact.status == SolveStatus.OPTIMAL:
+        if compact.has_solution:
+            # optimal, or the incumbent at the compact share of the time limit: the rest of the limit is
+            # too short for column generation plus the state graph, which would overrun the deadline
             return dataclasses.replace(
                 compact, termination=f"compact milp with rounding cuts: {compact.termination}"
             )
