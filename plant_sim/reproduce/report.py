@@ -453,7 +453,7 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
             "## Controller answers",
             "",
             f"Over {ans['runs']} closed-loop runs the controller gave {ans['answers']} plans: {src} "
-            f"({100 * ans['optimal_share']:.0f} % proven optimal); {ans['runs_with_fallback']} run(s) used "
+            f"({100 * ans['optimal_share']:.2f} % proven optimal); {ans['runs_with_fallback']} run(s) used "
             "the service's fallback at least once. `incumbent` is the best plan at the solver's wall-clock "
             "limit (set by the answer deadline, 30 s in-process), so those plans, and the numbers that "
             "depend on them, vary with the machine's speed and load; `previous_plan` and `safe_rule` are "
