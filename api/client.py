@@ -40,7 +40,19 @@ from api.schemas import (
 M = TypeVar("M", bound=BaseModel)
 
 
-class ControllerClient:
+class FeederUpsert:
+    """``register_or_update_feeder`` for any client with ``register_feeder`` and ``update_feeder``."""
+
+    def register_or_update_feeder(self, feeder: FeederCreate) -> FeederPublic:
+        """Register ``feeder``; if it exists already, replace its configuration (PUT) instead."""
+        try:
+            return self.register_feeder(feeder)  # type: ignore[attr-defined]
+        except errors.ConflictError:
+            config = FeederUpdate.model_validate(feeder.model_dump(mode="json", exclude={"feeder_id"}))
+            return self.update_feeder(feeder.feeder_id, config)  # type: ignore[attr-defined]
+
+
+class ControllerClient(FeederUpsert):
     """Typed methods for every resource of the service.
 
     Parameters
@@ -138,14 +150,6 @@ class ControllerClient:
     def register_feeder(self, feeder: FeederCreate) -> FeederPublic:
         r = self._request("POST", "/v1/feeders", json=feeder.model_dump(mode="json"))
         return self._parse(FeederPublic, r)
-
-    def register_or_update_feeder(self, feeder: FeederCreate) -> FeederPublic:
-        """Register ``feeder``; if it exists already, replace its configuration (PUT) instead."""
-        try:
-            return self.register_feeder(feeder)
-        except errors.ConflictError:
-            config = FeederUpdate.model_validate(feeder.model_dump(mode="json", exclude={"feeder_id"}))
-            return self.update_feeder(feeder.feeder_id, config)
 
     def update_feeder(self, feeder_id: str, config: FeederUpdate) -> FeederPublic:
         r = self._request("PUT", f"/v1/feeders/{feeder_id}", json=config.model_dump(mode="json"))

@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from typing import Any, TypeVar
 
 from api import errors
-from api.client import ControllerClient
+from api.client import ControllerClient, FeederUpsert
 from api.schemas import (
     ControlRequestCreate,
     ControlResponse,
@@ -73,7 +73,7 @@ def in_process_client(**settings: object) -> Iterator[ControllerClient]:
         yield ControllerClient(http, token)
 
 
-class DirectClient:
+class DirectClient(FeederUpsert):
     """The plant-facing methods of :class:`ControllerClient`, answered by the service layer in this thread.
 
     Build it with :func:`direct_client`. Errors: :class:`api.errors.ApiError` subclasses by status, as the
@@ -110,14 +110,6 @@ class DirectClient:
     # ------------------------------------------------------------------------------------------ feeders
     def register_feeder(self, feeder: FeederCreate) -> FeederPublic:
         return self._call(self._service.create_feeder, feeder)
-
-    def register_or_update_feeder(self, feeder: FeederCreate) -> FeederPublic:
-        """Register ``feeder``; if it exists already, replace its configuration instead."""
-        try:
-            return self.register_feeder(feeder)
-        except errors.ConflictError:
-            config = FeederUpdate.model_validate(feeder.model_dump(mode="json", exclude={"feeder_id"}))
-            return self.update_feeder(feeder.feeder_id, config)
 
     def update_feeder(self, feeder_id: str, config: FeederUpdate) -> FeederPublic:
         return self._call(self._service.update_feeder, feeder_id, config)
