@@ -1,0 +1,57 @@
+"""Control flow of the fast route at c_sw = 0: the compact MILP's answer is final when it has a plan."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+import controller.fast_route as fast_route
+from controller.formulation import prepare
+from controller.problem import SolverOptions
+from controller.result import SolveStatus
+from tests.controller.test_rounding_cuts import one_step_problem
+
+
+def _compact_as(status: SolveStatus, calls: list[str]):
+    """A stand-in for ``solve_model``: the real solve, its status replaced by ``status``."""
+    real = fast_route.solve_model
+
+    def fake(model, *args, **kwargs):
+        calls.append("milp")
+        res = real(model, *args, **kwargs)
+        if status == SolveStatus.OPTIMAL:
+            return res
+        if status == SolveStatus.FEASIBLE:
+            return dataclasses.replace(res, status=status, mip_gap=0.5)
+        return dataclasses.replace(res, status=status, schedule=None, objective_eur=float("nan"))
+
+    return fake
+
+
+def test_a_compact_incumbent_is_returned_without_column_generation(monkeypatch: pytest.MonkeyPatch) -> None:
+    # the solver stopped at its share of the limit with a plan: the rest of the limit is too short for column
+    # generation and the state graph, so the incumbent is the answer (an overrun here missed the deadline)
+    calls: list[str] = []
+    monkeypatch.setattr(fast_route, "solve_model", _compact_as(SolveStatus.FEASIBLE, calls))
+    monkeypatch.setattr(fast_route, "solve_colgen", lambda *a, **k: pytest.fail("column generation ran"))
+    res = fast_route.solve_fast(prepare(one_step_problem(1.5)), SolverOptions(time_limit_s=5.0))
+    assert calls == ["milp"]
+    assert res.status == SolveStatus.FEASIBLE and res.has_solution
+    assert res.termination.startswith("compact milp with rounding cuts")
+
+
+def test_without_a_compact_plan_column_generation_takes_over(monkeypatch: pytest.MonkeyPatch) -> None:
+    calls: list[str] = []
+    monkeypatch.setattr(fast_route, "solve_model", _compact_as(SolveStatus.NO_SOLUTION, calls))
+    real_colgen = fast_route.solve_colgen
+
+    def colgen(*args, **kwargs):
+        calls.append("colgen")
+        return real_colgen(*args, **kwargs)
+
+    monkeypatch.setattr(fast_route, "solve_colgen", colgen)
+    res = fast_route.solve_fast(prepare(one_step_problem(1.5)), SolverOptions(time_limit_s=5.0))
+    assert calls[:2] == ["milp", "colgen"]
+    assert res.has_solution
+    assert res.objective_eur == pytest.approx(0.2)  # both heaters on (test_rounding_cuts' hand case)
