@@ -51,15 +51,6 @@ def _plan_ok(pp: Prepared, on: np.ndarray) -> bool:
     return bool(np.all(c >= pp.lo) and np.all(c <= pp.hi))
 
 
-def _better(a: SolveResult, b: SolveResult | None) -> SolveResult:
-    """The result with the lower objective (incl. slack penalties); ``a`` if ``b`` has no solution."""
-    if b is None or not b.has_solution:
-        return a
-    if not a.has_solution:
-        return b
-    return b if b.objective_eur + b.slack_penalty_eur < a.objective_eur + a.slack_penalty_eur else a
-
-
 def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
     """Solve a prepared problem by the fast exact route."""
     t0 = time.perf_counter()
@@ -89,7 +80,6 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
         prev = np.asarray(np.rint(options.mip_start_ewh_on), dtype=bool).reshape(pp.g, pp.n)
         if _plan_ok(pp, prev):
             starts.append(prev)
-    compact: SolveResult | None = None
     if pp.c_sw_eur == 0.0:
         # without a switching penalty the rounded compact LP is exact for every group on its own, and with
         # the rounding cuts HiGHS usually proves the coupled optimum at the root; the state graph (built for
@@ -125,7 +115,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             return best
     # gap not closed by column generation: reduced-cost fixing on the state graphs, then the exact MILP
     if best is not None and options.time_limit_s - (time.perf_counter() - t0) < MIN_MILP_S:
-        return _better(best, compact)
+        return best
     if best is not None and cg.extra_on_eur is not None and np.isfinite(cg.lagrangian_eur):
         graph = build_graph(pp)
         adj = graph.arc_cost_eur + np.where(
@@ -142,9 +132,8 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
         label = "compact"
     remaining = options.time_limit_s - (time.perf_counter() - t0)
     if remaining < MIN_MILP_S and best is not None:
-        return _better(best, compact)
+        return best
     res = solve_model(model, max(remaining, 0.01), options.mip_rel_gap, options.threads, route="fast", t0=t0)
-    res = _better(res, compact)
     if best is None:
         return res
     ub = best.objective_eur + best.slack_penalty_eur

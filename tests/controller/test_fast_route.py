@@ -20,8 +20,6 @@ def _compact_as(status: SolveStatus, calls: list[str]):
     def fake(model, *args, **kwargs):
         calls.append("milp")
         res = real(model, *args, **kwargs)
-        if status == SolveStatus.OPTIMAL:
-            return res
         if status == SolveStatus.FEASIBLE:
             return dataclasses.replace(res, status=status, mip_gap=0.5)
         return dataclasses.replace(res, status=status, schedule=None, objective_eur=float("nan"))
