@@ -43,6 +43,7 @@ from api.schemas import (
 from plant_sim.ewh import EwhParams, draw_kwh_1min, draw_kwh_per_step, initial_soc_kwh
 from plant_sim.feeder import Feeder
 from plant_sim.forecast import ForecastParams, load_forecast, pv_forecast, pv_perfect_forecast
+from plant_sim.guard import GuardParams
 from plant_sim.plant import PlantConfig, run_block
 from plant_sim.powerflow import PowerFlowEngine
 from plant_sim.reference_data import ReferenceYear
@@ -53,6 +54,7 @@ MODES = ("perfect", "day_ahead", "mpc", "no_dr")
 _RECORDED = (
     "ewh_p_kw",
     "ewh_forced_on",
+    "ewh_guard_on",
     "pv_avail_kw",
     "pv_kw",
     "shed_planned_kw",
@@ -89,7 +91,7 @@ class Scenario:
     consumption_kwh_per_household_year : denominator of the penetration [kWh] (``None``: from the data).
     capacity_factor : PV capacity factor for the kWp conversion [-] (``None``: from the data).
     seed : seed of the initial SoC and the forecast errors.
-    guard : real-time backflow guard at the plant.
+    guard : real-time backflow guard at the plant; guard_params : how it acts (heaters first, hysteresis).
     deadline_s : answer deadline asked of the controller [s] (``None``: the service's default).
     feeder_id : the id under which the plant registers its feeder.
     """
@@ -113,6 +115,7 @@ class Scenario:
     feeder_id: str = "reference"
     forecast: ForecastParams = field(default_factory=ForecastParams)
     ewh: EwhParams = field(default_factory=EwhParams)
+    guard_params: GuardParams = field(default_factory=GuardParams)
 
     def __post_init__(self) -> None:
         problems = []
@@ -155,7 +158,8 @@ class LoopResult:
     p_load_kw, ewh_p_kw, pv_avail_kw, pv_kw, shed_planned_kw, shed_realtime_kw : (T, n) per bus [kW].
     p_transformer_kw, p_loss_kw, v_max_pu, v_min_pu, v_rise_max_pu : (T,) [kW], [p.u.].
     n_nodes_over_limit : (T,) buses above the rise limit [-].
-    ewh_cmd : (T, n) commanded heater states [bool]; ewh_forced_on : (T, n) safety thermostat [bool].
+    ewh_cmd : (T, n) commanded heater states [bool]; ewh_forced_on : (T, n) safety thermostat [bool];
+    ewh_guard_on : (T, n) switched on by the real-time guard [bool].
     soc_kwh : (T+1, n) heater SoC [kWh]; unmet_hot_water_kwh : (T, n) [kWh].
     soc_max_kwh, ewh_p_rated_kw : (n,) heater capacity [kWh] and rated power [kW] (0 where a bus has none).
     group_soc_kwh : (T+1, G) SoC per EWH group [kWh].
@@ -173,6 +177,7 @@ class LoopResult:
     ewh_p_kw: np.ndarray
     ewh_cmd: np.ndarray
     ewh_forced_on: np.ndarray
+    ewh_guard_on: np.ndarray
     pv_avail_kw: np.ndarray
     pv_kw: np.ndarray
     shed_planned_kw: np.ndarray
@@ -244,6 +249,8 @@ class ClosedLoop:
             pv_groups=self.pv_groups,
             p_min_kw=sc.p_min_kw,
             guard=sc.guard,
+            guard_params=sc.guard_params,
+            bus_distance_km=feeder.path_length_km(),
         )
         self.engine = PowerFlowEngine(feeder)
         self.soc0 = initial_soc_kwh(cap, sc.seed, sc.ewh.soc_init_low_frac, sc.ewh.soc_init_high_frac)
@@ -301,9 +308,10 @@ class ClosedLoop:
         sc, year = self.sc, self.year
         sl = slice(d * MINUTES_PER_DAY, (d + 1) * MINUTES_PER_DAY)
         step = hour * STEPS_PER_HOUR
-        pv_day = year.pv_p_kw_per_kwp[sl]
         group_kwp = np.array([self.config.kwp_per_bus[m].sum() for m in self.pv_groups])
-        actual = pv_day[:, None] * group_kwp[None, :]  # (1440, S)
+        # each group's actual PV: its members' own minute series times their kWp, (1440, S) [kW]
+        kwp_by_group = self.config.pv_group_matrix().T * self.config.kwp_per_bus[:, None]
+        actual = np.asarray(year.pv_bus_p_kw_per_kwp[sl]) @ kwp_by_group
         if sc.mode == "perfect":
             fc = pv_perfect_forecast(actual, step, sc.forecast)
         elif sc.mode in ("mpc", "day_ahead"):
@@ -372,6 +380,7 @@ class ClosedLoop:
         self.client.register_or_update_feeder(self.feeder_config())
         soc = self.soc0.copy()
         soc_rec[0] = soc
+        held = np.zeros(n, dtype=np.int64)  # the guard's hold state, carried from block to block
         plan: PlanPublic | None = None
         plan_day: int | None = None
         missed = fallback = asked = 0
@@ -421,14 +430,16 @@ class ClosedLoop:
                     soc,
                     year.p_load_kw[src],
                     year.q_load_kvar[src],
-                    year.pv_p_kw_per_kwp[src],
-                    year.pv_q_kvar_per_kwp[src],
+                    year.pv_bus_p_kw_per_kwp[src],
+                    year.pv_bus_q_kvar_per_kwp[src],
                     self.draw_day_kwh[hour * 60 : end * 60],
                     on_g,
                     limit,
+                    guard_held_min=held,
                 )
                 pf_s += time.perf_counter() - t0
                 soc = blk.soc_kwh[-1].copy()
+                held = blk.guard_held_min
                 soc_rec[m0 + 1 : m1 + 1] = blk.soc_kwh[1:]
                 for name in _RECORDED:
                     value = getattr(blk, name)

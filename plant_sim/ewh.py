@@ -353,26 +353,53 @@ def _ewh_step_loop(
     unmet = np.zeros((m, n))
     s = soc.copy()
     for k in range(m):
-        e = e_heat[k]
-        d = draw[k]
-        s_new = s + (e - d)
-        full = s_new > cap
-        if full.any():
-            e = np.where(full, np.maximum(cap - s + d, 0.0), e)
-            s_new = np.where(full, cap, s_new)
-        low = (s_new < soc_min) & ~cmd[k]
-        if low.any():
-            forced[k] = low
-            e = np.where(low, np.minimum(e_rated, np.maximum(cap - s + d, 0.0)), e)
-            s_new = np.where(low, np.minimum(s + (e - d), cap), s_new)
-        short = s_new < 0.0
-        if short.any():
-            unmet[k] = np.where(short, -s_new, 0.0)
-            s_new = np.where(short, 0.0, s_new)
+        e, s_new, forced[k], unmet[k] = heater_minute(s, cmd[k], e_heat[k], draw[k], cap, e_rated, soc_min)
         e_heat[k] = e
         traj[k + 1] = s_new
         s = s_new
     return _result(traj, e_heat, e_heat > 0.0, forced, unmet, dt_min)
+
+
+def heater_minute(
+    soc_kwh: np.ndarray,
+    on: np.ndarray,
+    e_on_kwh: np.ndarray,
+    draw_kwh: np.ndarray,
+    capacity_kwh: np.ndarray,
+    e_rated_kwh: np.ndarray,
+    soc_min_kwh: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One time step of ``n`` heaters under the module's rules, without input checks (inner loops).
+
+    Parameters
+    ----------
+    soc_kwh : SoC at the start, shape (n,) [kWh].
+    on : applied on/off state, shape (n,) [bool].
+    e_on_kwh : energy of the step where on (``e_rated_kwh`` where on, 0 where off), shape (n,) [kWh].
+    draw_kwh : draw in the step, shape (n,) [kWh].
+    capacity_kwh, e_rated_kwh, soc_min_kwh : per heater, shape (n,) [kWh] (``e_rated_kwh``: rated power
+        times the step length).
+
+    Returns
+    -------
+    (e_kwh, soc_end_kwh, forced_on, unmet_kwh)
+        Energy consumed, SoC at the end, safety-thermostat flag and unmet draw, each shape (n,).
+    """
+    s, e, d, cap = soc_kwh, e_on_kwh, draw_kwh, capacity_kwh
+    s_new = s + (e - d)
+    full = s_new > cap
+    if full.any():
+        e = np.where(full, np.maximum(cap - s + d, 0.0), e)
+        s_new = np.where(full, cap, s_new)
+    low = (s_new < soc_min_kwh) & ~on
+    if low.any():
+        e = np.where(low, np.minimum(e_rated_kwh, np.maximum(cap - s + d, 0.0)), e)
+        s_new = np.where(low, np.minimum(s + (e - d), cap), s_new)
+    short = s_new < 0.0
+    unmet = np.where(short, -s_new, 0.0) if short.any() else np.zeros_like(s_new)
+    if short.any():
+        s_new = np.where(short, 0.0, s_new)
+    return e, s_new, low, unmet
 
 
 def _result(

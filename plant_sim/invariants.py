@@ -10,9 +10,11 @@ mode says in its output whether every invariant held:
 - ``pv_split``: PV fed in = available - planned shed - real-time shed, shed and feed-in >= 0 [kW];
 - ``soc_bounds``: 0 <= SoC <= capacity for every heater and minute boundary [kWh];
 - ``hot_water``: no unmet hot-water demand [kWh];
-- ``commands_applied``: a heater heats only when commanded (or forced on by its safety thermostat, which
-  only happens while commanded off), at full rated power unless its tank is full; members of a group
-  get the group's command.
+- ``commands_applied``: a heater heats only when commanded or switched on by the real-time guard (or
+  forced on by its safety thermostat, which only happens while neither), at full rated power unless its
+  tank is full; members of a group get the group's command;
+- ``guard_heaters_first``: the guard switches on only heaters the plan left off, and sheds PV in a
+  minute only when no heater was left off with room in its tank (heaters before PV).
 """
 
 from __future__ import annotations
@@ -73,7 +75,9 @@ def check_invariants(res: LoopResult, has_ewh: np.ndarray) -> list[Invariant]:
     out.append(Invariant("hot_water", unmet == 0.0, unmet, "kWh"))
 
     has = np.asarray(has_ewh, dtype=bool)
-    cmd, p_kw, rated = res.ewh_cmd[:, has], res.ewh_p_kw[:, has], res.ewh_p_rated_kw[has]
+    guard = res.ewh_guard_on[:, has]
+    cmd = res.ewh_cmd[:, has] | guard
+    p_kw, rated = res.ewh_p_kw[:, has], res.ewh_p_rated_kw[has]
     forced, cap = res.ewh_forced_on[:, has], res.soc_max_kwh[has]
     soc_after = res.soc_kwh[1:, has]
     heating = p_kw > 0
@@ -86,6 +90,16 @@ def check_invariants(res: LoopResult, has_ewh: np.ndarray) -> list[Invariant]:
     for members in res.ewh_groups:
         bad += int(np.sum(res.ewh_cmd[:, members] != res.ewh_cmd[:, members[:1]]))
     out.append(Invariant("commands_applied", bad == 0, float(bad), "heater-minutes"))
+
+    if not (res.scenario.guard and res.scenario.guard_params.heaters_first):
+        out.append(Invariant("guard_heaters_first", True, 0.0, "minutes"))
+        return out
+    both = int(np.sum(guard & res.ewh_cmd[:, has]))
+    shed_rt = res.shed_realtime_kw.sum(axis=1) > 1e-9
+    room = res.soc_kwh[:-1, has] < cap[None, :] - 1e-6
+    left_off = (room & ~cmd & (rated[None, :] > 0)).any(axis=1)
+    skipped = int(np.sum(shed_rt & left_off))
+    out.append(Invariant("guard_heaters_first", both + skipped == 0, float(both + skipped), "minutes"))
     return out
 
 

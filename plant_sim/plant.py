@@ -1,23 +1,33 @@
 """The physical plant for a block of minutes: EWHs, PV curtailment, the real-time guard and the AC power flow.
 
-SPEC §4: EWHs follow the commanded on/off states and their own physical SoC (draws at minute resolution);
-PV follows the commanded curtailment; a real-time guard at the plant curtails PV within the minute when the
-measured transformer backflow passes ``p_min_kw``; the AC power flow gives every node's voltage and the
-feeder losses each minute. Planned and real-time shedding are reported apart.
+EWHs follow the commanded on/off states and their own physical SoC (draws at minute resolution); PV follows
+the commanded curtailment; the AC power flow gives every node's voltage and the feeder losses each minute.
+A real-time guard (:mod:`plant_sim.guard`) acts within the minute when the transformer backflow passes
+``p_min_kw``: it first switches on heaters that are off and not full, and sheds PV only for what they
+cannot absorb. Planned shed, guard heater energy and guard shed are reported apart.
 
 Curtailment commands are active-power limits per PV group [kW] (what an inverter accepts); a member's
-limit is its share of the group limit by rated power. The guard reduces every PV unit's output in
+limit is its share of the group limit by rated power. PV shed by the guard is taken from every PV unit in
 proportion to its current output (units that are off stay off) until the transformer power is back at
-``p_min_kw`` within ``guard_tol_kw`` (documented in docs/decisions.md).
+``p_min_kw`` within ``GuardParams.tol_kw``.
+
+How a block is computed: the heaters are first simulated under the commands alone and the power flow is
+solved for every minute at once. From the first minute whose backflow passes the limit, the guard runs
+minute by minute (heater states and SoC depend on the previous minute), estimating the transformer power
+from the first solution and the change in heater power (:func:`plant_sim.guard.load_sensitivity`), until
+it holds no heater any more; the commanded physics is then re-simulated from the actual SoC and the search
+goes on. Finally every minute whose heater power changed is solved again, and PV is shed where the exact
+transformer power still passes the limit.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from plant_sim.ewh import ewh_step
+from plant_sim.ewh import ewh_step, heater_minute
+from plant_sim.guard import GuardParams, absorbable_kw, load_sensitivity, pick_order, release, switch_on
 from plant_sim.powerflow import PowerFlowEngine
 
 
@@ -34,7 +44,8 @@ class PlantConfig:
     pv_groups : member bus indices of each PV group.
     p_min_kw : backflow limit at which the real-time guard acts [kW] (negative).
     guard : whether the real-time guard is active.
-    guard_tol_kw : the guard brings the transformer power back to within this of ``p_min_kw`` [kW].
+    guard_params : how the guard acts (heaters first, hysteresis, order, tolerance).
+    bus_distance_km : cable distance of each load bus from the busbar, shape (n,) [km] (guard order ties).
     v_rise_limit_pu : voltage-rise limit for counting violations [p.u.] (DACHCZ: 0.03).
     """
 
@@ -45,12 +56,18 @@ class PlantConfig:
     pv_groups: tuple[np.ndarray, ...]
     p_min_kw: float
     guard: bool = True
-    guard_tol_kw: float = 0.01
+    guard_params: GuardParams = field(default_factory=GuardParams)
+    bus_distance_km: np.ndarray | None = None
     v_rise_limit_pu: float = 0.03
 
     @property
     def n_bus(self) -> int:
         return int(np.asarray(self.kwp_per_bus).shape[0])
+
+    @property
+    def guard_tol_kw(self) -> float:
+        """Tolerance of the guard [kW]."""
+        return self.guard_params.tol_kw
 
     def ewh_group_matrix(self) -> np.ndarray:
         """(G, n) 0/1 membership of each bus heater in each EWH group."""
@@ -77,6 +94,7 @@ class BlockResult:
     ewh_p_kw : (m, n) heater power [kW].
     ewh_on : (m, n) heater element actually on [bool].
     ewh_forced_on : (m, n) on by the safety thermostat against the command [bool].
+    ewh_guard_on : (m, n) on by the real-time guard (not commanded) [bool].
     unmet_hot_water_kwh : (m, n) draw the tank could not deliver [kWh].
     pv_avail_kw : (m, n) available PV power [kW].
     pv_kw : (m, n) PV power fed in after all curtailment [kW].
@@ -87,12 +105,15 @@ class BlockResult:
     v_max_pu, v_min_pu : (m,) highest / lowest node voltage [p.u.].
     v_rise_max_pu : (m,) highest node voltage minus busbar voltage [p.u.].
     n_nodes_over_limit : (m,) load buses whose rise exceeds ``v_rise_limit_pu`` [-].
+    guard_held_min : (n,) minutes each heater has been held on by the guard at the end of the block [-]
+        (0: not held); pass it to the next block.
     """
 
     soc_kwh: np.ndarray
     ewh_p_kw: np.ndarray
     ewh_on: np.ndarray
     ewh_forced_on: np.ndarray
+    ewh_guard_on: np.ndarray
     unmet_hot_water_kwh: np.ndarray
     pv_avail_kw: np.ndarray
     pv_kw: np.ndarray
@@ -104,6 +125,24 @@ class BlockResult:
     v_min_pu: np.ndarray
     v_rise_max_pu: np.ndarray
     n_nodes_over_limit: np.ndarray
+    guard_held_min: np.ndarray
+
+
+def _member_limits(config: PlantConfig, limit_kw: np.ndarray, m: int) -> np.ndarray:
+    """PV group limits [kW] (m, S) -> member limits (m, n) by rated-power share (``inf`` = no limit)."""
+    kwp = np.asarray(config.kwp_per_bus, dtype=float)
+    s_mat = config.pv_group_matrix()
+    group_kwp = s_mat @ kwp
+    share = np.where(s_mat, kwp[None, :] / np.where(group_kwp > 0, group_kwp, 1.0)[:, None], 0.0)
+    limit = np.asarray(limit_kw, dtype=float).reshape(m, -1)
+    member = np.full((m, config.n_bus), np.inf)
+    for s in range(s_mat.shape[0]):
+        cols = s_mat[s]
+        lim = limit[:, [s]]
+        # no limit (inf) stays no limit, also for members of zero rated power (inf * 0 would be nan)
+        scaled = np.where(np.isinf(lim), np.inf, np.where(np.isinf(lim), 0.0, lim) * share[s, cols][None, :])
+        member[:, cols] = np.minimum(member[:, cols], scaled)
+    return member
 
 
 def run_block(
@@ -117,6 +156,7 @@ def run_block(
     draw_kwh: np.ndarray,
     ewh_group_on: np.ndarray,
     pv_group_limit_kw: np.ndarray,
+    guard_held_min: np.ndarray | None = None,
     max_guard_iterations: int = 8,
 ) -> BlockResult:
     """Simulate ``m`` minutes of the plant under the given commands.
@@ -127,13 +167,15 @@ def run_block(
     engine : power flow of the plant's feeder (load-bus columns in the order of ``config``).
     soc_kwh : (n,) heater SoC at the start [kWh].
     p_load_kw, q_load_kvar : (m, n) passive load per bus [kW], [kvar].
-    pv_p_kw_per_kwp, pv_q_kvar_per_kwp : (m,) PV output per kWp [kW/kWp], [kvar/kWp] (Q generated
-        positive, i.e. it lowers the bus's reactive demand).
+    pv_p_kw_per_kwp, pv_q_kvar_per_kwp : PV output per kWp of each bus, shape (m, n), or (m,) for the same
+        at every bus [kW/kWp], [kvar/kWp] (Q generated positive, i.e. it lowers the bus's reactive demand).
     draw_kwh : (m, n) hot-water draw per minute [kWh].
     ewh_group_on : (m, G) commanded state of each EWH group per minute [bool].
     pv_group_limit_kw : (m, S) commanded active-power limit of each PV group [kW] (``inf`` = no limit,
         0 = off).
-    max_guard_iterations : power-flow passes of the guard (losses shift slightly as PV is reduced).
+    guard_held_min : (n,) the guard's hold state from the previous block (:attr:`BlockResult.guard_held_min`);
+        default none held.
+    max_guard_iterations : power-flow passes of the PV shedding (losses shift slightly as PV is reduced).
 
     Returns
     -------
@@ -142,44 +184,32 @@ def run_block(
     n = config.n_bus
     m = p_load_kw.shape[0]
     kwp = np.asarray(config.kwp_per_bus, dtype=float)
+    cap = np.asarray(config.ewh_capacity_kwh, dtype=float)
+    p_rated = np.asarray(config.ewh_p_rated_kw, dtype=float)
     g_mat = config.ewh_group_matrix()
-    s_mat = config.pv_group_matrix()
+    gp = config.guard_params
     cmd = (np.asarray(ewh_group_on, dtype=bool).reshape(m, -1).astype(np.int8) @ g_mat.astype(np.int8)) > 0
-    heat = ewh_step(
-        soc_kwh,
-        cmd,
-        draw_kwh,
-        capacity_kwh=config.ewh_capacity_kwh,
-        p_rated_kw=config.ewh_p_rated_kw,
-    )
-    pv_avail = np.asarray(pv_p_kw_per_kwp, dtype=float)[:, None] * kwp[None, :]
-    # Group limit -> member limits by rated-power share.
-    group_kwp = s_mat @ kwp
-    share = np.where(s_mat, kwp[None, :] / np.where(group_kwp > 0, group_kwp, 1.0)[:, None], 0.0)
-    limit = np.asarray(pv_group_limit_kw, dtype=float).reshape(m, -1)
-    member_limit = np.full((m, n), np.inf)
-    for s in range(s_mat.shape[0]):
-        cols = s_mat[s]
-        # no limit (inf) stays no limit, also for members of zero rated power (inf * 0 would be nan)
-        lim = limit[:, [s]]
-        scaled = np.where(np.isinf(lim), np.inf, np.where(np.isinf(lim), 0.0, lim) * share[s, cols][None, :])
-        member_limit[:, cols] = np.minimum(member_limit[:, cols], scaled)
-    pv_out = np.minimum(pv_avail, member_limit)
-    shed_planned = pv_avail - pv_out
+    draw = np.asarray(draw_kwh, dtype=float)
+    heat = ewh_step(soc_kwh, cmd, draw, capacity_kwh=cap, p_rated_kw=p_rated)
+    p_heat, soc = heat.p_kw, heat.soc_kwh
+    ewh_on, forced, unmet = heat.on, heat.forced_on, heat.unmet_kwh
+    guard_on = np.zeros((m, n), dtype=bool)
 
-    base_p = p_load_kw + heat.p_kw
-    q_ratio = np.divide(
-        np.asarray(pv_q_kvar_per_kwp, dtype=float),
-        np.asarray(pv_p_kw_per_kwp, dtype=float),
-        out=np.zeros(m),
-        where=np.asarray(pv_p_kw_per_kwp) > 0,
-    )
+    pv_pu = np.asarray(pv_p_kw_per_kwp, dtype=float)
+    pv_q_pu = np.asarray(pv_q_kvar_per_kwp, dtype=float)
+    if pv_pu.ndim == 1:
+        pv_pu, pv_q_pu = pv_pu[:, None], pv_q_pu[:, None]
+    pv_avail = pv_pu * kwp[None, :]
+    pv_out = np.minimum(pv_avail, _member_limits(config, pv_group_limit_kw, m))
+    shed_planned = pv_avail - pv_out
+    q_shape = np.broadcast_shapes(pv_pu.shape, pv_q_pu.shape)
+    q_ratio = np.broadcast_to(np.divide(pv_q_pu, pv_pu, out=np.zeros(q_shape), where=pv_pu > 0), (m, n))
     pv_final = pv_out.copy()
 
     def solve(rows: np.ndarray | slice, pv: np.ndarray):
         return engine.run(
-            base_p[rows] - pv,
-            q_load_kvar[rows] - pv * q_ratio[rows][:, None],
+            p_load_kw[rows] + p_heat[rows] - pv,
+            q_load_kvar[rows] - pv * q_ratio[rows],
             keep_v=True,
         )
 
@@ -192,9 +222,89 @@ def run_block(
     v_max = res.v_max_pu.copy()
     v_min = res.v_min_pu.copy()
     n_over = over(res.v_pu)
+    held_min = np.zeros(n, dtype=np.int64) if guard_held_min is None else np.asarray(guard_held_min).copy()
+
+    if config.guard and gp.heaters_first and np.any(p_rated > 0):
+        p_heat, soc = p_heat.copy(), soc.copy()
+        ewh_on, forced, unmet = ewh_on.copy(), forced.copy(), unmet.copy()
+        p_heat_pf = p_heat.copy()  # heater power of the minutes' current power-flow solution
+        kappa = load_sensitivity(p_tr, p_loss)
+        distance = (
+            np.zeros(n) if config.bus_distance_km is None else np.asarray(config.bus_distance_km, dtype=float)
+        )
+        present = p_rated > 0
+        e_rated = p_rated / 60.0
+        soc_min = np.zeros(n)
+        t = 0
+        while t < m:
+            if not held_min.any():
+                # transformer power estimated with the heater power of the current trajectory
+                p_tr_est = p_tr[t:] + kappa[t:] * (p_heat[t:].sum(axis=1) - p_heat_pf[t:].sum(axis=1))
+                late = np.flatnonzero(p_tr_est < config.p_min_kw - gp.tol_kw)
+                if late.size == 0:
+                    break
+                t += int(late[0])
+            s = soc[t].copy()
+            while t < m:
+                on_c = cmd[t]
+                held_min[on_c] = 0  # the plan takes over the heaters it commands on
+                held = held_min > 0
+                on = on_c | held
+                d = draw[t]
+                e, s_new, f, u = heater_minute(s, on, np.where(on, e_rated, 0.0), d, cap, e_rated, soc_min)
+                est = p_tr[t] + kappa[t] * (e.sum() * 60.0 - p_heat_pf[t].sum())
+                surplus = est - config.p_min_kw
+                if surplus < -gp.tol_kw:
+                    absorb = absorbable_kw(s, d, cap, p_rated)
+                    candidate = present & ~on & (absorb > 1e-9)
+                    if candidate.any():
+                        order = pick_order(s, cap, distance, gp.order)
+                        pick = switch_on(-surplus, kappa[t], candidate, absorb, order)
+                        if pick.any():
+                            held |= pick
+                            on = on | pick
+                            e, s_new, f, u = heater_minute(
+                                s, on, np.where(on, e_rated, 0.0), d, cap, e_rated, soc_min
+                            )
+                elif held.any():
+                    rel = release(surplus, kappa[t], held, held_min, e * 60.0, s, cap, gp)
+                    if rel.any():
+                        held &= ~rel
+                        on = on & ~rel
+                        e, s_new, f, u = heater_minute(
+                            s, on, np.where(on, e_rated, 0.0), d, cap, e_rated, soc_min
+                        )
+                held &= e > 0.0  # a full tank's thermostat stops (and so releases) a guard heater
+                guard_on[t] = held
+                held_min = np.where(held, held_min + 1, 0)
+                p_heat[t] = e * 60.0
+                ewh_on[t] = e > 0.0
+                forced[t] = f
+                unmet[t] = u
+                soc[t + 1] = s_new
+                s = s_new
+                t += 1
+                if not held_min.any():
+                    break
+            if t < m:  # the commanded physics from the actual SoC on
+                sub = ewh_step(s, cmd[t:], draw[t:], capacity_kwh=cap, p_rated_kw=p_rated)
+                p_heat[t:] = sub.p_kw
+                soc[t:] = sub.soc_kwh
+                ewh_on[t:] = sub.on
+                forced[t:] = sub.forced_on
+                unmet[t:] = sub.unmet_kwh
+        rows = np.flatnonzero(np.any(p_heat != p_heat_pf, axis=1))
+        if rows.size:
+            sub_pf = solve(rows, pv_final[rows])
+            p_tr[rows] = sub_pf.p_slack_kw
+            p_loss[rows] = sub_pf.p_loss_kw
+            v_max[rows] = sub_pf.v_max_pu
+            v_min[rows] = sub_pf.v_min_pu
+            n_over[rows] = over(sub_pf.v_pu)
+
     if config.guard:
         for _ in range(max_guard_iterations):
-            rows = np.flatnonzero(p_tr < config.p_min_kw - config.guard_tol_kw)
+            rows = np.flatnonzero(p_tr < config.p_min_kw - gp.tol_kw)
             if rows.size == 0:
                 break
             deficit = config.p_min_kw - p_tr[rows]  # > 0 [kW]
@@ -208,11 +318,12 @@ def run_block(
             v_min[rows] = sub.v_min_pu
             n_over[rows] = over(sub.v_pu)
     return BlockResult(
-        soc_kwh=heat.soc_kwh,
-        ewh_p_kw=heat.p_kw,
-        ewh_on=heat.on,
-        ewh_forced_on=heat.forced_on,
-        unmet_hot_water_kwh=heat.unmet_kwh,
+        soc_kwh=soc,
+        ewh_p_kw=p_heat,
+        ewh_on=ewh_on,
+        ewh_forced_on=forced,
+        ewh_guard_on=guard_on,
+        unmet_hot_water_kwh=unmet,
         pv_avail_kw=pv_avail,
         pv_kw=pv_final,
         shed_planned_kw=shed_planned,
@@ -223,4 +334,5 @@ def run_block(
         v_min_pu=v_min,
         v_rise_max_pu=v_max - engine.feeder.v_slack_pu,
         n_nodes_over_limit=n_over,
+        guard_held_min=held_min,
     )

@@ -48,9 +48,10 @@ class ReferenceYear:
         Reactive passive load per bus, load convention (positive = consumed, inductive),
         shape (D*1440, n_bus) [kvar].
     pv_p_kw_per_kwp : numpy.ndarray
-        PV AC active power per kWp installed, shape (D*1440,) [kW/kWp].
+        PV AC active power per kWp installed, mean over the load buses, shape (D*1440,) [kW/kWp].
     pv_q_kvar_per_kwp : numpy.ndarray
-        PV reactive power per kWp, generator convention (positive = injected), shape (D*1440,) [kvar/kWp].
+        PV reactive power per kWp, generator convention (positive = injected), mean over the load buses,
+        shape (D*1440,) [kvar/kWp].
     price_eur_per_mwh : numpy.ndarray
         Hourly day-ahead price, shape (D*24,) [EUR/MWh].
     hot_water_profile : numpy.ndarray
@@ -65,6 +66,15 @@ class ReferenceYear:
         Where the data came from (``"embedded"`` or the user's file names).
     params : dict
         Parameters used to build the year (seed, power factors, disaggregation parameters, ...).
+    pv_bus_p_kw_per_kwp : numpy.ndarray
+        PV AC active power per kWp at each load bus, shape (D*1440, n_bus) [kW/kWp]; default (``None``):
+        ``pv_p_kw_per_kwp`` at every bus (a read-only broadcast view).
+    pv_bus_q_kvar_per_kwp : numpy.ndarray
+        PV reactive power per kWp at each load bus, generator convention, shape (D*1440, n_bus)
+        [kvar/kWp]; default: ``pv_q_kvar_per_kwp`` at every bus.
+    pv_minute_model : str
+        How the PV minutes and buses were made (:data:`plant_sim.pv_minute.PV_MINUTE_MODELS`, or
+        ``"measured"`` for a user's one-minute series used as is).
     """
 
     day_start: np.ndarray
@@ -80,6 +90,21 @@ class ReferenceYear:
     gap_report: GapReport
     source: str = "embedded"
     params: dict = field(default_factory=dict, compare=False)
+    pv_bus_p_kw_per_kwp: np.ndarray | None = None
+    pv_bus_q_kvar_per_kwp: np.ndarray | None = None
+    pv_minute_model: str = "point_sensor"
+
+    def __post_init__(self) -> None:
+        shape = self.p_load_kw.shape
+        for name, mean in (
+            ("pv_bus_p_kw_per_kwp", self.pv_p_kw_per_kwp),
+            ("pv_bus_q_kvar_per_kwp", self.pv_q_kvar_per_kwp),
+        ):
+            value = getattr(self, name)
+            if value is None:
+                object.__setattr__(self, name, np.broadcast_to(np.asarray(mean)[:, None], shape))
+            elif value.shape != shape:
+                raise ValueError(f"{name} must have shape {shape}, got {value.shape}")
 
     @property
     def n_days(self) -> int:
@@ -467,4 +492,7 @@ def select_days(year: ReferenceYear, start_day: int, n_days: int) -> ReferenceYe
         gap_report=year.gap_report,
         source=year.source,
         params=year.params,
+        pv_bus_p_kw_per_kwp=year.pv_bus_p_kw_per_kwp[m],
+        pv_bus_q_kvar_per_kwp=year.pv_bus_q_kvar_per_kwp[m],
+        pv_minute_model=year.pv_minute_model,
     )

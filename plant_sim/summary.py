@@ -10,11 +10,12 @@ MIN_PER_H = 60.0
 
 
 def switches_per_ewh_per_day(ewh_cmd: np.ndarray, has_ewh: np.ndarray, n_days: int) -> float:
-    """Commanded switching actions per heater and day (on and off each count one) [-].
+    """Switching actions per heater and day (on and off each count one) [-].
 
     Parameters
     ----------
-    ewh_cmd : (T, n) commanded state of every bus heater per minute [bool].
+    ewh_cmd : (T, n) applied switch state of every bus heater per minute: the controller's command, or
+        the command or the guard (``ewh_cmd | ewh_guard_on``) to count the guard's switchings too [bool].
     has_ewh : (n,) which buses have a heater [bool].
     n_days : days covered [-].
     """
@@ -26,17 +27,49 @@ def switches_per_ewh_per_day(ewh_cmd: np.ndarray, has_ewh: np.ndarray, n_days: i
 
 
 def full_tank_stop_minutes(res: LoopResult) -> int:
-    """Heater-minutes commanded on in which the thermostat cut the element short (tank full) [-].
+    """Heater-minutes switched on (plan or guard) in which the thermostat cut the element short (tank full).
 
     The plant follows the command except in these minutes and in the safety thermostat's forced-on minutes
     (``ewh_forced_on``); both are counted in the summary.
     """
     rated = np.asarray(res.ewh_p_rated_kw, dtype=float)[None, :]
-    return int((res.ewh_cmd & (rated > 0) & (res.ewh_p_kw < rated - 1e-9)).sum())
+    applied = res.ewh_cmd | res.ewh_guard_on
+    return int((applied & (rated > 0) & (res.ewh_p_kw < rated - 1e-9)).sum())
+
+
+def _day_labels(res: LoopResult) -> np.ndarray:
+    return res.minute_times[::1440].astype("datetime64[D]").astype(str)
+
+
+def days_with_violations(res: LoopResult, v_rise_limit_pu: float = 0.03) -> list[dict[str, object]]:
+    """Days with minutes over the rise limit: ``[{"date", "minutes"}]`` in time order."""
+    per_day = (res.v_rise_max_pu > v_rise_limit_pu).reshape(-1, 1440).sum(axis=1)
+    return [
+        {"date": str(d), "minutes": int(k)} for d, k in zip(_day_labels(res), per_day, strict=True) if k > 0
+    ]
+
+
+def top_shed_days(res: LoopResult, n: int = 5) -> list[dict[str, object]]:
+    """The ``n`` days with the most PV shed: ``[{"date", "shed_kwh", "guard_heater_kwh"}]``, most first."""
+    shed = (res.shed_planned_kw + res.shed_realtime_kw).sum(axis=1).reshape(-1, 1440).sum(axis=1) / MIN_PER_H
+    guard = (res.ewh_p_kw * res.ewh_guard_on).sum(axis=1).reshape(-1, 1440).sum(axis=1) / MIN_PER_H
+    labels = _day_labels(res)
+    order = np.argsort(-shed, kind="stable")[:n]
+    return [
+        {"date": str(labels[i]), "shed_kwh": float(shed[i]), "guard_heater_kwh": float(guard[i])}
+        for i in order
+        if shed[i] > 0.0
+    ]
 
 
 def summarise(res: LoopResult, has_ewh: np.ndarray, v_rise_limit_pu: float = 0.03) -> dict[str, object]:
-    """The summary of a run; every energy in kWh, every cost in EUR, as SPEC §5 defines them."""
+    """The summary of a run; every energy in kWh, every cost in EUR, as SPEC §5 defines them.
+
+    ``energy_shed_realtime_kwh`` is the PV the guard shed; ``guard_heater_energy_kwh`` the heaters' energy
+    in the minutes the guard had them on (``guard_heater_minutes`` heater-minutes); switches count the
+    applied states, the guard's switchings included (``switches_per_ewh_per_day``), and the plan's alone
+    (``switches_commanded_per_ewh_per_day``).
+    """
     sc = res.scenario
     n_days = res.p_transformer_kw.shape[0] // 1440
     price_eur_per_kwh = res.price_eur_per_mwh / 1000.0
@@ -49,27 +82,35 @@ def summarise(res: LoopResult, has_ewh: np.ndarray, v_rise_limit_pu: float = 0.0
     consumed = float(consumed_kw.sum() / MIN_PER_H)
     pv_fed = float(res.pv_kw.sum() / MIN_PER_H)
     losses = float(res.p_loss_kw.sum() / MIN_PER_H)
+    pv_avail = float(res.pv_avail_kw.sum() / MIN_PER_H)
+    applied = res.ewh_cmd | res.ewh_guard_on
     return {
         "mode": sc.mode,
         "penetration_pct": 100.0 * sc.penetration,
         "kwp_per_household": res.kwp_per_household,
         "days": n_days,
-        "pv_energy_kwh": float(res.pv_avail_kw.sum() / MIN_PER_H),
+        "pv_energy_kwh": pv_avail,
         "pv_fed_in_kwh": pv_fed,
         "energy_shed_kwh": shed_total,
         "energy_shed_planned_kwh": shed_planned,
         "energy_shed_realtime_kwh": shed_rt,
+        "energy_shed_pct_of_available": 100.0 * shed_total / pv_avail if pv_avail > 0 else 0.0,
+        "guard_heater_minutes": int((res.ewh_guard_on & (res.ewh_p_kw > 0)).sum()),
+        "guard_heater_energy_kwh": float((res.ewh_p_kw * res.ewh_guard_on).sum() / MIN_PER_H),
         "consumption_kwh": consumed,
         "ewh_energy_kwh": float(res.ewh_p_kw.sum() / MIN_PER_H),
         "penetration_fed_in_pct": 100.0 * pv_fed / consumed if consumed > 0 else 0.0,
         "spot_cost_eur": spot,
         "shed_cost_eur": shed_cost,
         "total_cost_eur": spot + shed_cost,
-        "switches_per_ewh_per_day": switches_per_ewh_per_day(res.ewh_cmd, has_ewh, n_days),
+        "switches_per_ewh_per_day": switches_per_ewh_per_day(applied, has_ewh, n_days),
+        "switches_commanded_per_ewh_per_day": switches_per_ewh_per_day(res.ewh_cmd, has_ewh, n_days),
         "max_voltage_rise_pu": float(res.v_rise_max_pu.max()),
         "min_voltage_pu": float(res.v_min_pu.min()),
         "violation_minutes": int((res.v_rise_max_pu > v_rise_limit_pu).sum()),
         "violation_node_minutes": int(res.n_nodes_over_limit.sum()),
+        "days_with_violations": days_with_violations(res, v_rise_limit_pu),
+        "top_shed_days": top_shed_days(res),
         "losses_kwh": losses,
         "losses_pct": 100.0 * losses / consumed if consumed > 0 else 0.0,
         "min_transformer_power_kw": float(res.p_transformer_kw.min()),

@@ -95,11 +95,14 @@ def test_soc_within_bounds_and_hot_water_delivered(runs, feeder, mode):
 def test_commanded_states_are_applied(runs, feeder, mode):
     res = runs[mode][0]
     has = feeder.has_ewh.astype(bool)
-    cmd, p_kw, rated = res.ewh_cmd[:, has], res.ewh_p_kw[:, has], res.ewh_p_rated_kw[has]
+    guard = res.ewh_guard_on[:, has]
+    assert not np.any(guard & res.ewh_cmd[:, has])  # the guard switches on only what the plan left off
+    # the applied state: the plan's command or the real-time guard
+    cmd, p_kw, rated = res.ewh_cmd[:, has] | guard, res.ewh_p_kw[:, has], res.ewh_p_rated_kw[has]
     forced, cap = res.ewh_forced_on[:, has], res.soc_max_kwh[has]
     soc_after = res.soc_kwh[1:, has]
     heating = p_kw > 0
-    # off unless commanded, except the safety thermostat's forced-on minutes (which are commanded off)
+    # off unless switched on, except the safety thermostat's forced-on minutes (which are switched off)
     assert not np.any(heating & ~cmd & ~forced)
     assert not np.any(forced & cmd)
     # commanded on: full rated power unless the thermostat stopped it at a full tank
@@ -198,7 +201,7 @@ def test_missed_hours_keep_the_last_plan(year, feeder):
 
 
 def test_no_plan_for_the_day_leaves_heaters_to_their_thermostats(year, feeder):
-    """day_ahead whose 00:00 request fails: no plan that day, heaters off unless forced, PV only guarded."""
+    """day_ahead whose 00:00 request fails: no plan that day, heaters off unless forced or guarded."""
     with in_process_client() as c:
         flaky = FlakyClient(c, {0})
         res = ClosedLoop(year, feeder, _scenario("day_ahead", feeder_id="test-no-plan"), flaky).run()
@@ -206,7 +209,8 @@ def test_no_plan_for_the_day_leaves_heaters_to_their_thermostats(year, feeder):
     assert not res.ewh_cmd.any()
     assert float(res.shed_planned_kw.sum()) == 0.0
     assert np.all(res.p_transformer_kw >= P_MIN_KW - 0.01 - 1e-6)
-    assert np.array_equal(res.ewh_p_kw > 0, res.ewh_forced_on)
+    assert np.array_equal(res.ewh_p_kw > 0, res.ewh_forced_on | res.ewh_guard_on)
+    assert res.ewh_guard_on.any()  # the guard's heaters take the midday surplus first
 
 
 @pytest.mark.parametrize("mode", MODES)

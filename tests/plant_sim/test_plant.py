@@ -48,8 +48,11 @@ def test_energy_balance_and_guard(engine):
     assert res.shed_realtime_kw.sum() > 0
     assert np.all(res.p_transformer_kw >= cfg.p_min_kw - cfg.guard_tol_kw - 1e-9)
     assert np.all(res.shed_planned_kw == 0)
-    # commanded heaters are on (none full within the hour), the others off
-    assert np.array_equal(res.ewh_on, on)
+    # commanded heaters are on (none full within the hour); the guard switched on the others first
+    assert np.array_equal(res.ewh_on, on | res.ewh_guard_on)
+    assert not np.any(res.ewh_guard_on & on)
+    shed_minutes = res.shed_realtime_kw.sum(axis=1) > 0
+    assert np.all(res.ewh_on[shed_minutes])  # PV was shed only with every heater on
     assert np.all(res.soc_kwh >= 0) and np.all(res.soc_kwh <= 10.3 + 1e-12)
 
 

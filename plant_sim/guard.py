@@ -1,0 +1,188 @@
+"""The plant's real-time backflow guard: heaters first, PV only for what they cannot absorb (pure numpy).
+
+The guard watches the transformer power every minute. When the backflow passes the limit
+(``p_transformer_kw < p_min_kw``), it acts within the minute, in the paper's order ("limiting the
+backflows ... by directly switching flexible loads, and in extreme situations also some PV generation"):
+
+1. **Heaters.** It switches on heaters that are off and not full, emptiest tank first (lowest state of
+   charge as a share of the capacity; ties: the heater farther from the busbar first), until their
+   expected absorption covers the deficit. A heater's absorption in a minute is its rated power, or less
+   when the tank fills within the minute (the thermostat stops it, :mod:`plant_sim.ewh`). The expected
+   effect on the transformer power is the heaters' power times ``kappa``, the sensitivity of the
+   transformer power to load (below 1 in backflow: every kW of load also lowers the feeder losses).
+2. **PV.** Whatever the heaters cannot absorb is shed from PV (:mod:`plant_sim.plant`).
+
+A guard heater stays on for at least ``min_on_min`` minutes and is then released only when the
+transformer power without it would still be ``release_margin_kw`` above the limit, one heater per minute,
+fullest first. Together this is a hysteresis: a heater switched on for a spike is not switched off and on
+again from minute to minute. The thermostat stops a guard heater whose tank is full; that releases it.
+The guard never switches a heater off against the controller's command, so hot water is never short
+because of it, and the thermostat keeps every tank within its capacity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Orders in which the guard picks heaters.
+GUARD_ORDERS = ("emptiest", "farthest")
+#: Heaters are added until their estimated effect covers the deficit by this share more [-], so that
+#: the exact power flow (which the estimate approximates to about 1 %) rarely leaves a rest for PV.
+COVER_MARGIN = 0.05
+
+
+@dataclass(frozen=True)
+class GuardParams:
+    """Settings of the real-time guard.
+
+    Attributes
+    ----------
+    heaters_first : switch heaters before shedding PV (``False``: shed PV only) [-].
+    min_on_min : shortest time a guard heater stays on [min].
+    release_margin_kw : a guard heater is released only if the transformer power without it stays this
+        far above ``p_min_kw`` [kW] (default: one reference heater, 4.5 kW).
+    order : ``"emptiest"`` (lowest SoC share first) or ``"farthest"`` (farthest from the busbar first).
+    tol_kw : the guard acts when the transformer power is below ``p_min_kw - tol_kw`` and brings it back
+        to within ``tol_kw`` [kW].
+    """
+
+    heaters_first: bool = True
+    min_on_min: int = 10
+    release_margin_kw: float = 4.5
+    order: str = "farthest"
+    tol_kw: float = 0.01
+
+    def __post_init__(self) -> None:
+        problems = []
+        if self.order not in GUARD_ORDERS:
+            problems.append(f"order must be one of {list(GUARD_ORDERS)}, got {self.order!r}")
+        if not isinstance(self.min_on_min, int) or self.min_on_min < 1:
+            problems.append(f"min_on_min must be an integer >= 1, got {self.min_on_min!r}")
+        if not (np.isfinite(self.release_margin_kw) and self.release_margin_kw >= 0):
+            problems.append(f"release_margin_kw must be >= 0, got {self.release_margin_kw!r}")
+        if not (np.isfinite(self.tol_kw) and self.tol_kw > 0):
+            problems.append(f"tol_kw must be > 0, got {self.tol_kw!r}")
+        if problems:
+            raise ValueError("; ".join(problems))
+
+
+def absorbable_kw(
+    soc_kwh: np.ndarray, draw_kwh: np.ndarray, capacity_kwh: np.ndarray, p_rated_kw: np.ndarray
+) -> np.ndarray:
+    """Power a heater can take in the next minute before its thermostat stops it, shape (n,) [kW].
+
+    Parameters
+    ----------
+    soc_kwh : SoC at the start of the minute, shape (n,) [kWh].
+    draw_kwh : hot-water draw in the minute, shape (n,) [kWh].
+    capacity_kwh, p_rated_kw : per heater, shape (n,) [kWh], [kW].
+    """
+    room_kwh = np.maximum(capacity_kwh - soc_kwh + draw_kwh, 0.0)
+    return np.minimum(p_rated_kw, room_kwh * 60.0)
+
+
+def pick_order(
+    soc_kwh: np.ndarray, capacity_kwh: np.ndarray, distance_km: np.ndarray, order: str
+) -> np.ndarray:
+    """Heater indices in the order the guard switches them on, shape (n,).
+
+    Parameters
+    ----------
+    soc_kwh, capacity_kwh : per heater, shape (n,) [kWh].
+    distance_km : cable distance of each heater's bus from the busbar, shape (n,) [km].
+    order : one of :data:`GUARD_ORDERS`.
+    """
+    share = np.divide(soc_kwh, capacity_kwh, out=np.ones_like(soc_kwh), where=capacity_kwh > 0)
+    if order == "emptiest":
+        return np.lexsort((-distance_km, share))
+    return np.lexsort((share, -distance_km))
+
+
+def switch_on(
+    deficit_kw: float,
+    kappa: float,
+    candidate: np.ndarray,
+    absorb_kw: np.ndarray,
+    order: np.ndarray,
+) -> np.ndarray:
+    """Heaters to switch on so that ``kappa * sum(absorb_kw)`` covers ``deficit_kw``, shape (n,) [bool].
+
+    Takes candidates in ``order`` until ``(1 + COVER_MARGIN) * deficit_kw`` is covered or none is left
+    (then all of them).
+
+    Parameters
+    ----------
+    deficit_kw : ``p_min_kw - p_transformer_kw`` (> 0 when the guard must act) [kW].
+    kappa : sensitivity of the transformer power to load in this minute [-].
+    candidate : heaters that may be switched on (off, present, not full), shape (n,) [bool].
+    absorb_kw : what each would take this minute, shape (n,) [kW].
+    order : heater indices in switching order, shape (n,).
+    """
+    pick = np.zeros(candidate.shape, dtype=bool)
+    if deficit_kw <= 0.0:
+        return pick
+    need = deficit_kw * (1.0 + COVER_MARGIN)
+    got = 0.0
+    for i in order:
+        if not candidate[i] or absorb_kw[i] <= 0.0:
+            continue
+        pick[i] = True
+        got += kappa * absorb_kw[i]
+        if got >= need:
+            break
+    return pick
+
+
+def release(
+    surplus_kw: float,
+    kappa: float,
+    held: np.ndarray,
+    held_min: np.ndarray,
+    p_kw: np.ndarray,
+    soc_kwh: np.ndarray,
+    capacity_kwh: np.ndarray,
+    params: GuardParams,
+) -> np.ndarray:
+    """At most one guard heater to release this minute, shape (n,) [bool].
+
+    Parameters
+    ----------
+    surplus_kw : ``p_transformer_kw - p_min_kw`` with the held heaters on [kW].
+    kappa : sensitivity of the transformer power to load [-].
+    held : heaters on by the guard, shape (n,) [bool].
+    held_min : minutes each has been held, shape (n,) [-].
+    p_kw : each heater's power in the last minute, shape (n,) [kW].
+    soc_kwh, capacity_kwh : shape (n,) [kWh].
+    params : the guard's settings.
+    """
+    out = np.zeros(held.shape, dtype=bool)
+    ready = np.flatnonzero(held & (held_min >= params.min_on_min))
+    if ready.size == 0:
+        return out
+    share = np.divide(
+        soc_kwh[ready], capacity_kwh[ready], out=np.ones(ready.size), where=capacity_kwh[ready] > 0
+    )
+    i = int(ready[np.argmax(share)])
+    if surplus_kw - kappa * p_kw[i] >= params.release_margin_kw:
+        out[i] = True
+    return out
+
+
+def load_sensitivity(p_transformer_kw: np.ndarray, p_loss_kw: np.ndarray) -> np.ndarray:
+    """``d p_transformer / d load`` per minute for a feeder seen as one line, shape (T,) [-].
+
+    With ``p_transformer = p_net + loss`` and ``loss ~ R p_net**2 / V**2``, the sensitivity is
+    ``1 + 2 loss / p_net``: below 1 in backflow (load lowers the losses), above 1 in import. Clipped to
+    [0.5, 1.5] to stay a sensible estimate on odd minutes.
+
+    Parameters
+    ----------
+    p_transformer_kw, p_loss_kw : shape (T,) [kW].
+    """
+    p_net = np.asarray(p_transformer_kw, dtype=float) - np.asarray(p_loss_kw, dtype=float)
+    k = 1.0 + np.divide(
+        2.0 * np.asarray(p_loss_kw, dtype=float), p_net, out=np.zeros_like(p_net), where=np.abs(p_net) > 1e-6
+    )
+    return np.clip(k, 0.5, 1.5)
