@@ -67,6 +67,10 @@ PARAMS_FILE = DATA_DIR / "pv_minute_params.json"
 CLOUD_SPEED_FILE = DATA_DIR / "cloud_speed_2015.csv"
 #: days processed together when mixing (bounds the memory of the wavelet modes)
 _CHUNK_DAYS = 32
+#: a day is mixed in parts of 240 minutes: each matrix product (240 x n_bus) @ (n_bus x n_bus) is then
+#: small enough for OpenBLAS to run it on one thread (multi-threaded small products are up to 50 times
+#: slower on a loaded machine); the result does not depend on it
+_DAY_PARTS = 6
 
 
 # ------------------------------------------------------------------------------------------------
@@ -279,15 +283,10 @@ def wavelet_modes(x: np.ndarray, dt_s: float = DT_S) -> tuple[np.ndarray, np.nda
 
 
 def _site_arrays(site_positions_m: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """All sites stacked, shape (N, 2) [m], and the bus-averaging matrix W, shape (N, n_bus) [-]."""
+    """All sites stacked, shape (N, 2) [m], and the first row of each bus in them, shape (n_bus,)."""
     pos = np.concatenate([np.asarray(p, dtype=np.float64) for p in site_positions_m], axis=0)
-    n_sites = [len(p) for p in site_positions_m]
-    w = np.zeros((pos.shape[0], len(n_sites)))
-    start = 0
-    for i, n in enumerate(n_sites):
-        w[start : start + n, i] = 1.0 / n
-        start += n
-    return pos, w
+    n_sites = np.array([len(p) for p in site_positions_m])
+    return pos, np.concatenate(([0], np.cumsum(n_sites)[:-1]))
 
 
 def wvm_bus_correlation(
@@ -313,20 +312,24 @@ def wvm_bus_correlation(
     numpy.ndarray
         Shape (n_days, n_modes, n_bus, n_bus) [-].
     """
-    pos, w = _site_arrays(site_positions_m)
+    pos, first = _site_arrays(site_positions_m)
+    n_sites = np.diff(np.r_[first, pos.shape[0]])
+    pair_count = n_sites[:, None] * n_sites[None, :]
     dist = np.sqrt(((pos[:, None, :] - pos[None, :, :]) ** 2).sum(axis=-1))
     v = np.asarray(cloud_speed_m_per_s, dtype=np.float64)
     ts = np.asarray(timescales_s, dtype=np.float64)
-    n_bus = w.shape[1]
+    n_bus = first.size
     out = np.ones((v.size, ts.size, n_bus, n_bus))
-    ratio = ts[1:-1] / ts[:-2]
-    for d in range(v.size):  # one (N, N) block per day: bounded memory
-        e = np.exp(-dist / ((v[d] / 2.0) * ts[0]))
-        out[d, 0] = w.T @ e @ w
+    e = np.empty((ts.size - 1, *dist.shape))
+    for d in range(v.size):  # one (n_modes, N, N) block per day: bounded memory
+        e[0] = np.exp(-dist / ((v[d] / 2.0) * ts[0]))
         for j in range(1, ts.size - 1):
-            # exp(-r / (A s_j)) from the previous mode: a power instead of an exp (s doubles: a sqrt)
-            e = np.sqrt(e) if ratio[j - 1] == 2.0 else e ** (1.0 / ratio[j - 1])
-            out[d, j] = w.T @ e @ w
+            # exp(-r / (A s_j)) from the previous mode by a power (s doubles: a square root)
+            q = ts[j - 1] / ts[j]
+            e[j] = np.sqrt(e[j - 1]) if q == 0.5 else e[j - 1] ** q
+        # block sums over the sites of each pair of buses (no BLAS: small products thrash its threads)
+        sums = np.add.reduceat(np.add.reduceat(e, first, axis=1), first, axis=2)
+        out[d, :-1] = sums / pair_count
     return out
 
 
@@ -384,9 +387,10 @@ def mix_wvm(
         lo, hi = max(t0 - pad, 0), min(t1 + pad, n_t)
         modes, _ = wavelet_modes(f[lo:hi], DT_S)
         modes = modes[:, t0 - lo : t0 - lo + (t1 - t0)].reshape(ts.size, d1 - d0, MINUTES_PER_DAY, n_bus)
-        acc = np.zeros((d1 - d0, MINUTES_PER_DAY, n_bus))
+        acc = np.zeros((d1 - d0, _DAY_PARTS, MINUTES_PER_DAY // _DAY_PARTS, n_bus))
         for j in range(ts.size):
-            acc += modes[j] @ ltr[d0:d1, j]
+            part = modes[j].reshape(d1 - d0, _DAY_PARTS, -1, n_bus)
+            acc += part @ ltr[d0:d1, j, None]
         out[t0:t1] = acc.reshape(-1, n_bus)
     return out
 
