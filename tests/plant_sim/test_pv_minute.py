@@ -376,3 +376,14 @@ def test_households_spread_along_the_feeding_line_and_an_empty_bus_gets_one_site
     np.testing.assert_allclose(sites[0], [[12.5, 0.0], [37.5, 0.0], [62.5, 0.0], [87.5, 0.0]])
     np.testing.assert_allclose(sites[1], [[150.0, 0.0]])  # no households: the bus itself, straight on
     np.testing.assert_allclose(sites[2], [[100.0, 5.0], [100.0, 15.0]])  # second child turns left
+
+
+def test_plot_writes_one_panel_per_model(tmp_path):
+    from plant_sim.pv_minute_plot import plot_pv_minute_models
+
+    pv15, cs15 = _variable_days(n_days=2)
+    runs = {m: _run(m, pv15, cs15) for m in pm.PV_MINUTE_MODELS}
+    fig = plot_pv_minute_models(runs, day_index=1, path=tmp_path / "m.png", pv15_kw_per_kwp=pv15)
+    assert len(fig.axes) == 3 and (tmp_path / "m.png").stat().st_size > 10_000
+    with pytest.raises(ValueError, match="day 2"):
+        plot_pv_minute_models(runs, day_index=2)
