@@ -1,8 +1,17 @@
-"""The task sets of the paper's figures and tables, and the rows derived from their results.
+"""The task sets of the paper's figures and tables, the hosting-capacity criteria, and the rows of results.
 
 Every function here is pure: ``*_tasks`` build :class:`~plant_sim.reproduce.scenarios.Task` lists,
-``*_rows`` turn the matching results (same order) into the rows of ``results.json``. All closed-loop
-runs of the sweeps use the deterministic perfect-forecast mode (paper V.A-V.C) unless stated.
+``*_rows`` turn the matching results (same order) into the rows of ``results.json``, the ``*_passes``
+functions and :func:`dr_criteria` judge one result. All closed-loop runs of the sweeps use the
+deterministic perfect-forecast mode (paper V.A-V.C) unless stated.
+
+``base`` (the settings every task of a configuration shares) holds scenario fields
+(:data:`~plant_sim.reproduce.scenarios.SCENARIO_FIELDS`) and may hold the task fields ``pv_minute_model``
+and ``data_seed``, which :func:`~plant_sim.reproduce.scenarios.make_task` takes by name.
+
+Closed-loop results split the PV shed into the controller's plan (``energy_shed_planned_kwh``) and the
+plant's real-time guard (``energy_shed_realtime_kwh``), and report the heater energy the guard switched on
+(``guard_heater_energy_kwh``) before it sheds PV; the rows carry all three.
 """
 
 from __future__ import annotations
@@ -47,22 +56,109 @@ def dr_task(blocks: Blocks, base: dict[str, object], penetration: float) -> Task
     return loop(blocks, base, mode="perfect", guard=True, penetration=penetration)
 
 
+#: Of a configuration's ``base``, what decides the backflow limit (the no-DR schedule and the PV).
+_BACKFLOW_FIELDS = ("pv_minute_model", "data_seed", "seed", "ewh_demand_kwh_per_household_day")
+
+
+def backflow_limit_task(blocks: Blocks, base: dict[str, object], p_min_quantile: float = 0.0) -> Task:
+    """The backflow limit ``p_min_kw`` of a configuration, derived with the no-DR heater schedule.
+
+    ``p_min_quantile`` is the share of violating minutes allowed above the limit [-] (0: every minute
+    above it stayed within the 3 % rise; docs/decisions.md #5).
+    """
+    kw = {k: v for k, v in base.items() if k in _BACKFLOW_FIELDS}
+    return make_task("backflow_limit", blocks, **kw, p_min_quantile=float(p_min_quantile))
+
+
+#: The DR criteria, the headline first (SPEC §5): 3 % rise never exceeded and the year's shed within the
+#: curtailment limit; the paper's wording (voltage only); "DR without curtailment" (nothing shed).
+DR_CRITERIA = ("dr", "dr_voltage_only", "dr_without_curtailment")
+
+#: PV shed counted as none (numerical floor of the closed loop's energy balance) [kWh].
+ZERO_SHED_KWH = 1e-6
+
+
 def load_correlation_passes(result: Result) -> bool:
     """No minute over the 3 % rise."""
     return int(result["violation_minutes"]) == 0
 
 
-def dr_passes(result: Result, shed_tolerance_kwh: float = 0.0) -> bool:
-    """No minute over the 3 % rise and no PV shed beyond the tolerance (1e-6 kWh numerical floor)."""
-    return int(result["violation_minutes"]) == 0 and float(result["energy_shed_kwh"]) <= (
-        shed_tolerance_kwh + 1e-6
+def shed_pct_of_available(result: Result) -> float:
+    """PV shed (planned + guard) as a share of the available PV energy [%] (0 without PV)."""
+    available = float(result.get("pv_energy_kwh", 0.0))
+    return 100.0 * float(result["energy_shed_kwh"]) / available if available > 0 else 0.0
+
+
+def dr_voltage_only_passes(result: Result) -> bool:
+    """The paper's wording: no minute over the 3 % rise, whatever is shed."""
+    return int(result["violation_minutes"]) == 0
+
+
+def dr_without_curtailment_passes(result: Result) -> bool:
+    """No minute over the 3 % rise and nothing shed (at most :data:`ZERO_SHED_KWH`)."""
+    return dr_voltage_only_passes(result) and float(result["energy_shed_kwh"]) <= ZERO_SHED_KWH
+
+
+def dr_passes(result: Result, curtailment_limit_pct: float = 3.0) -> bool:
+    """No minute over the 3 % rise and the shed at most ``curtailment_limit_pct`` of the available PV.
+
+    The limit is the German planning rule for peak curtailment (EnWG §11 (2): 3 % of the yearly energy).
+    """
+    return dr_voltage_only_passes(result) and (
+        float(result["energy_shed_kwh"]) <= ZERO_SHED_KWH
+        or shed_pct_of_available(result) <= curtailment_limit_pct
     )
+
+
+def dr_criteria(result: Result, curtailment_limit_pct: float = 3.0) -> dict[str, bool]:
+    """Every criterion of :data:`DR_CRITERIA` on one closed-loop result."""
+    return {
+        "dr": dr_passes(result, curtailment_limit_pct),
+        "dr_voltage_only": dr_voltage_only_passes(result),
+        "dr_without_curtailment": dr_without_curtailment_passes(result),
+    }
+
+
+def guard_split(result: Result) -> dict[str, float]:
+    """The shed split (planned / guard) and the guard's heater energy of a closed-loop result [kWh]."""
+    return {
+        "energy_shed_planned_kwh": float(result["energy_shed_planned_kwh"]),
+        "energy_shed_realtime_kwh": float(result["energy_shed_realtime_kwh"]),
+        "guard_heater_energy_kwh": float(result["guard_heater_energy_kwh"]),
+        "guard_heater_minutes": int(result["guard_heater_minutes"]),
+    }
+
+
+def dr_run_row(penetration: float, result: Result, curtailment_limit_pct: float) -> dict[str, object]:
+    """One evaluated point of a DR search: its outcome for every criterion and what made it."""
+    return {
+        "penetration_pct": 100.0 * float(penetration),
+        "passed": dr_criteria(result, curtailment_limit_pct),
+        "violation_minutes": int(result["violation_minutes"]),
+        "max_voltage_rise_pu": float(result["max_voltage_rise_pu"]),
+        "energy_shed_kwh": float(result["energy_shed_kwh"]),
+        "shed_pct_of_available": shed_pct_of_available(result),
+        "pv_energy_kwh": float(result["pv_energy_kwh"]),
+        **guard_split(result),
+        "days_with_violations": list(result.get("days_with_violations", [])),
+        "top_shed_days": list(result.get("top_shed_days", [])),
+    }
+
+
+def load_correlation_run_row(penetration: float, result: Result) -> dict[str, object]:
+    """One evaluated point of a load-correlation search."""
+    return {
+        "penetration_pct": 100.0 * float(penetration),
+        "passed": load_correlation_passes(result),
+        "violation_minutes": int(result["violation_minutes"]),
+        "max_voltage_rise_pu": float(result["max_voltage_rise_pu"]),
+    }
 
 
 # -------------------------------------------------------------------------------------------- losses
 def losses_tasks(blocks: Blocks, base: dict[str, object], penetrations_pct: Sequence[float]) -> list[Task]:
-    """Closed loop with DR (perfect forecast) at every penetration of the losses figure."""
-    return [loop(blocks, base, mode="perfect", penetration=p / 100.0) for p in penetrations_pct]
+    """Closed loop with DR at every penetration of the losses figure (the DR search's task: shared runs)."""
+    return [dr_task(blocks, base, p / 100.0) for p in penetrations_pct]
 
 
 def losses_rows(penetrations_pct: Sequence[float], results: Sequence[Result]) -> list[dict[str, object]]:
@@ -72,6 +168,8 @@ def losses_rows(penetrations_pct: Sequence[float], results: Sequence[Result]) ->
             "losses_pct": float(r["losses_pct"]),
             "losses_kwh": float(r["losses_kwh"]),
             "energy_shed_kwh": float(r["energy_shed_kwh"]),
+            "shed_pct_of_available": shed_pct_of_available(r),
+            **guard_split(r),
             "violation_minutes": int(r["violation_minutes"]),
         }
         for p, r in zip(penetrations_pct, results, strict=True)
@@ -122,6 +220,7 @@ def grouping_rows(n_groups: Sequence[int], results: Sequence[Result]) -> list[di
                     "n_groups": int(g),
                     "pv_control": "on_off" if kind == "pv" and g < INDIVIDUAL_GROUPS else "ramp",
                     "energy_shed_kwh": float(r["energy_shed_kwh"]),
+                    **guard_split(r),
                     "total_cost_eur": float(r["total_cost_eur"]),
                     "switches_per_ewh_per_day": float(r["switches_per_ewh_per_day"]),
                     "energy_shed_increase_pct": increase_pct(r["energy_shed_kwh"], ref["energy_shed_kwh"]),
@@ -145,6 +244,7 @@ def switching_rows(c_sw_eur: Sequence[float], results: Sequence[Result]) -> list
             "c_sw_eur": float(c),
             "switches_per_ewh_per_day": float(r["switches_per_ewh_per_day"]),
             "energy_shed_kwh": float(r["energy_shed_kwh"]),
+            **guard_split(r),
             "total_cost_eur": float(r["total_cost_eur"]),
             "energy_shed_increase_pct": increase_pct(r["energy_shed_kwh"], ref["energy_shed_kwh"]),
             "total_cost_increase_pct": increase_pct(r["total_cost_eur"], ref["total_cost_eur"]),
@@ -179,8 +279,20 @@ def _spread(values: Sequence[float | None]) -> dict[str, float | None]:
 
 
 def forecast_rows(penetration: float, seeds: Sequence[int], results: Sequence[Result]) -> dict[str, object]:
-    """Per seed and aggregated: increase of MPC and day-ahead over perfect in energy shed and total cost."""
+    """Per seed and aggregated: increase of MPC and day-ahead over perfect in energy shed and total cost.
+
+    ``perfect``, ``mpc`` and ``day_ahead`` also hold the seed means of the shed, its split (planned,
+    guard) and the guard's heater energy [kWh].
+    """
     out: dict[str, object] = {"penetration_pct": 100.0 * penetration}
+    split_keys = ("energy_shed_kwh", "energy_shed_planned_kwh", "energy_shed_realtime_kwh")
+    split_keys += ("guard_heater_energy_kwh",)
+
+    def means(j: int) -> dict[str, float]:
+        rows = [results[3 * i + j] for i in range(len(seeds))]
+        return {k: float(np.mean([float(r[k]) for r in rows])) for k in split_keys}
+
+    out["perfect"] = {"mean": means(0)}
     for mode, j in (("mpc", 1), ("day_ahead", 2)):
         per_seed = []
         for i, s in enumerate(seeds):
@@ -189,6 +301,7 @@ def forecast_rows(penetration: float, seeds: Sequence[int], results: Sequence[Re
                 {
                     "seed": int(s),
                     "energy_shed_kwh": float(r["energy_shed_kwh"]),
+                    **guard_split(r),
                     "energy_shed_perfect_kwh": float(ref["energy_shed_kwh"]),
                     "total_cost_eur": float(r["total_cost_eur"]),
                     "total_cost_perfect_eur": float(ref["total_cost_eur"]),
@@ -206,6 +319,7 @@ def forecast_rows(penetration: float, seeds: Sequence[int], results: Sequence[Re
             "energy_shed_increase_pct": shed["mean"],
             "total_cost_increase_pct": cost["mean"],
             "energy_shed_increase_kwh": float(np.mean([p["energy_shed_increase_kwh"] for p in per_seed])),
+            "mean": means(j),
             "energy_shed_increase_spread": shed,
             "total_cost_increase_spread": cost,
             "per_seed": per_seed,
