@@ -1,14 +1,15 @@
 """Task definitions, the three variants of the reproduction and the content hash of a task.
 
 A :class:`Task` is one independent run: a closed loop (``kind="loop"``) over one or more blocks of
-contiguous days, or a power-flow-only load-correlation study (``kind="load_correlation"``). It is a small,
+contiguous days, a power-flow-only load-correlation study (``kind="load_correlation"``) or the derivation
+of the backflow limit ``p_min_kw`` (``kind="backflow_limit"``). It is a small,
 hashable, picklable value, so the same object is sent to a local process pool or a remote Dask cluster
 and names its own cache entry: :func:`task_key` hashes the task's content with :func:`code_version`.
 
 The variants (:class:`Variant`) fix the days and the sweep points:
 
 ========= =============================================================================================
-full      the whole kept year as one block; every sweep point of the issue; 3 forecast seeds
+full      the whole kept year as one block; every sweep point; 3 forecast seeds
 quick     1 week per season for the sweeps, each season's 3 sunniest-centred days for the hosting
           searches (:func:`season_weeks`), the April and July weeks for Table II; fewer points; 2 seeds
 smoke     two June days; 2-3 points per sweep; coarse searches (CI only, the numbers mean little)
@@ -24,14 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-#: Backflow limit of the reference feeder and year, derived by ``pvdr feeder-report`` (docs/decisions.md #5)
-#: [kW]. A parameter of the reproduction (``--p-min-kw``), never tuned toward the paper.
-REFERENCE_P_MIN_KW = -155.0
-
 #: The penetration of the grouping and forecast studies (paper V.B, V.D) [-].
 STUDY_PENETRATION = 0.7
 
-KINDS = ("loop", "load_correlation")
+KINDS = ("loop", "load_correlation", "backflow_limit")
 
 #: Scenario fields a task may set (the rest keep :class:`plant_sim.closed_loop.Scenario`'s defaults).
 SCENARIO_FIELDS = (
@@ -46,6 +43,8 @@ SCENARIO_FIELDS = (
     "c_shed_eur_per_kwh",
     "seed",
     "guard",
+    "ewh_demand_kwh_per_household_day",
+    "p_min_quantile",
 )
 
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
@@ -74,19 +73,23 @@ class Task:
 
     Attributes
     ----------
-    kind : ``"loop"`` (closed loop through the in-process controller) or ``"load_correlation"``
-        (EWHs on the no-DR schedule, guard off, PV at ``penetration``: power flow only, see
-        :mod:`plant_sim.reproduce.runner`).
+    kind : ``"loop"`` (closed loop through the in-process controller), ``"load_correlation"``
+        (EWHs on the no-DR schedule, guard off, PV at ``penetration``: power flow only) or
+        ``"backflow_limit"`` (``p_min_kw`` derived with the no-DR schedule); see
+        :mod:`plant_sim.reproduce.runner`.
     scenario : sorted ``(name, value)`` pairs of :data:`SCENARIO_FIELDS` [units as in ``Scenario``].
     blocks : ``(start_day, n_days)`` runs of contiguous kept days; each block starts from the seeded
         initial SoC [-].
     data_seed : seed of the reference year's minute disaggregation [-].
+    pv_minute_model : how the reference year's PV is spread to minutes and buses
+        (:data:`plant_sim.pv_minute.PV_MINUTE_MODELS`).
     """
 
     kind: str
     scenario: tuple[tuple[str, object], ...]
     blocks: tuple[tuple[int, int], ...]
     data_seed: int = 0
+    pv_minute_model: str = "wvm"
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -108,6 +111,7 @@ class Task:
             "scenario": self.params,
             "blocks": [list(b) for b in self.blocks],
             "data_seed": self.data_seed,
+            "pv_minute_model": self.pv_minute_model,
         }
 
     def label(self) -> str:
@@ -122,13 +126,21 @@ class Task:
         return " ".join(bits)
 
 
-def make_task(kind: str, blocks: tuple[tuple[int, int], ...], data_seed: int = 0, **scenario: object) -> Task:
+def make_task(
+    kind: str,
+    blocks: tuple[tuple[int, int], ...],
+    data_seed: int = 0,
+    pv_minute_model: str = "wvm",
+    **scenario: object,
+) -> Task:
     """Build a :class:`Task`; penetrations are rounded to 1e-6 so that searches hit the cache exactly."""
     if "penetration" in scenario:
         scenario["penetration"] = round(float(scenario["penetration"]), 6)
     if "c_sw_eur" in scenario:
         scenario["c_sw_eur"] = float(scenario["c_sw_eur"])
-    return Task(kind, tuple(sorted(scenario.items())), tuple(tuple(b) for b in blocks), data_seed)
+    return Task(
+        kind, tuple(sorted(scenario.items())), tuple(tuple(b) for b in blocks), data_seed, pv_minute_model
+    )
 
 
 def _file_digest(path: Path) -> str:
@@ -183,33 +195,43 @@ class Variant:
     search_blocks : the days of the hosting-capacity searches (the quick variant takes the days that bind
         the hosting capacity: each season's sunniest).
     forecast_blocks : the days of Table II (MPC asks the controller 24 times a day: the costliest runs).
-    resolution_pct : width of the final bracket of the hosting-capacity searches [percentage points].
-    search_hi_pct : upper end of the searches' first bracket [%].
+    backflow_blocks : the days the backflow limit ``p_min_kw`` is derived from (the whole year unless
+        smoke).
+    resolution_pct : width of the final bracket of the headline searches [percentage points].
+    scan_step_pct : step of the DR searches' scan (from the DACHCZ capacity up) [percentage points].
+    scan_margin_steps : scan steps evaluated past the highest first failure of the DR criteria [-].
+    sensitivity_resolution_pct, sensitivity_scan_step_pct, sensitivity_margin_steps : the same for the
+        DR searches of the sensitivity configurations (other PV minute models, other flexible energy),
+        coarser to keep the run within its time budget.
+    search_hi_pct : upper end of the searches [%].
     loss_penetrations_pct : penetrations of the losses figure [%].
     n_groups : numbers of EWH / PV groups of the grouping figures [-].
     c_sw_eur : switching penalties [EUR per action].
     forecast_seeds : seeds of the forecast errors (and initial SoC) of Table II [-].
-    shed_tolerance_kwh : PV shed allowed at the DR hosting capacity [kWh] (SPEC §5: default 0).
     """
 
     name: str
     blocks: tuple[tuple[int, int], ...]
     search_blocks: tuple[tuple[int, int], ...]
     forecast_blocks: tuple[tuple[int, int], ...]
+    backflow_blocks: tuple[tuple[int, int], ...]
     resolution_pct: float = 0.5
+    scan_step_pct: float = 2.5
+    scan_margin_steps: int = 1
+    sensitivity_resolution_pct: float = 2.5
+    sensitivity_scan_step_pct: float = 5.0
+    sensitivity_margin_steps: int = 0
     search_hi_pct: float = 100.0
     loss_penetrations_pct: tuple[float, ...] = (0, 10, 20, 24, 30, 40, 50, 60, 70, 80)
     n_groups: tuple[int, ...] = (1, 2, 4, 5, 10, 20)
     c_sw_eur: tuple[float, ...] = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
     forecast_seeds: tuple[int, ...] = (0, 1, 2)
-    shed_tolerance_kwh: float = 0.0
     notes: tuple[str, ...] = field(default_factory=tuple)
 
     def to_dict(self) -> dict[str, object]:
         d = asdict(self)
-        d["blocks"] = [list(b) for b in self.blocks]
-        d["search_blocks"] = [list(b) for b in self.search_blocks]
-        d["forecast_blocks"] = [list(b) for b in self.forecast_blocks]
+        for key in ("blocks", "search_blocks", "forecast_blocks", "backflow_blocks"):
+            d[key] = [list(b) for b in getattr(self, key)]
         return d
 
 
@@ -276,9 +298,9 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
     weeks. (Session 1 had to cut this to one day per season while the controller needed seconds per
     perfect-forecast day; with the faster controller the weeks fit the 10 minutes again.)
     """
+    whole = ((0, len(day_start)),)
     if name == "full":
-        whole = ((0, len(day_start)),)
-        return Variant("full", whole, whole, whole, notes=("the whole kept year as one block",))
+        return Variant("full", whole, whole, whole, whole, notes=("the whole kept year as one block",))
     if name == "quick":
         weeks = mid_season_blocks(day_start, 7)
         return Variant(
@@ -286,6 +308,7 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
             weeks,
             season_weeks(day_start, pv_p_kw_per_kwp, 3),
             tuple(b for b in weeks if b[0] in (day_near(day_start, 4, 15), day_near(day_start, 7, 15))),
+            whole,
             search_hi_pct=80.0,
             loss_penetrations_pct=(0, 20, 30, 40, 60, 80),
             n_groups=(1, 2, 5, 20),
@@ -293,8 +316,10 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
             forecast_seeds=(0, 1),
             notes=(
                 "sweeps and losses on one week per season (from the 15th of January, April, July, October); "
-                "hosting-capacity searches on each season's sunniest day and its two neighbours; Table II on "
-                "the April and July weeks; fewer sweep points; 2 forecast seeds",
+                "hosting-capacity searches on each season's sunniest day and its two neighbours (so the DR "
+                "shed share of the available PV is that of sunny days, higher than the year's); p_min "
+                "derived from the whole year; Table II on the April and July weeks; fewer sweep points; "
+                "2 forecast seeds",
             ),
         )
     if name == "smoke":
@@ -304,12 +329,16 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
             block,
             block,
             block,
+            block,
             resolution_pct=10.0,
+            scan_step_pct=20.0,
+            sensitivity_resolution_pct=25.0,
+            sensitivity_scan_step_pct=25.0,
             search_hi_pct=80.0,
             loss_penetrations_pct=(0, 40, 80),
             n_groups=(1, 20),
             c_sw_eur=(0.0, 0.1, 1.0),
             forecast_seeds=(0, 1),
-            notes=("CI smoke test: two June days, coarse searches; the numbers mean little",),
+            notes=("CI smoke test: two June days (p_min derived from them too), coarse searches",),
         )
     raise ValueError(f"variant must be full, quick or smoke, got {name!r}")
