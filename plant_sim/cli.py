@@ -346,10 +346,38 @@ def reproduce_cmd(
     workers: Annotated[int | None, typer.Option(help="Local workers (default: the cores).")] = None,
     engine: Annotated[str, typer.Option(help="dask (LocalCluster), pool or serial.")] = "dask",
     cache: Annotated[Path | None, typer.Option(help="Result cache directory (default OUT/cache).")] = None,
-    p_min_kw: Annotated[float, typer.Option(help="Backflow limit [kW].")] = REFERENCE_P_MIN_KW,
-    shed_tolerance_kwh: Annotated[
-        float, typer.Option(help="PV shed allowed at the DR hosting capacity [kWh].")
+    p_min_kw: Annotated[
+        float | None,
+        typer.Option(help="Backflow limit [kW] for every configuration (default: derived per PV model)."),
+    ] = None,
+    p_min_quantile: Annotated[
+        float, typer.Option(help="Share of violating minutes allowed above a derived p_min [-] (0: safe).")
     ] = 0.0,
+    curtailment_limit_pct: Annotated[
+        float,
+        typer.Option(
+            help="PV shed allowed at the DR hosting capacity [% of the available PV] (EnWG §11 (2))."
+        ),
+    ] = 3.0,
+    pv_minute_model: Annotated[
+        str, typer.Option(help="Headline PV minute model: wvm, point_sensor or interpolated.")
+    ] = "wvm",
+    flexible_energy_kwh_per_day: Annotated[
+        float | None,
+        typer.Option(
+            help="Heaters' daily hot-water energy, feeder total [kWh/day] (default: the data's, 206)."
+        ),
+    ] = None,
+    flex_sensitivity_kwh_per_day: Annotated[
+        list[float] | None,
+        typer.Option(help="Further flexible energies for Table I as sensitivities [kWh/day] (repeatable)."),
+    ] = None,
+    sensitivity: Annotated[
+        bool,
+        typer.Option(
+            "--sensitivity/--no-sensitivity", help="Table I under the other PV models and flexible energies."
+        ),
+    ] = True,
 ) -> None:
     """Reproduce the paper: Tables I and II, the sweeps and every figure (docs/reproduction.md)."""
     from tqdm import tqdm
@@ -360,6 +388,18 @@ def reproduce_cmd(
     if quick and smoke:
         raise _fail("--quick and --smoke exclude each other")
     variant = "smoke" if smoke else "quick" if quick else "full"
+    try:
+        settings = Settings(
+            p_min_kw=p_min_kw,
+            p_min_quantile=p_min_quantile,
+            curtailment_limit_pct=curtailment_limit_pct,
+            pv_minute_model=pv_minute_model,
+            flexible_energy_kwh_per_day=flexible_energy_kwh_per_day,
+            sensitivity_flexible_energy_kwh_per_day=tuple(flex_sensitivity_kwh_per_day or (360.0,)),
+            sensitivity=sensitivity,
+        )
+    except ValueError as exc:
+        raise _fail(str(exc)) from None
     with tqdm(unit="task", desc=f"reproduce {variant}", disable=None, leave=False) as bar:
 
         def on_task(task, result, cached) -> None:
@@ -374,7 +414,7 @@ def reproduce_cmd(
                 workers=workers,
                 scheduler_address=dask_scheduler,
                 cache_dir=cache,
-                settings=Settings(p_min_kw=p_min_kw, shed_tolerance_kwh=shed_tolerance_kwh),
+                settings=settings,
                 on_task=on_task,
                 say=lambda m: bar.write(f"... {m}", file=sys.stderr),
             )

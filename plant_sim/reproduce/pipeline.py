@@ -1,17 +1,30 @@
-"""The whole reproduction: which tasks run in which round, and every number of ``results.json``.
+"""The whole reproduction: which tasks run when, and every number of ``results.json``.
 
-Every independent run (losses, grouping, switching penalty, Table II at 70 %) and the first ``k`` points
-(``k`` = workers) of both hosting-capacity searches go into one :class:`~plant_sim.reproduce.queue.TaskQueue`.
-The searches are generators (:func:`plant_sim.reproduce.hosting.k_section`): as soon as a search round's
-points are answered its next round is queued, ahead of the sweeps; when the DR search ends, Table II at
-the DR hosting capacity is queued (next in line). So no worker waits for a round while work is left.
+Table I is computed for several *configurations*: the headline one (the selected PV minute model, the
+data's flexible energy) and, as sensitivities, each other PV minute model and each other daily flexible
+energy of the heaters (default PV model). Per configuration:
+
+1. a ``backflow_limit`` task derives ``p_min_kw`` for that PV model and heater demand (skipped when the
+   user overrides ``p_min_kw``, which then applies to every configuration);
+2. with that ``p_min_kw``, the load-correlation search (:func:`~plant_sim.reproduce.hosting.k_section`;
+   the outcome is physically monotone) and the DR search
+   (:func:`~plant_sim.reproduce.hosting.scan_refine`: scan from the DACHCZ capacity, then refinement;
+   no monotonicity assumed) run; the DR search judges the three DR criteria
+   (:data:`~plant_sim.reproduce.sweeps.DR_CRITERIA`) on the same closed-loop runs.
+
+The independent runs (losses, grouping, switching penalty, Table II at 70 %) use the headline
+configuration and its ``p_min_kw``; they are queued as soon as it is known. Everything goes into one
+:class:`~plant_sim.reproduce.queue.TaskQueue`: each search round is queued the moment the previous one is
+answered, and Table II at the DR hosting capacity the moment the headline DR search ends, so no worker
+waits for a round while work is left. Identical tasks (a DR search point on the losses grid) run once.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -19,14 +32,18 @@ from plant_sim.dachcz import dachcz_hosting_capacity, kwp_per_household_at_penet
 from plant_sim.ewh import EwhParams
 from plant_sim.reproduce import sweeps
 from plant_sim.reproduce.cache import CachedRunner
-from plant_sim.reproduce.hosting import SearchResult, k_section
+from plant_sim.reproduce.hosting import ScanResult, SearchResult, k_section, scan_refine
 from plant_sim.reproduce.queue import TaskQueue
-from plant_sim.reproduce.scenarios import REFERENCE_P_MIN_KW, STUDY_PENETRATION, Variant, make_variant
+from plant_sim.reproduce.scenarios import STUDY_PENETRATION, Variant, make_variant
 
-#: Queue priorities (lower runs first): the searches' chains, the runs that wait for a search, the sweeps.
-PRIORITY_SEARCH, PRIORITY_AFTER_SEARCH, PRIORITY_SWEEP = 0, 1, 2
+#: Queue priorities (lower runs first): the headline chain, what waits for it, the sensitivities, sweeps.
+PRIORITY_SEARCH, PRIORITY_AFTER_SEARCH, PRIORITY_SENSITIVITY, PRIORITY_SWEEP = 0, 1, 2, 3
 
-#: The paper's numbers (SPEC §6), for the report's "paper" column.
+#: The PV minute models (:data:`plant_sim.pv_minute.PV_MINUTE_MODELS`), the default first.
+PV_MINUTE_MODELS = ("wvm", "point_sensor", "interpolated")
+
+#: The paper's numbers (SPEC §6), for the report's "paper" column. The paper gives one DR number, under its
+#: own wording (voltage only: it sheds "in extreme situations also some PV generation").
 PAPER = {
     "hosting_capacity_pct": {"dachcz": 28.57, "load_correlation": 39.97, "dr": 52.78},
     "kwp_per_household": {"dachcz": 0.865, "load_correlation": 1.209, "dr": 1.597},
@@ -37,7 +54,11 @@ PAPER = {
     "mpc_vs_perfect": {"energy_shed_increase_pct": 4.17, "total_cost_increase_pct": 1.07},
     "day_ahead_vs_perfect": {"energy_shed_increase_pct": 29.61, "total_cost_increase_pct": 7.61},
     "passive_peak_kw": 220.0,
+    "flexible_energy_kwh_per_day": 360.0,
 }
+
+#: The hosting capacities of Table I, in the report's order.
+TABLE1_KEYS = ("dachcz", "load_correlation", *sweeps.DR_CRITERIA)
 
 
 @dataclass(frozen=True)
@@ -46,17 +67,142 @@ class Settings:
 
     Attributes
     ----------
-    p_min_kw, p_max_kw : transformer limits [kW] (``p_min_kw`` derived by ``pvdr feeder-report``).
+    p_min_kw : backflow limit for every configuration [kW]; ``None`` derives it per configuration
+        (``backflow_limit`` tasks, docs/decisions.md #5).
+    p_min_quantile : share of violating minutes allowed above a derived ``p_min_kw`` [-] (0: safe).
+    p_max_kw : transformer import limit [kW].
     data_seed : seed of the reference year's disaggregation [-].
-    shed_tolerance_kwh : PV shed allowed at the DR hosting capacity [kWh].
+    curtailment_limit_pct : PV shed (planned + guard) allowed at the DR hosting capacity, as a share of the
+        year's available PV energy [%] (EnWG §11 (2) "Spitzenkappung": 3).
+    pv_minute_model : the headline PV minute model (:data:`PV_MINUTE_MODELS`).
+    flexible_energy_kwh_per_day : the heaters' daily hot-water energy, feeder total, of the headline
+        configuration [kWh/day]; ``None`` = the data's (heaters x households per heater x 1.03 kWh).
+    sensitivity_flexible_energy_kwh_per_day : further flexible energies for Table I as sensitivities
+        (default PV model) [kWh/day]; the paper states 360 (20 x 4.5 kW x 4 h).
+    sensitivity : run the sensitivities (other PV models, other flexible energies) at all.
     k : penetrations per search round (default: the engine's workers) [-].
     """
 
-    p_min_kw: float = REFERENCE_P_MIN_KW
+    p_min_kw: float | None = None
+    p_min_quantile: float = 0.0
     p_max_kw: float = 220.0
     data_seed: int = 0
-    shed_tolerance_kwh: float = 0.0
+    curtailment_limit_pct: float = 3.0
+    pv_minute_model: str = "wvm"
+    flexible_energy_kwh_per_day: float | None = None
+    sensitivity_flexible_energy_kwh_per_day: tuple[float, ...] = (360.0,)
+    sensitivity: bool = True
     k: int | None = None
+
+    def __post_init__(self) -> None:
+        problems = []
+        if self.pv_minute_model not in PV_MINUTE_MODELS:
+            problems.append(
+                f"pv_minute_model must be one of {PV_MINUTE_MODELS}, got {self.pv_minute_model!r}"
+            )
+        if not (math.isfinite(self.curtailment_limit_pct) and self.curtailment_limit_pct >= 0):
+            problems.append(f"curtailment_limit_pct must be >= 0, got {self.curtailment_limit_pct}")
+        if not 0.0 <= self.p_min_quantile < 1.0:
+            problems.append(f"p_min_quantile must be in [0, 1), got {self.p_min_quantile}")
+        flex = [self.flexible_energy_kwh_per_day, *self.sensitivity_flexible_energy_kwh_per_day]
+        if any(x is not None and not (math.isfinite(x) and x > 0) for x in flex):
+            problems.append(f"flexible energies must be > 0 kWh/day, got {flex}")
+        if problems:
+            raise ValueError("; ".join(problems))
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One configuration of Table I.
+
+    Attributes
+    ----------
+    name : label (``"wvm"``, ``"point_sensor, 360 kWh/day"`` ...).
+    pv_minute_model : PV minute model of every task.
+    flexible_energy_kwh_per_day : heaters' daily hot-water energy, feeder total [kWh/day].
+    ewh_demand_kwh_per_household_day : the same per household [kWh/day]; ``None`` keeps the data's default
+        (the scenario field is then not set).
+    headline : the headline configuration (its numbers are the top-level ones of ``results.json``).
+    scan_step, resolution, margin_steps : the DR search's scan step and final bracket [-] and margin [-].
+    lc_resolution : the load-correlation search's final bracket [-].
+    """
+
+    name: str
+    pv_minute_model: str
+    flexible_energy_kwh_per_day: float
+    ewh_demand_kwh_per_household_day: float | None
+    headline: bool
+    scan_step: float
+    resolution: float
+    margin_steps: int
+    lc_resolution: float
+
+    def demand_kwh_per_household_day(self) -> float:
+        """Hot-water energy per household and day [kWh]."""
+        d = self.ewh_demand_kwh_per_household_day
+        return float(EwhParams().demand_kwh_per_household_day) if d is None else float(d)
+
+    def to_dict(self) -> dict[str, object]:
+        d = asdict(self)
+        d["ewh_demand_kwh_per_household_day"] = self.demand_kwh_per_household_day()
+        for key in ("scan_step", "resolution", "lc_resolution"):
+            d[f"{key}_pct"] = 100.0 * d.pop(key)
+        return d
+
+
+def flexible_energy_kwh_per_day(demand_kwh_per_household_day: float, households_with_ewh: int) -> float:
+    """The heaters' daily hot-water energy, feeder total [kWh/day] (ours: 200 x 1.03 = 206)."""
+    return float(demand_kwh_per_household_day) * int(households_with_ewh)
+
+
+def demand_for_flexible_energy(flexible_kwh_per_day: float, households_with_ewh: int) -> float:
+    """Hot-water energy per household and day that gives the feeder total ``flexible_kwh_per_day`` [kWh]."""
+    return float(flexible_kwh_per_day) / int(households_with_ewh)
+
+
+def flex_key(value_kwh_per_day: float) -> str:
+    """The key of a flexible energy in ``results.json`` (``"206"``, ``"360"``)."""
+    return f"{round(float(value_kwh_per_day), 1):g}"
+
+
+def configurations(st: Settings, v: Variant, households_with_ewh: int) -> list[Configuration]:
+    """The headline configuration, then the sensitivities (other PV models, other flexible energies)."""
+    default_flex = flexible_energy_kwh_per_day(EwhParams().demand_kwh_per_household_day, households_with_ewh)
+    flex = default_flex if st.flexible_energy_kwh_per_day is None else float(st.flexible_energy_kwh_per_day)
+    demand = (
+        None
+        if st.flexible_energy_kwh_per_day is None
+        else demand_for_flexible_energy(flex, households_with_ewh)
+    )
+
+    def cfg(model: str, fl: float, dem: float | None, headline: bool) -> Configuration:
+        name = model if flex_key(fl) == flex_key(flex) else f"{model}, {flex_key(fl)} kWh/day"
+        fine = headline
+        return Configuration(
+            name,
+            model,
+            fl,
+            dem,
+            headline,
+            (v.scan_step_pct if fine else v.sensitivity_scan_step_pct) / 100.0,
+            (v.resolution_pct if fine else v.sensitivity_resolution_pct) / 100.0,
+            v.scan_margin_steps if fine else v.sensitivity_margin_steps,
+            v.resolution_pct / 100.0,
+        )
+
+    out = [cfg(st.pv_minute_model, flex, demand, True)]
+    if not st.sensitivity:
+        return out
+    out += [cfg(m, flex, demand, False) for m in PV_MINUTE_MODELS if m != st.pv_minute_model]
+    seen = {flex_key(flex)}
+    for fl in st.sensitivity_flexible_energy_kwh_per_day:
+        if flex_key(fl) in seen:
+            continue
+        seen.add(flex_key(fl))
+        out.append(
+            cfg(st.pv_minute_model, float(fl), demand_for_flexible_energy(fl, households_with_ewh), False)
+        )
+    return out
 
 
 def controller_answers(results: list[dict[str, object]]) -> dict[str, object]:
@@ -83,16 +229,110 @@ def controller_answers(results: list[dict[str, object]]) -> dict[str, object]:
     }
 
 
-def _drive(searches: dict[str, object], pending: dict[str, list[float]], outcomes: dict[str, list[bool]]):
-    """Advance every search by one round; returns the finished ones' results."""
-    finished: dict[str, SearchResult] = {}
-    for name in list(pending):
-        try:
-            pending[name] = searches[name].send(outcomes[name])
-        except StopIteration as stop:
-            finished[name] = stop.value
-            del pending[name]
-    return finished
+def p_min_entry(result: dict[str, object] | None, override_kw: float | None) -> dict[str, object]:
+    """The backflow limit of a configuration: derived (a ``backflow_limit`` result) or the user's."""
+    if override_kw is not None:
+        return {"p_min_kw": float(override_kw), "derived": False, "quantile": None}
+    assert result is not None
+    return {
+        "p_min_kw": float(result["p_min_kw"]),
+        "derived": True,
+        "quantile": float(result["quantile"]),
+        "n_violating_minutes": int(result["n_violating_minutes"]),
+        "penetrations_pct": [float(p) for p in result["penetrations_pct"]],
+    }
+
+
+def _row_at(rows: list[dict[str, object]], pen: float) -> dict[str, object] | None:
+    for row in rows:
+        if abs(float(row["penetration_pct"]) - 100.0 * pen) < 1e-6:
+            return row
+    return None
+
+
+def dr_points(scan: ScanResult, rows: list[dict[str, object]]) -> dict[str, dict[str, object]]:
+    """Per DR criterion: the evaluated run at its hosting capacity and at its first failure above it.
+
+    ``at`` is ``None`` when the capacity is the search's floor (zero PV: nothing runs, nothing is shed);
+    ``first_failure_above`` is ``None`` when the criterion never failed (capped).
+    """
+    out = {}
+    for name, b in scan.criteria.items():
+        out[name] = {
+            "penetration_pct": 100.0 * b.value,
+            "at": _row_at(rows, b.value),
+            "first_failure_above": None if b.capped else _row_at(rows, b.hi),
+        }
+    return out
+
+
+def table1_entry(
+    cfg: Configuration,
+    dachcz_pct: float,
+    dachcz_kwp_hh: float,
+    lc: SearchResult,
+    lc_rows: list[dict[str, object]],
+    dr: ScanResult,
+    dr_rows: list[dict[str, object]],
+    p_min: dict[str, object],
+    capacity_factor: float,
+    consumption_kwh_per_household_year: float,
+) -> dict[str, object]:
+    """Table I of one configuration and its searches, as in ``results.json`` (pure)."""
+    hc = {"dachcz": dachcz_pct, "load_correlation": 100.0 * lc.value}
+    hc.update({c: 100.0 * dr.value(c) for c in sweeps.DR_CRITERIA})
+    kwp = {
+        key: (
+            dachcz_kwp_hh
+            if key == "dachcz"
+            else kwp_per_household_at_penetration(
+                val / 100.0, capacity_factor, consumption_kwh_per_household_year
+            )
+        )
+        for key, val in hc.items()
+    }
+    rows = sorted(dr_rows, key=lambda r: float(r["penetration_pct"]))
+    points = dr_points(dr, rows)
+    at = points["dr"]["at"]
+    return {
+        "configuration": cfg.to_dict(),
+        "pv_minute_model": cfg.pv_minute_model,
+        "flexible_energy_kwh_per_day": cfg.flexible_energy_kwh_per_day,
+        "ewh_demand_kwh_per_household_day": cfg.demand_kwh_per_household_day(),
+        "consumption_kwh_per_household_year": consumption_kwh_per_household_year,
+        "p_min_kw": p_min,
+        "hosting_capacity_pct": hc,
+        "kwp_per_household": kwp,
+        "dr_shed_pct_at_hosting_capacity": float(at["shed_pct_of_available"]) if at else 0.0,
+        "dr_shed_kwh_at_hosting_capacity": float(at["energy_shed_kwh"]) if at else 0.0,
+        "dr_at_hosting_capacity": points,
+        "hosting_search": {
+            "load_correlation": {
+                **lc.to_dict(),
+                "monotone_by_physics": True,
+                "runs": sorted(lc_rows, key=lambda r: float(r["penetration_pct"])),
+            },
+            "dr": {**dr.to_dict(), "monotone_by_physics": False, "runs": rows},
+        },
+    }
+
+
+@dataclass
+class _ConfigRun:
+    """Book-keeping of one configuration while its tasks run."""
+
+    cfg: Configuration
+    base: dict[str, object]
+    consumption: float
+    dachcz_pct: float
+    priority: int
+    p_min: dict[str, object] | None = None
+    searches: dict[str, object] = field(default_factory=dict)
+    rows: dict[str, list[dict[str, object]]] = field(
+        default_factory=lambda: {"load_correlation": [], "dr": []}
+    )
+    rounds: dict[str, int] = field(default_factory=lambda: {"load_correlation": 0, "dr": 0})
+    found: dict[str, object] = field(default_factory=dict)
 
 
 def reproduce(
@@ -107,8 +347,8 @@ def reproduce(
     ----------
     variant_name : ``full``, ``quick`` or ``smoke``.
     runner : runs batches of tasks on an engine through the cache.
-    settings : limits, seeds and tolerances.
-    say : called with a short message at each round (the CLI prints it).
+    settings : limits, seeds, the curtailment limit, the PV model and the sensitivities.
+    say : called with a short message at each step (the CLI prints it).
     """
     from plant_sim.feeder_io import load_reference_feeder
     from plant_sim.reference_data import load_reference_year
@@ -120,103 +360,157 @@ def reproduce(
     feeder = load_reference_feeder()
     v: Variant = make_variant(variant_name, year.day_start, year.pv_p_kw_per_kwp)
     blocks = v.blocks
-    base: dict[str, object] = {"p_min_kw": st.p_min_kw, "p_max_kw": st.p_max_kw, "seed": 0}
     k = st.k or max(1, int(getattr(runner.engine, "n_workers", 1)))
     cf = year.capacity_factor
-    cons = year.passive_kwh_per_household_year + 365.0 * float(EwhParams().demand_kwh_per_household_day)
-
-    def kwp_hh(pen_pct: float) -> float:
-        return kwp_per_household_at_penetration(pen_pct / 100.0, cf, cons)
-
+    ewh = EwhParams()
+    households_with_ewh = int(np.sum(feeder.has_ewh)) * int(ewh.households_per_heater)
     dachcz = dachcz_hosting_capacity(feeder)
-    dachcz_pct = 100.0 * penetration(dachcz.kwp_per_household, cf, cons)
-
-    # The independent runs (queued with the searches below).
-    loss_t = sweeps.losses_tasks(blocks, base, v.loss_penetrations_pct)
-    group_t = sweeps.grouping_tasks(blocks, base, v.n_groups)
-    sw_t = sweeps.switching_tasks(blocks, base, v.c_sw_eur)
-    fc70_t = sweeps.forecast_tasks(v.forecast_blocks, base, STUDY_PENETRATION, v.forecast_seeds)
-    independent = loss_t + group_t + sw_t + fc70_t
-
     hi = v.search_hi_pct / 100.0
-    res = v.resolution_pct / 100.0
-    searches = {"load_correlation": k_section(0.0, hi, res, k), "dr": k_section(0.0, hi, res, k)}
-    make = {
-        "load_correlation": lambda p: sweeps.load_correlation_task(v.search_blocks, base, p),
-        "dr": lambda p: sweeps.dr_task(v.search_blocks, base, p),
-    }
-    passes = {
-        "load_correlation": sweeps.load_correlation_passes,
-        "dr": lambda r: sweeps.dr_passes(r, st.shed_tolerance_kwh),
-    }
-    search_runs: dict[str, list[dict[str, object]]] = {"load_correlation": [], "dr": []}
-    search_rounds = {"load_correlation": 0, "dr": 0}
-    found: dict[str, SearchResult] = {}
+    limit = st.curtailment_limit_pct
+
+    runs: dict[str, _ConfigRun] = {}
+    for cfg in configurations(st, v, households_with_ewh):
+        base: dict[str, object] = {"p_max_kw": st.p_max_kw, "seed": 0, "data_seed": st.data_seed}
+        base["pv_minute_model"] = cfg.pv_minute_model
+        if cfg.ewh_demand_kwh_per_household_day is not None:
+            base["ewh_demand_kwh_per_household_day"] = cfg.ewh_demand_kwh_per_household_day
+        cons = year.passive_kwh_per_household_year + 365.0 * cfg.demand_kwh_per_household_day()
+        runs[cfg.name] = _ConfigRun(
+            cfg,
+            base,
+            cons,
+            100.0 * penetration(dachcz.kwp_per_household, cf, cons),
+            PRIORITY_SEARCH if cfg.headline else PRIORITY_SENSITIVITY,
+        )
+    head = next(c for c in runs.values() if c.cfg.headline)
+
     got: dict[str, list[dict[str, object]]] = {}
     every: list[dict[str, object]] = []
     queue = TaskQueue(runner)
+    make = {
+        "load_correlation": lambda c, p: sweeps.load_correlation_task(v.search_blocks, c.base, p),
+        "dr": lambda c, p: sweeps.dr_task(v.search_blocks, c.base, p),
+    }
 
-    def collect(name: str) -> Callable[[list[dict[str, object]]], None]:
+    def outcome(name: str, r: dict[str, object]) -> object:
+        return (
+            sweeps.load_correlation_passes(r) if name == "load_correlation" else sweeps.dr_criteria(r, limit)
+        )
+
+    def row(name: str, p: float, r: dict[str, object]) -> dict[str, object]:
+        if name == "load_correlation":
+            return sweeps.load_correlation_run_row(p, r)
+        return sweeps.dr_run_row(p, r, limit)
+
+    def collect(key: str) -> Callable[[list[dict[str, object]]], None]:
         def done(out: list[dict[str, object]]) -> None:
-            got[name] = out
+            got[key] = out
             every.extend(out)
 
         return done
 
-    def search_round(name: str, points: list[float]) -> None:
-        search_rounds[name] += 1
+    def search_round(c: _ConfigRun, name: str, points: list[float]) -> None:
+        c.rounds[name] += 1
         pts = ", ".join(f"{100 * p:.2f}" for p in points)
-        say(f"{name} search, round {search_rounds[name]}: {pts} %")
+        say(f"[{c.cfg.name}] {name} search, round {c.rounds[name]}: {pts} %")
         queue.add(
-            [make[name](p) for p in points],
-            PRIORITY_SEARCH,
-            lambda outs: search_answered(name, points, outs),
+            [make[name](c, p) for p in points],
+            c.priority,
+            lambda outs: search_answered(c, name, points, outs),
         )
 
-    def search_answered(name: str, points: list[float], outs: list[dict[str, object]]) -> None:
+    def search_answered(c: _ConfigRun, name: str, points: list[float], outs: list[dict[str, object]]) -> None:
         every.extend(outs)
-        for p, r in zip(points, outs, strict=True):
-            search_runs[name].append(
-                {
-                    "penetration_pct": 100.0 * p,
-                    "passed": bool(passes[name](r)),
-                    "violation_minutes": int(r["violation_minutes"]),
-                    "energy_shed_kwh": float(r.get("energy_shed_kwh", 0.0)),
-                    "max_voltage_rise_pu": float(r["max_voltage_rise_pu"]),
-                }
-            )
+        c.rows[name].extend(row(name, p, r) for p, r in zip(points, outs, strict=True))
         try:
-            nxt = searches[name].send([passes[name](r) for r in outs])
+            nxt = c.searches[name].send([outcome(name, r) for r in outs])
         except StopIteration as stop:
-            found[name] = stop.value
-            say(f"{name} search done: {100 * stop.value.value:.2f} %")
-            if name == "dr" and stop.value.value > 0:
-                # Table II at the DR hosting capacity, as soon as it is known
-                tasks = sweeps.forecast_tasks(v.forecast_blocks, base, stop.value.value, v.forecast_seeds)
-                say(f"Table II at the DR hosting capacity: {len(tasks)} tasks")
-                queue.add(tasks, PRIORITY_AFTER_SEARCH, collect("fc_dr"))
+            c.found[name] = stop.value
+            search_done(c, name, stop.value)
             return
-        search_round(name, nxt)
+        search_round(c, name, nxt)
 
-    say(f"{len(independent)} independent runs queued, searches start")
-    queue.add(independent, PRIORITY_SWEEP, collect("independent"))
-    for name, gen in searches.items():
-        search_round(name, next(gen))
+    def search_done(c: _ConfigRun, name: str, res: object) -> None:
+        if name == "load_correlation":
+            say(f"[{c.cfg.name}] load correlation search done: {100 * res.value:.2f} %")
+            return
+        vals = ", ".join(f"{crit} {100 * res.value(crit):.2f} %" for crit in sweeps.DR_CRITERIA)
+        flag = " (non-monotone outcomes)" if res.non_monotone else ""
+        say(f"[{c.cfg.name}] DR search done: {vals}{flag}")
+        p_dr = res.value("dr")
+        if c.cfg.headline and p_dr > 0:
+            tasks = sweeps.forecast_tasks(v.forecast_blocks, c.base, p_dr, v.forecast_seeds)
+            say(f"Table II at the DR hosting capacity ({100 * p_dr:.2f} %): {len(tasks)} tasks")
+            queue.add(tasks, PRIORITY_AFTER_SEARCH, collect("fc_dr"))
+
+    def start(c: _ConfigRun, bf: dict[str, object] | None) -> None:
+        c.p_min = p_min_entry(bf, st.p_min_kw)
+        c.base["p_min_kw"] = c.p_min["p_min_kw"]
+        how = "given" if st.p_min_kw is not None else f"derived, quantile {c.p_min['quantile']:g}"
+        say(f"[{c.cfg.name}] p_min = {c.p_min['p_min_kw']:g} kW ({how}); searches start")
+        c.searches["load_correlation"] = k_section(0.0, hi, c.cfg.lc_resolution, k)
+        c.searches["dr"] = scan_refine(
+            sweeps.DR_CRITERIA,
+            c.dachcz_pct / 100.0,
+            c.cfg.scan_step,
+            hi,
+            c.cfg.resolution,
+            k,
+            c.cfg.margin_steps,
+        )
+        if c.cfg.headline:
+            queue_independent(c)
+        for name in ("dr", "load_correlation"):
+            search_round(c, name, next(c.searches[name]))
+
+    independent: dict[str, list] = {}
+
+    def queue_independent(c: _ConfigRun) -> None:
+        independent["loss"] = sweeps.losses_tasks(blocks, c.base, v.loss_penetrations_pct)
+        independent["group"] = sweeps.grouping_tasks(blocks, c.base, v.n_groups)
+        independent["sw"] = sweeps.switching_tasks(blocks, c.base, v.c_sw_eur)
+        independent["fc70"] = sweeps.forecast_tasks(
+            v.forecast_blocks, c.base, STUDY_PENETRATION, v.forecast_seeds
+        )
+        tasks = [t for part in independent.values() for t in part]
+        say(f"{len(tasks)} independent runs queued ({c.cfg.name}, p_min = {c.base['p_min_kw']:g} kW)")
+        queue.add(tasks, PRIORITY_SWEEP, collect("independent"))
+
+    say(f"{len(runs)} configuration(s): " + "; ".join(runs))
+    for c in runs.values():
+        if st.p_min_kw is not None:
+            start(c, None)
+            continue
+        task = sweeps.backflow_limit_task(v.backflow_blocks, c.base, st.p_min_quantile)
+        say(f"[{c.cfg.name}] backflow limit: deriving p_min")
+        queue.add([task], c.priority, lambda outs, c=c: start(c, outs[0]))
     queue.run()
 
-    independent_results = got["independent"]
-    n_l, n_g, n_s = len(loss_t), len(group_t), len(sw_t)
-    loss_r = independent_results[:n_l]
-    group_r = independent_results[n_l : n_l + n_g]
-    sw_r = independent_results[n_l + n_g : n_l + n_g + n_s]
-    fc70_r = independent_results[n_l + n_g + n_s :]
+    # ------------------------------------------------------------------------------ numbers
+    n = {key: len(part) for key, part in independent.items()}
+    ind = got["independent"]
+    loss_r = ind[: n["loss"]]
+    group_r = ind[n["loss"] : n["loss"] + n["group"]]
+    sw_r = ind[n["loss"] + n["group"] : n["loss"] + n["group"] + n["sw"]]
+    fc70_r = ind[n["loss"] + n["group"] + n["sw"] :]
 
-    hc_pct = {
-        "dachcz": dachcz_pct,
-        "load_correlation": 100.0 * found["load_correlation"].value,
-        "dr": 100.0 * found["dr"].value,
+    entries = {
+        name: table1_entry(
+            c.cfg,
+            c.dachcz_pct,
+            float(dachcz.kwp_per_household),
+            c.found["load_correlation"],
+            c.rows["load_correlation"],
+            c.found["dr"],
+            c.rows["dr"],
+            c.p_min or {},
+            cf,
+            c.consumption,
+        )
+        for name, c in runs.items()
     }
-    p_dr = found["dr"].value
+    top = entries[head.cfg.name]
+    p_dr = head.found["dr"].value("dr")
     fc_dr_r = got.get("fc_dr", [])
 
     loss_rows = sweeps.losses_rows(v.loss_penetrations_pct, loss_r)
@@ -233,18 +527,30 @@ def reproduce(
             "per_penetration": [fc70] + ([fc_dr] if fc_dr is not None else []),
         }
 
-    shed_free = [r["penetration_pct"] for r in loss_rows if r["energy_shed_kwh"] <= 1e-6]
+    by_model = {
+        e["pv_minute_model"]: e
+        for e in entries.values()
+        if flex_key(e["flexible_energy_kwh_per_day"]) == flex_key(head.cfg.flexible_energy_kwh_per_day)
+    }
+    by_flex = {
+        flex_key(e["flexible_energy_kwh_per_day"]): e
+        for e in entries.values()
+        if e["pv_minute_model"] == head.cfg.pv_minute_model
+    }
+    shed_free = [r["penetration_pct"] for r in loss_rows if r["energy_shed_kwh"] <= sweeps.ZERO_SHED_KWH]
     return {
         "variant": v.name,
-        "hosting_capacity_pct": hc_pct,
-        "kwp_per_household": {
-            "dachcz": float(dachcz.kwp_per_household),
-            "load_correlation": kwp_hh(hc_pct["load_correlation"]),
-            "dr": kwp_hh(hc_pct["dr"]),
-        },
-        "hosting_search": {
-            name: {**found[name].to_dict(), "runs": search_runs[name]} for name in ("load_correlation", "dr")
-        },
+        "pv_minute_model": head.cfg.pv_minute_model,
+        "flexible_energy_kwh_per_day": head.cfg.flexible_energy_kwh_per_day,
+        "curtailment_limit_pct": limit,
+        "hosting_capacity_pct": top["hosting_capacity_pct"],
+        "kwp_per_household": top["kwp_per_household"],
+        "dr_shed_pct_at_hosting_capacity": top["dr_shed_pct_at_hosting_capacity"],
+        "dr_shed_kwh_at_hosting_capacity": top["dr_shed_kwh_at_hosting_capacity"],
+        "dr_at_hosting_capacity": top["dr_at_hosting_capacity"],
+        "p_min_kw": {model: e["p_min_kw"] for model, e in by_model.items()},
+        "hosting_search": top["hosting_search"],
+        "sensitivity": {"pv_minute_model": by_model, "flexible_energy_kwh_per_day": by_flex},
         "losses": loss_rows,
         "losses_pct_at_zero_pv": float(zero[0]["losses_pct"]) if zero else float("nan"),
         "min_loss_penetration_pct": sweeps.min_loss_penetration_pct(loss_rows),
@@ -259,14 +565,23 @@ def reproduce(
         "day_ahead_vs_perfect": table2("day_ahead"),
         "settings": {
             "variant": v.to_dict(),
-            "p_min_kw": st.p_min_kw,
+            "pv_minute_model": head.cfg.pv_minute_model,
+            "pv_minute_models": list(by_model),
+            "p_min_kw": float(head.base["p_min_kw"]),
+            "p_min_override_kw": st.p_min_kw,
+            "p_min_quantile": st.p_min_quantile,
             "p_max_kw": st.p_max_kw,
             "data_seed": st.data_seed,
-            "shed_tolerance_kwh": st.shed_tolerance_kwh,
+            "curtailment_limit_pct": limit,
+            "zero_shed_kwh": sweeps.ZERO_SHED_KWH,
+            "flexible_energy_kwh_per_day": head.cfg.flexible_energy_kwh_per_day,
+            "sensitivity": st.sensitivity,
+            "configurations": [c.cfg.to_dict() for c in runs.values()],
             "search_points_per_round": k,
-            "days_simulated": int(sum(n for _, n in blocks)),
-            "search_days_simulated": int(sum(n for _, n in v.search_blocks)),
-            "forecast_days_simulated": int(sum(n for _, n in v.forecast_blocks)),
+            "days_simulated": int(sum(n_ for _, n_ in blocks)),
+            "search_days_simulated": int(sum(n_ for _, n_ in v.search_blocks)),
+            "forecast_days_simulated": int(sum(n_ for _, n_ in v.forecast_blocks)),
+            "backflow_days_simulated": int(sum(n_ for _, n_ in v.backflow_blocks)),
             "study_penetration_pct": 100.0 * STUDY_PENETRATION,
             "c_shed_eur_per_kwh": 0.342,
             "one_heater_step_shed_cost_eur": 0.342 * 4.5 / 6.0,
@@ -274,9 +589,10 @@ def reproduce(
         "data": {
             "kept_days": int(year.n_days),
             "pv_capacity_factor": cf,
-            "consumption_kwh_per_household_year": cons,
+            "consumption_kwh_per_household_year": head.consumption,
             "passive_peak_kw": float(np.max(year.p_load_kw.sum(axis=1))),
             "dachcz_kwp_per_bus": float(dachcz.kwp_per_pv_bus),
+            "households_with_ewh": households_with_ewh,
         },
         "controller_answers": controller_answers(every),
         "paper": PAPER,
@@ -284,6 +600,6 @@ def reproduce(
             "wall_seconds": time.perf_counter() - t0,
             "tasks_run": runner.n_run,
             "tasks_cached": runner.n_cached,
-            "search_rounds": search_rounds,
+            "search_rounds": {name: dict(c.rounds) for name, c in runs.items()},
         },
     }

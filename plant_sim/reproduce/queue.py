@@ -5,7 +5,9 @@ previous round's outcomes; Table II at the DR hosting capacity needs the search'
 rounds and waiting for each leaves workers idle; this queue instead keeps exactly one task per worker
 running, always the most urgent waiting one (lowest ``priority``, then the longest by
 :func:`plant_sim.reproduce.cache.cost_rank`), and calls a group's callback as soon as all its tasks are
-done, so a chain adds its next tasks while the sweeps keep the other workers busy.
+done, so a chain adds its next tasks while the sweeps keep the other workers busy. A task asked for again
+by a more urgent group (a search point that is also a sweep point) moves up to that group's priority; it
+still runs once.
 """
 
 from __future__ import annotations
@@ -43,7 +45,8 @@ class TaskQueue:
         self._heap: list[tuple[int, float, int, Task]] = []
         self._seq = itertools.count()
         self._results: dict[Task, dict[str, object]] = {}
-        self._queued: set[Task] = set()
+        self._queued: dict[Task, int] = {}  # waiting or running tasks -> their most urgent priority
+        self._started: set[Task] = set()
         self._waiting: dict[Task, list[_Group]] = {}
         self._running: dict[object, Task] = {}
         self._ready: list[_Group] = []
@@ -64,8 +67,8 @@ class TaskQueue:
                 continue
             group.left.add(t)
             self._waiting.setdefault(t, []).append(group)
-            if t not in self._queued:
-                self._queued.add(t)
+            if t not in self._queued or (t not in self._started and priority < self._queued[t]):
+                self._queued[t] = priority  # an older, less urgent heap entry is skipped when popped
                 heapq.heappush(self._heap, (priority, -cost_rank(t), next(self._seq), t))
         if not group.left:
             self._ready.append(group)
@@ -79,6 +82,9 @@ class TaskQueue:
                 g.done([self._results[t] for t in g.tasks])
             while self._heap and len(self._running) < self.in_flight:
                 *_, t = heapq.heappop(self._heap)
+                if t in self._started:
+                    continue
+                self._started.add(t)
                 self._running[engine.submit(self.runner.fn, t)] = t
             if not self._running:
                 if self._ready:

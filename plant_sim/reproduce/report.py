@@ -1,8 +1,11 @@
 """Write ``results.json``, the figures (PNG, matplotlib Agg) and ``report.md`` of a reproduction.
 
 The report puts the paper's value beside ours in every table, embeds every figure, states the variant
-(full / quick / smoke) and the settings, and says in plain words where our data differ from the paper's
-and which of the paper's qualitative findings do not hold on them. Nothing here feeds back into a run.
+(full / quick / smoke), the settings and which PV minute model and guard each table used, lists every
+point the hosting-capacity searches evaluated, and says in plain words, from the numbers, where DR's gain
+comes from, what limits it, and which of the paper's qualitative findings hold on our data. The text
+builders (:func:`table1_lines`, :func:`dr_findings`, :func:`grouping_explanations`, ...) are pure
+functions of ``results``. Nothing here feeds back into a run.
 """
 
 from __future__ import annotations
@@ -17,8 +20,10 @@ from matplotlib.figure import Figure
 #: Figure files, in the order the report embeds them, with their captions.
 FIGURES = {
     "losses_vs_penetration.png": "Feeder losses versus PV penetration (closed loop with DR, perfect "
-    "forecast), "
-    "with the three hosting capacities",
+    "forecast, guard on), with the hosting capacities (DACHCZ, load correlation, the three DR numbers)",
+    "dr_shed_and_violations.png": "Closed loop with DR (perfect forecast, guard on): PV shed as a share of "
+    "the available PV and minutes over the 3 % rise at every evaluated penetration, with the curtailment "
+    "limit (headline PV model dark, the sensitivities lighter)",
     "grouping_ewh.png": "Increase in energy shed and total cost when the 20 EWHs are controlled in "
     "groups (70 %)",
     "grouping_pv.png": "Increase in energy shed and total cost when the 20 PV units are switched on/off in "
@@ -26,8 +31,8 @@ FIGURES = {
     "switching_penalty_switches.png": "EWH switching versus the switching penalty (70 %)",
     "switching_penalty_cost.png": "Increase in energy shed and total cost versus the switching "
     "penalty (70 %)",
-    "hot_water_profile.png": "Daily hot-water draw profile (every heater, scaled to 1.03 kWh per household "
-    "and day)",
+    "hot_water_profile.png": "Daily hot-water draw profile (every heater, scaled to the headline "
+    "configuration's kWh per household and day)",
     "feeder_topology.png": "Feeder topology (reference feeder)",
     "pv_forecast_h08.png": "PV forecast issued at 08:00 against the actual (sunniest day, 70 % penetration)",
 }
@@ -57,25 +62,92 @@ def _save(fig: Figure, path: Path) -> Path:
     return path
 
 
+#: Names, colours and line styles of the hosting capacities in the report and the figures.
+HC_NAMES = {
+    "dachcz": "DACHCZ",
+    "load_correlation": "load correlation",
+    "dr": "DR (shed <= curtailment limit)",
+    "dr_voltage_only": "DR, voltage only (paper's wording)",
+    "dr_without_curtailment": "DR without curtailment",
+}
+HC_STYLE = {
+    "dachcz": ("tab:blue", "--"),
+    "load_correlation": ("tab:orange", "--"),
+    "dr": ("tab:green", "-"),
+    "dr_voltage_only": ("tab:green", ":"),
+    "dr_without_curtailment": ("tab:olive", "-."),
+}
+
+
 def plot_losses(results: dict, path: Path) -> Path:
     rows = results["losses"]
     p = [r["penetration_pct"] for r in rows]
     y = [r["losses_pct"] for r in rows]
-    fig = Figure(figsize=(7.0, 4.2), layout="constrained")
+    fig = Figure(figsize=(7.0, 4.4), layout="constrained")
     ax = fig.add_subplot()
     ax.plot(p, y, "o-", color="k", label="losses (closed loop, DR)")
-    colours = {"dachcz": "tab:blue", "load_correlation": "tab:orange", "dr": "tab:green"}
-    names = {"dachcz": "DACHCZ", "load_correlation": "load correlation", "dr": "with DR"}
     for key, val in results["hosting_capacity_pct"].items():
-        ax.axvline(
-            val, color=colours[key], ls="--", lw=1.2, label=f"hosting capacity {names[key]}: {val:.1f} %"
-        )
+        colour, ls = HC_STYLE.get(key, ("0.3", "--"))
+        ax.axvline(val, color=colour, ls=ls, lw=1.2, label=f"{HC_NAMES.get(key, key)}: {val:.1f} %")
     ax.axvline(results["min_loss_penetration_pct"], color="0.5", ls=":", lw=1.0, label="minimum losses")
     ax.set_xlabel("PV penetration [%]")
     ax.set_ylabel("losses / energy delivered [%]")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small")
+    return _save(fig, path)
+
+
+def _dr_runs(entry: dict) -> list[dict]:
+    return sorted(entry["hosting_search"]["dr"]["runs"], key=lambda r: r["penetration_pct"])
+
+
+def plot_dr_shed_and_violations(results: dict, path: Path) -> Path:
+    """PV shed [% of available] and minutes over 3 % against penetration, every evaluated DR point."""
+    fig = Figure(figsize=(7.0, 6.0), layout="constrained")
+    ax_shed, ax_v = fig.subplots(2, 1, sharex=True)
+    head = results["pv_minute_model"]
+    others = [(f"{m}", e, "-") for m, e in results["sensitivity"]["pv_minute_model"].items() if m != head] + [
+        (f"{head}, {f} kWh/day", e, "--")
+        for f, e in results["sensitivity"]["flexible_energy_kwh_per_day"].items()
+        if e["flexible_energy_kwh_per_day"] != results["flexible_energy_kwh_per_day"]
+    ]
+    light = ["tab:purple", "tab:brown", "tab:cyan", "tab:pink", "tab:gray"]
+    for i, (label, entry, ls) in enumerate(others):
+        runs = _dr_runs(entry)
+        x = [r["penetration_pct"] for r in runs]
+        kw = {"color": light[i % len(light)], "alpha": 0.5, "ls": ls, "marker": ".", "lw": 1.0}
+        ax_shed.plot(x, [r["shed_pct_of_available"] for r in runs], label=label, **kw)
+        ax_v.plot(x, [r["violation_minutes"] for r in runs], label=label, **kw)
+    runs = _dr_runs(results)
+    x = [r["penetration_pct"] for r in runs]
+    ax_shed.plot(x, [r["shed_pct_of_available"] for r in runs], "o-", color="k", label=f"{head} (headline)")
+    ax_v.plot(x, [r["violation_minutes"] for r in runs], "o-", color="k", label=f"{head} (headline)")
+    limit = results["curtailment_limit_pct"]
+    ax_shed.axhline(limit, color="tab:red", ls="--", lw=1.2, label=f"curtailment limit {limit:g} %")
+    for ax in (ax_shed, ax_v):
+        for key in ("dr", "dr_voltage_only", "dr_without_curtailment"):
+            colour, ls = HC_STYLE[key]
+            val = results["hosting_capacity_pct"][key]
+            ax.axvline(
+                val,
+                color=colour,
+                ls=ls,
+                lw=1.0,
+                label=f"{HC_NAMES[key]}: {val:.1f} %" if ax is ax_shed else None,
+            )
+        ax.grid(alpha=0.3)
+    ax_shed.set_ylabel("PV shed [% of available]")
+    ax_shed.set_ylim(bottom=0)
+    top = max(
+        [1.0]
+        + [float(r["violation_minutes"]) for e in [results] + [o[1] for o in others] for r in _dr_runs(e)]
+    )
+    ax_v.set_yscale("symlog", linthresh=1.0)
+    ax_v.set_ylim(0, 10 ** math.ceil(math.log10(2.0 * top)))
+    ax_v.set_ylabel("minutes over 3 % rise")
+    ax_v.set_xlabel("PV penetration [%]")
+    ax_shed.legend(fontsize="x-small", ncol=2)
     return _save(fig, path)
 
 
@@ -154,12 +226,18 @@ def draw_figures(results: dict, out: Path) -> list[Path]:
     year = load_reference_year(seed=int(results["settings"]["data_seed"]))
     feeder = load_reference_feeder()
     paths = [plot_losses(results, out / "losses_vs_penetration.png")]
+    paths.append(plot_dr_shed_and_violations(results, out / "dr_shed_and_violations.png"))
     paths.append(plot_grouping(results, "ewh", out / "grouping_ewh.png"))
     paths.append(plot_grouping(results, "pv", out / "grouping_pv.png"))
     paths.extend(
         plot_switching(results, out / "switching_penalty_switches.png", out / "switching_penalty_cost.png")
     )
-    paths.append(plot_hot_water(year.hot_water_profile, 1.03, out / "hot_water_profile.png"))
+    demand = float(
+        results["sensitivity"]["flexible_energy_kwh_per_day"][_head_flex(results)][
+            "ewh_demand_kwh_per_household_day"
+        ]
+    )
+    paths.append(plot_hot_water(year.hot_water_profile, demand, out / "hot_water_profile.png"))
     plot_feeder(feeder, out / "feeder_topology.png")
     paths.append(out / "feeder_topology.png")
     daily = np.asarray(year.pv_p_kw_per_kwp).reshape(year.n_days, 1440).sum(axis=1)
@@ -184,38 +262,446 @@ def draw_figures(results: dict, out: Path) -> list[Path]:
 
 
 # --------------------------------------------------------------------------------------------- report
-def _findings(r: dict) -> list[str]:
-    """Plain statements on the paper's qualitative findings, decided from our numbers."""
+#: How the closed loop's real-time guard acts (every closed-loop table says it ran with it).
+GUARD_ON = (
+    "guard on (when the backflow passes p_min in a minute it first switches on heaters that are off and "
+    "not full, and sheds PV only for what they cannot absorb)"
+)
+GUARD_OFF = "guard off (nothing touches PV; violations counted)"
+
+#: DR's gain over load correlation that counts as "well above" (the paper: 12.8 points) [points].
+WELL_ABOVE_POINTS = 5.0
+
+#: A coarser control that sheds this much less than a finer one is explained [kWh].
+_BEATS_KWH = 0.05
+
+
+def _head_flex(r: dict) -> str:
+    from plant_sim.reproduce.pipeline import flex_key
+
+    return flex_key(r["flexible_energy_kwh_per_day"])
+
+
+def _ok(flag: bool) -> str:
+    return "pass" if flag else "**FAIL**"
+
+
+def _shed_at(point: dict | None) -> tuple[str, str]:
+    """(shed % of available, shed kWh) at an evaluated point, or zero PV when there is none."""
+    if point is None:
+        return "0 (zero PV)", "0"
+    return f"{point['shed_pct_of_available']:.2f}", f"{point['energy_shed_kwh']:.1f}"
+
+
+def _split(row: dict) -> str:
+    return (
+        f"planned {row['energy_shed_planned_kwh']:.1f} kWh, guard {row['energy_shed_realtime_kwh']:.1f} kWh, "
+        f"guard heater energy {row['guard_heater_energy_kwh']:.1f} kWh"
+    )
+
+
+def _p_min_text(p: dict) -> str:
+    if not p:
+        return "n/a"
+    if p.get("derived"):
+        return f"{p['p_min_kw']:g} kW (derived, quantile {p['quantile']:g})"
+    return f"{p['p_min_kw']:g} kW (given)"
+
+
+def _search_text(entry: dict) -> str:
+    c = entry["configuration"]
+    return f"{c['scan_step_pct']:g} / {c['resolution_pct']:g}"
+
+
+def table1_lines(r: dict) -> list[str]:
+    """Table I of the headline configuration, then Table I per PV model and per flexible energy."""
+    paper = r["paper"]
+    hc, kwp = r["hosting_capacity_pct"], r["kwp_per_household"]
+    head_model, limit = r["pv_minute_model"], r["curtailment_limit_pct"]
+    head = r["sensitivity"]["pv_minute_model"][head_model]
+    at = {
+        c: r["dr_at_hosting_capacity"][c]["at"] for c in ("dr", "dr_voltage_only", "dr_without_curtailment")
+    }
+    criterion = {
+        "dachcz": "zero load, every PV at rated power: 3 % rise at the worst node",
+        "load_correlation": "no minute over 3 % (no-DR heater schedule, guard off)",
+        "dr": f"no minute over 3 % and PV shed <= {limit:g} % of the available PV (EnWG §11 (2))",
+        "dr_voltage_only": "no minute over 3 %, shed unbounded (the paper's wording)",
+        "dr_without_curtailment": "no minute over 3 % and nothing shed",
+    }
+    paper_hc = {**paper["hosting_capacity_pct"], "dr_voltage_only": paper["hosting_capacity_pct"]["dr"]}
+    paper_kwp = {**paper["kwp_per_household"], "dr_voltage_only": paper["kwp_per_household"]["dr"]}
+    lines = [
+        "## Table I: PV hosting capacity",
+        "",
+        f"PV minute model **{head_model}** (headline), flexible energy {r['flexible_energy_kwh_per_day']:g} "
+        f"kWh/day, p_min = {_p_min_text(head['p_min_kw'])}. Load correlation: actual load and PV, EWHs on "
+        f"the no-DR (spot-only) schedule, {GUARD_OFF}. DR: closed loop, perfect forecast, {GUARD_ON}.",
+        "",
+        "| method | criterion | pvdr [%] | paper [%] | pvdr [kWp/household] | paper [kWp/household] | "
+        "PV shed there [% of available] | PV shed there [kWh] |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for key in ("dachcz", "load_correlation", "dr", "dr_voltage_only", "dr_without_curtailment"):
+        pc = _fmt(paper_hc.get(key), none="-")
+        pk = _fmt(paper_kwp.get(key), ".3f", none="-")
+        if key in ("dr", "dr_voltage_only"):
+            pc, pk = f"{pc} (a)", f"{pk} (a)"
+        shed_pct, shed_kwh = _shed_at(at[key]) if key in at else ("-", "-")
+        lines.append(
+            f"| {HC_NAMES[key]} | {criterion[key]} | {hc[key]:.2f} | {pc} | {kwp[key]:.3f} | {pk} | "
+            f"{shed_pct} | "
+            f"{shed_kwh} |"
+        )
+    lines += [
+        "",
+        "(a) The paper gives one DR number, under its own wording: no node over the 3 % rise, shedding "
+        '"in extreme situations also some PV generation", i.e. our voltage-only criterion; the headline DR '
+        f"number adds the planning rule that at most {limit:g} % of the year's available PV may be shed "
+        '(planned + guard; EnWG §11 (2) "Spitzenkappung").',
+        "",
+    ]
+    sens = r["sensitivity"]
+    cols = (
+        "| {first} | p_min | DACHCZ [%] | load correlation [%] | DR [%] | DR, voltage only [%] | "
+        "DR without curtailment [%] | PV shed at DR [% of available / kWh] | DR search step / resolution "
+        "[points] |"
+    )
+    sep = "|---|---|---:|---:|---:|---:|---:|---:|---|"
+
+    def row(label: str, e: dict) -> str:
+        h = e["hosting_capacity_pct"]
+        return (
+            f"| {label} | {_p_min_text(e['p_min_kw'])} | {h['dachcz']:.2f} | {h['load_correlation']:.2f} | "
+            f"{h['dr']:.2f} | {h['dr_voltage_only']:.2f} | {h['dr_without_curtailment']:.2f} | "
+            f"{e['dr_shed_pct_at_hosting_capacity']:.2f} / {e['dr_shed_kwh_at_hosting_capacity']:.1f} | "
+            f"{_search_text(e)} |"
+        )
+
+    ph = paper["hosting_capacity_pct"]
+    paper_row = (
+        f"| paper | - | {ph['dachcz']:.2f} | {ph['load_correlation']:.2f} | - | {ph['dr']:.2f} | - | - | - |"
+    )
+    lines += [
+        "### Table I under each PV minute model",
+        "",
+        "How the 15-minute PV is spread to minutes and buses: `wvm` gives every bus its own minute series "
+        "with the geographic smoothing of the wavelet variability model, `point_sensor` copies one "
+        "point-sensor minute series to every bus, `interpolated` has no minute variability. Each model has "
+        "its own derived p_min; the other models' DR searches are coarser (step / resolution in the last "
+        "column). Same flexible energy, guards and criteria as above.",
+        "",
+        cols.format(first="PV minute model"),
+        sep,
+    ]
+    for model, e in sens["pv_minute_model"].items():
+        lines.append(row(f"{model}" + (" (headline)" if model == head_model else ""), e))
+    if len(sens["pv_minute_model"]) == 1:
+        lines.append("| (other models not run: `--no-sensitivity`) | | | | | | | | |")
+    lines += [paper_row, ""]
+    hf = _head_flex(r)
+    lines += [
+        "### Table I with other flexible energy (headline PV model): a sensitivity",
+        "",
+        "The heaters' flexibility is their daily hot-water energy, feeder total: ours "
+        f"{r['flexible_energy_kwh_per_day']:g} kWh/day ({r['data']['households_with_ewh']} households x "
+        f"{head['ewh_demand_kwh_per_household_day']:.3g} kWh); the paper states "
+        f"{paper['flexible_energy_kwh_per_day']:g} kWh/day (20 x 4.5 kW x 4 h). A value sets the hot-water "
+        "demand per household (value / households served by heaters) and with it the tanks (24 h of the "
+        "demand). Penetration is relative to the consumption, which includes the heaters, so the DACHCZ "
+        "capacity moves in % (not in kWp). This is a sensitivity, not our data's answer.",
+        "",
+        cols.format(first="flexible energy [kWh/day]"),
+        sep,
+    ]
+    for key, e in sens["flexible_energy_kwh_per_day"].items():
+        lines.append(row(f"{key}" + (" (headline)" if key == hf else ""), e))
+    if len(sens["flexible_energy_kwh_per_day"]) == 1:
+        lines.append("| (no other value run) | | | | | | | | |")
+    lines.append("")
+    return lines
+
+
+def _outcomes(row: dict) -> str:
+    p = row["passed"]
+    return f"{_ok(p['dr'])} | {_ok(p['dr_voltage_only'])} | {_ok(p['dr_without_curtailment'])}"
+
+
+def _criteria_text(search: dict) -> str:
+    bits = []
+    for name, c in search["criteria"].items():
+        hi = "none (capped)" if c["hi_pct"] is None else f"{c['hi_pct']:.2f} %"
+        nm = (
+            "; **non-monotone**: passes above it at "
+            f"{', '.join(f'{p:.2f}' for p in c['passes_above_failure_pct'])} %"
+            if c["non_monotone"]
+            else ""
+        )
+        bits.append(f"{HC_NAMES[name]} {c['value_pct']:.2f} % (lowest failure {hi}{nm})")
+    return "; ".join(bits)
+
+
+def search_lines(r: dict) -> list[str]:
+    """How the searches ran, every evaluated point with its outcomes, the non-monotone flags."""
+    st = r["settings"]
+    var = st["variant"]
+    srch = r["hosting_search"]
+    lc, dr = srch["load_correlation"], srch["dr"]
+    lines = [
+        "## Hosting-capacity searches",
+        "",
+        f"- Load correlation: k-section with {st['search_points_per_round']} penetration(s) per round to "
+        f"{var['resolution_pct']:g} points, from 0 to {var['search_hi_pct']:g} %. Its outcome is physically "
+        "monotone (no control; the heaters' no-DR schedule does not depend on PV, so more PV raises every "
+        "node's voltage in every minute), so the search assumes it; it still checks: non-monotone "
+        f"**{'yes' if lc['non_monotone'] else 'no'}**. Bracket [{lc['lo_pct']:.2f}, {_fmt(lc['hi_pct'])}] % "
+        f"in {lc['rounds']} rounds.",
+        f"- DR: no monotonicity assumed. A scan from the DACHCZ capacity ({dr['start_pct']:.2f} %) in "
+        "steps of "
+        f"{dr['scan_step_pct']:g} points (on multiples of the step) to {var['scan_margin_steps']} step(s) "
+        "past "
+        "the highest first failure of the three criteria, then k-section refinement of each criterion's "
+        f"bracket to {dr['resolution_pct']:g} points; every point is judged on every criterion (the same "
+        "closed-loop run gives the minutes over 3 % and the shed). Reported: the highest passing point below "
+        "the lowest failing one. A criterion failing at the start steps down by the scan step (zero PV "
+        "passes). "
+        f"Headline: {dr['points']} points in {dr['rounds']} rounds ({dr['scan_rounds']} scan rounds); "
+        f"non-monotone **{'yes' if dr['non_monotone'] else 'no'}**. {_criteria_text(dr)}.",
+        f"- Sensitivity configurations: step {var['sensitivity_scan_step_pct']:g} points, resolution "
+        f"{var['sensitivity_resolution_pct']:g} points, margin {var['sensitivity_margin_steps']} step(s) "
+        "(coarser, to keep the full run within its time budget).",
+        "",
+        f"### DR search ({r['pv_minute_model']}, headline): every evaluated point",
+        "",
+        "| penetration [%] | minutes over 3 % | highest rise [p.u.] | PV shed [kWh] | [% of available] | "
+        "planned shed [kWh] | guard shed [kWh] | guard heater energy [kWh] | DR | voltage only | without "
+        "curtailment |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---|",
+    ]
+    for row in dr["runs"]:
+        lines.append(
+            f"| {row['penetration_pct']:.2f} | {row['violation_minutes']} | "
+            f"{row['max_voltage_rise_pu']:.4f} | "
+            f"{row['energy_shed_kwh']:.1f} | {row['shed_pct_of_available']:.2f} | "
+            f"{row['energy_shed_planned_kwh']:.1f} | {row['energy_shed_realtime_kwh']:.1f} | "
+            f"{row['guard_heater_energy_kwh']:.1f} | {_outcomes(row)} |"
+        )
+    pts = ", ".join(
+        f"{row['penetration_pct']:.2f} ({'pass' if row['passed'] else 'fail'}, {row['violation_minutes']} "
+        "min)"
+        for row in lc["runs"]
+    )
+    lines += ["", f"Load correlation ({r['pv_minute_model']}, headline), every evaluated point: {pts}.", ""]
+    others = [(label, e) for label, e in _sensitivity_entries(r) if not e["configuration"]["headline"]]
+    for label, e in others:
+        s = e["hosting_search"]["dr"]
+        lines += [
+            f"### DR search, sensitivity {label}",
+            "",
+            f"{s['points']} points in {s['rounds']} rounds; non-monotone "
+            f"**{'yes' if s['non_monotone'] else 'no'}**. "
+            f"{_criteria_text(s)}. Load correlation non-monotone: "
+            f"**{'yes' if e['hosting_search']['load_correlation']['non_monotone'] else 'no'}**.",
+            "",
+            "| penetration [%] | minutes over 3 % | PV shed [% of available] | guard shed [kWh] | guard "
+            "heater "
+            "energy [kWh] | DR | voltage only | without curtailment |",
+            "|---:|---:|---:|---:|---:|---|---|---|",
+        ]
+        for row in s["runs"]:
+            lines.append(
+                f"| {row['penetration_pct']:.2f} | {row['violation_minutes']} | "
+                f"{row['shed_pct_of_available']:.2f} | {row['energy_shed_realtime_kwh']:.1f} | "
+                f"{row['guard_heater_energy_kwh']:.1f} | {_outcomes(row)} |"
+            )
+        lines.append("")
+    return lines
+
+
+def _sensitivity_entries(r: dict) -> list[tuple[str, dict]]:
+    """Every configuration once: (label, Table I entry), the headline first."""
+    out: dict[str, tuple[str, dict]] = {}
+    for model, e in r["sensitivity"]["pv_minute_model"].items():
+        out.setdefault(e["configuration"]["name"], (model, e))
+    for key, e in r["sensitivity"]["flexible_energy_kwh_per_day"].items():
+        out.setdefault(e["configuration"]["name"], (f"{e['pv_minute_model']}, {key} kWh/day", e))
+    return sorted(out.values(), key=lambda le: not le[1]["configuration"]["headline"])
+
+
+def _days(row: dict, n: int = 3) -> str:
+    days = sorted(row.get("days_with_violations", []), key=lambda d: -int(d["minutes"]))[:n]
+    return ", ".join(f"{d['date']} ({d['minutes']} min)" for d in days) or "none"
+
+
+def _shed_days(row: dict, n: int = 3) -> str:
+    days = list(row.get("top_shed_days", []))[:n]
+    return (
+        ", ".join(
+            f"{d['date']} ({d['shed_kwh']:.1f} kWh shed, guard heaters {d['guard_heater_kwh']:.1f} kWh)"
+            for d in days
+        )
+        or "none"
+    )
+
+
+def _why_fails(row: dict, limit: float, crit: str) -> str:
+    """What fails ``crit`` at ``row``: minutes over 3 % (with the worst days) and the shed it allows."""
+    reasons = []
+    if row["violation_minutes"] > 0:
+        reasons.append(
+            f"{row['violation_minutes']} minutes over 3 % on {len(row.get('days_with_violations', []))} "
+            "day(s) "
+            f"(most: {_days(row)})"
+        )
+    if crit == "dr" and row["shed_pct_of_available"] > limit and row["energy_shed_kwh"] > 1e-6:
+        reasons.append(f"shed {row['shed_pct_of_available']:.2f} % of the available PV (limit {limit:g} %)")
+    if crit == "dr_without_curtailment" and row["energy_shed_kwh"] > 1e-6:
+        reasons.append(f"shed {row['energy_shed_kwh']:.3g} kWh")
+    return " and ".join(reasons) or "nothing (passes)"
+
+
+def dr_findings(r: dict) -> list[str]:
+    """Where DR's gain over load correlation comes from and what limits it, from the numbers (pure)."""
     hc = r["hosting_capacity_pct"]
-    out = []
-    gain_lc = hc["dr"] - hc["load_correlation"]
-    if gain_lc >= 5.0:
+    limit = r["curtailment_limit_pct"]
+    paper = r["paper"]["hosting_capacity_pct"]
+    gain = hc["dr"] - hc["load_correlation"]
+    paper_gain = paper["dr"] - paper["load_correlation"]
+    holds = gain >= WELL_ABOVE_POINTS
+    out = [
+        (
+            f"DR raises the hosting capacity {gain:+.2f} points over load correlation ({hc['dr']:.2f} vs "
+            f"{hc['load_correlation']:.2f} %; voltage only "
+            f"{hc['dr_voltage_only'] - hc['load_correlation']:+.2f}, "
+            f"without curtailment {hc['dr_without_curtailment'] - hc['load_correlation']:+.2f}); the paper: "
+            f"{paper_gain:+.2f} ({paper['dr']:.2f} vs {paper['load_correlation']:.2f} %). The paper's "
+            "claim that "
+            f"DR raises the hosting capacity well above load correlation (here: by at least "
+            f"{WELL_ABOVE_POINTS:g} points) "
+            + ("**holds** on our data." if holds else "**does not hold** on our data.")
+        )
+    ]
+    others = []
+    for label, e in _sensitivity_entries(r):
+        if e["configuration"]["headline"]:
+            continue
+        h = e["hosting_capacity_pct"]
+        others.append(
+            f"{label}: {h['dr'] - h['load_correlation']:+.2f} ({h['dr']:.2f} vs "
+            f"{h['load_correlation']:.2f} %)"
+        )
+    if others:
+        out.append("The same gain in the sensitivities (coarser DR search): " + "; ".join(others) + ".")
+    pts = r["dr_at_hosting_capacity"]
+    if abs(hc["dr"] - hc["dr_voltage_only"]) < 1e-9:
         out.append(
-            f"DR raises the hosting capacity {gain_lc:.1f} points above load correlation (paper: "
-            "12.8): holds."
+            f"The 3 % rise binds before the {limit:g} % curtailment limit: the headline and the voltage-only "
+            "DR numbers coincide."
+        )
+    elif hc["dr"] < hc["dr_voltage_only"]:
+        out.append(
+            f"The curtailment limit binds: voltage alone would allow {hc['dr_voltage_only']:.2f} %, but "
+            "above "
+            f"{hc['dr']:.2f} % the year sheds more than {limit:g} % of its available PV."
         )
     else:
         out.append(
-            f"**Does not hold on our data:** DR raises the hosting capacity only {gain_lc:+.1f} "
-            "points over load "
-            "correlation (paper: +12.8). In our price year the cheapest spot hours often fall at midday in "
-            "summer, so the no-DR (spot-only) schedule already heats while the sun shines, and the "
-            "DR criterion "
-            "also demands zero PV shed (tolerance "
-            f"{r['settings']['shed_tolerance_kwh']:g} kWh), which the load-correlation criterion does not."
+            f"The headline DR number ({hc['dr']:.2f} %) lies above the voltage-only one "
+            f"({hc['dr_voltage_only']:.2f} %): the outcomes are not monotone (see the search)."
         )
-    fails = [run for run in r["hosting_search"]["dr"]["runs"] if not run["passed"]]
-    if fails:
-        f0 = min(fails, key=lambda run: run["penetration_pct"])
-        if f0["violation_minutes"] == 0 and f0["energy_shed_kwh"] > 0:
+    for crit in ("dr", "dr_voltage_only"):
+        at, fail = pts[crit]["at"], pts[crit]["first_failure_above"]
+        name = {"dr": "DR", "dr_voltage_only": "voltage-only DR"}[crit]
+        if at is not None:
             out.append(
-                f"The DR search fails on shed, not on voltage: at {f0['penetration_pct']:.2f} % the "
-                f"closed loop sheds {f0['energy_shed_kwh']:.3g} kWh to keep the transformer above "
-                f"p_min = {r['settings']['p_min_kw']:g} kW while the highest rise is only "
-                f"{f0['max_voltage_rise_pu']:.4f} p.u. Our p_min (the least negative backflow of any "
-                "minute over 3 %, pooled over 40-100 % penetration, docs/decisions.md #5) is "
-                "conservative, so with DR the backflow limit, not the voltage, sets the hosting capacity."
+                f"At the {name} hosting capacity ({at['penetration_pct']:.2f} %) the guard switched "
+                "heaters on "
+                f"for {at['guard_heater_minutes']} heater-minutes ({at['guard_heater_energy_kwh']:.1f} kWh); "
+                f"PV shed {at['energy_shed_kwh']:.1f} kWh = {at['shed_pct_of_available']:.2f} % of the "
+                f"available {at['pv_energy_kwh']:.0f} kWh ({_split(at)}); {at['violation_minutes']} "
+                "minutes over "
+                f"3 %. Days shedding most: {_shed_days(at)}."
             )
+        if fail is not None:
+            out.append(
+                f"The first failing point above it ({fail['penetration_pct']:.2f} %) fails on "
+                f"{_why_fails(fail, limit, crit)}; PV shed {fail['energy_shed_kwh']:.1f} kWh "
+                f"({_split(fail)}). "
+                f"Days shedding most: {_shed_days(fail)}."
+            )
+        elif at is not None:
+            out.append(
+                f"The {name} search never failed up to {r['settings']['variant']['search_hi_pct']:g} % "
+                "(capped)."
+            )
+    lc_runs = r["hosting_search"]["load_correlation"]["runs"]
+    lc_fail = [x for x in lc_runs if not x["passed"]]
+    dr_runs = r["hosting_search"]["dr"]["runs"]
+    if lc_fail and dr_runs:
+        f0 = min(lc_fail, key=lambda x: x["penetration_pct"])
+        near = min(dr_runs, key=lambda x: abs(x["penetration_pct"] - f0["penetration_pct"]))
+        out.append(
+            f"Where load correlation first fails ({f0['penetration_pct']:.2f} %: {f0['violation_minutes']} "
+            "minutes over 3 % with the no-DR schedule), the DR run nearest to it "
+            f"({near['penetration_pct']:.2f} %) has {near['violation_minutes']} minutes over 3 %. DR acts "
+            "there through the controller's heater schedule and shed (planned against p_min) and the guard's "
+            f"heater switching and shed: {_split(near)}; {near['shed_pct_of_available']:.2f} % of the "
+            "available PV shed."
+        )
+    return out
+
+
+def grouping_explanations(rows: list[dict]) -> list[str]:
+    """One sentence per grouping row that sheds less than a finer control, attributed with the split (pure).
+
+    Grouping only removes choices from the plan, so a coarser control cannot plan to shed less on the
+    same state; the sentences say which part of the shed (plan or guard) and the guard's heater energy
+    made the difference.
+    """
+    out = []
+    for kind in ("ewh", "pv"):
+        part = sorted((x for x in rows if x["grouped"] == kind), key=lambda x: -x["n_groups"])
+        for i, row in enumerate(part):
+            finer = part[:i]
+            if not finer:
+                continue
+            cands = {id(x): x for x in (finer[-1], finer[0])}.values()  # the next finer and the finest
+            for ref in cands:
+                d_total = row["energy_shed_kwh"] - ref["energy_shed_kwh"]
+                if d_total >= -_BEATS_KWH:
+                    continue
+                d_plan = row["energy_shed_planned_kwh"] - ref["energy_shed_planned_kwh"]
+                d_guard = row["energy_shed_realtime_kwh"] - ref["energy_shed_realtime_kwh"]
+                d_heat = row["guard_heater_energy_kwh"] - ref["guard_heater_energy_kwh"]
+                if d_guard <= 0.5 * d_total:
+                    why = (
+                        "mostly the guard's real-time shed: the minute-level plant, not the plan, makes the "
+                        f"difference (its heater switching {d_heat:+.1f} kWh)"
+                    )
+                else:
+                    why = (
+                        "mostly the planned shed: grouping only removes choices, so the plans start from "
+                        "other "
+                        "states (the tanks after the previous days' guard switching differ) and are "
+                        "optimal only "
+                        "to the MIP gap"
+                    )
+                cost = row["total_cost_eur"] - ref["total_cost_eur"]
+                out.append(
+                    f"{kind.upper()}, {row['n_groups']} group(s) shed {-d_total:.1f} kWh less than "
+                    f"{ref['n_groups']} ({row['energy_shed_kwh']:.1f} vs {ref['energy_shed_kwh']:.1f} kWh; "
+                    "cost "
+                    f"{cost:+.2f} EUR): planned shed {d_plan:+.1f} kWh, guard shed {d_guard:+.1f} kWh, "
+                    "guard heater "
+                    f"energy {d_heat:+.1f} kWh; {why}."
+                )
+    return out
+
+
+def _findings(r: dict) -> list[str]:
+    """Plain statements on the paper's other qualitative findings, decided from our numbers."""
+    hc = r["hosting_capacity_pct"]
+    out = []
     if hc["dr"] > hc["dachcz"]:
         out.append(
             f"DR raises the hosting capacity above DACHCZ by {hc['dr'] - hc['dachcz']:.1f} points "
@@ -285,8 +771,9 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     """``report.md`` in ``out`` from ``results`` (figures already drawn)."""
     r, paper = results, results["paper"]
     v = r["variant"]
-    hc, kwp = r["hosting_capacity_pct"], r["kwp_per_household"]
     st, data = r["settings"], r["data"]
+    model = r["pv_minute_model"]
+    used = f"PV minute model {model}, p_min = {st['p_min_kw']:g} kW, perfect forecast, {GUARD_ON}"
     lines = [
         f"# pvdr reproduction of Li, Borsche, Andersson: PV integration with demand response ({v} variant)",
         "",
@@ -297,9 +784,11 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
             f"The sweeps simulate {st['days_simulated']} days per run, the hosting-capacity searches "
             f"{st['search_days_simulated']} and Table II {st['forecast_days_simulated']} "
             "(penetrations are still annual: the kWp per household is set from the whole year's consumption "
-            "and PV yield). Hosting capacities found on a subset of days are upper bounds of the "
-            "full-year ones "
-            "(a day left out can only remove violations).",
+            "and PV yield). Voltage-based hosting capacities found on a subset of days are upper bounds of "
+            "the "
+            "full-year ones (a day left out can only remove violations); the DR shed share of the "
+            "available PV "
+            "is that of the simulated days.",
             "",
         ]
     lines += [
@@ -309,33 +798,18 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         "paper's stated inputs: DACHCZ 3 % at 0.865 kWp per household, >= 0.96 p.u. at peak), a substituted "
         f"hot-water profile, and a passive peak of {data['passive_peak_kw']:.0f} kW instead of the paper's "
         "220 kVA (the controller's p_max stays 220 kW as the paper states). Where a difference can be "
-        "explained it is explained below; the findings section says plainly which qualitative results hold.",
+        "explained it is explained below; the findings sections say plainly which qualitative results hold.",
         "",
-        "## Table I: PV hosting capacity",
-        "",
-        "| method | pvdr [%] | paper [%] | pvdr [kWp/household] | paper [kWp/household] |",
-        "|---|---:|---:|---:|---:|",
     ]
-    names = {"dachcz": "DACHCZ", "load_correlation": "Load correlation", "dr": "Demand response"}
-    for key in ("dachcz", "load_correlation", "dr"):
-        lines.append(
-            f"| {names[key]} | {hc[key]:.2f} | {paper['hosting_capacity_pct'][key]:.2f} | {kwp[key]:.3f} | "
-            f"{paper['kwp_per_household'][key]:.3f} |"
-        )
-    srch = r["hosting_search"]
+    lines += table1_lines(r)
+    lines += ["## Where DR's gain over load correlation comes from, and what limits it", ""]
+    lines += [f"- {s}" for s in dr_findings(r)]
+    lines += [""]
+    lines += search_lines(r)
     lines += [
-        "",
-        f"Searches: k-section with {st['search_points_per_round']} penetrations per round to "
-        f"{st['variant']['resolution_pct']:g} percentage points; load correlation bracket "
-        f"[{srch['load_correlation']['lo_pct']:.2f}, {_fmt(srch['load_correlation']['hi_pct'])}] % in "
-        f"{srch['load_correlation']['rounds']} rounds, DR bracket [{srch['dr']['lo_pct']:.2f}, "
-        f"{_fmt(srch['dr']['hi_pct'])}] % in {srch['dr']['rounds']} rounds. DACHCZ: zero load, every PV at "
-        f"rated power, {data['dachcz_kwp_per_bus']:.2f} kWp per bus. Load correlation: EWHs on the no-DR "
-        "(spot-only) schedule, guard off, zero minutes over 3 %. DR: closed loop, perfect forecast, "
-        "guard on, "
-        f"zero minutes over 3 % and PV shed <= {st['shed_tolerance_kwh']:g} kWh.",
-        "",
         "## Losses",
+        "",
+        f"Closed loop with DR at every point ({used}).",
         "",
         "| quantity | pvdr | paper |",
         "|---|---:|---:|",
@@ -347,11 +821,14 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         f"{r['dr_sheds_above_pct']:.0f} | "
         f"about {paper['dr_first_needed_above_pct']:.0f} (DR first needed) |",
         "",
-        "| penetration [%] | losses [%] | PV shed [kWh] | minutes over 3 % |",
-        "|---:|---:|---:|---:|",
+        "| penetration [%] | losses [%] | PV shed [kWh] | [% of available] | planned shed [kWh] | guard shed "
+        "[kWh] | guard heater energy [kWh] | minutes over 3 % |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     lines += [
         f"| {row['penetration_pct']:.0f} | {row['losses_pct']:.3f} | {row['energy_shed_kwh']:.1f} | "
+        f"{row['shed_pct_of_available']:.2f} | {row['energy_shed_planned_kwh']:.1f} | "
+        f"{row['energy_shed_realtime_kwh']:.1f} | {row['guard_heater_energy_kwh']:.1f} | "
         f"{row['violation_minutes']} |"
         for row in r["losses"]
     ]
@@ -360,46 +837,70 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         "Our losses at 0 % PV are lower than the paper's mainly because our passive peak is "
         f"{data['passive_peak_kw']:.0f} kW, not 220 kVA: losses grow with the square of the current.",
         "",
-        "## Grouping at 70 % penetration (perfect forecast)",
+        "## Grouping at 70 % penetration",
         "",
-        "| grouped | groups | PV control | shed [kWh] | total cost [EUR] | shed increase [%] | cost "
-        "increase [%] |",
-        "|---|---:|---|---:|---:|---:|---:|",
+        f"{used}. PV shed split into the controller's plan and the guard, and the heater energy the guard "
+        "switched on.",
+        "",
+        "| grouped | groups | PV control | shed [kWh] | planned [kWh] | guard shed [kWh] | guard heater "
+        "energy "
+        "[kWh] | total cost [EUR] | shed increase [%] | cost increase [%] |",
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     lines += [
         f"| {row['grouped'].upper()} | {row['n_groups']} | {row['pv_control']} | "
-        f"{row['energy_shed_kwh']:.1f} | "
+        f"{row['energy_shed_kwh']:.1f} | {row['energy_shed_planned_kwh']:.1f} | "
+        f"{row['energy_shed_realtime_kwh']:.1f} | {row['guard_heater_energy_kwh']:.1f} | "
         f"{row['total_cost_eur']:.2f} | {_fmt(row['energy_shed_increase_pct'], '.1f')} | "
         f"{_fmt(row['total_cost_increase_pct'], '.2f')} |"
         for row in r["grouping"]
     ]
+    expl = grouping_explanations(r["grouping"])
     lines += [
         "",
         "The paper gives this study as figures only (EWH grouping: shed and cost rise at similar rates; PV "
         "grouping: shed rises much faster than cost).",
         "",
-        "## Switching penalty at 70 % penetration (perfect forecast)",
+    ]
+    if expl:
+        lines += [
+            "Rows where a coarser control sheds less than a finer one (grouping only removes choices from "
+            "the "
+            "plan, so the difference is attributed with the split columns):",
+            "",
+            *[f"- {s}" for s in expl],
+            "",
+        ]
+    else:
+        lines += ["No coarser control sheds less than a finer one.", ""]
+    lines += [
+        "## Switching penalty at 70 % penetration",
         "",
-        f"One heater's step (4.5 kW for 10 min) shed costs {st['one_heater_step_shed_cost_eur']:.3f} EUR at "
-        f"c_shed = {st['c_shed_eur_per_kwh']} EUR/kWh.",
+        f"{used}. One heater's step (4.5 kW for 10 min) shed costs {st['one_heater_step_shed_cost_eur']:.3f} "
+        f"EUR at c_shed = {st['c_shed_eur_per_kwh']} EUR/kWh.",
         "",
-        "| c_sw [EUR] | switches per EWH per day | shed [kWh] | total cost [EUR] | shed increase [%] | "
-        "cost increase [%] |",
-        "|---:|---:|---:|---:|---:|---:|",
+        "| c_sw [EUR] | switches per EWH per day | shed [kWh] | planned [kWh] | guard shed [kWh] | guard "
+        "heater "
+        "energy [kWh] | total cost [EUR] | shed increase [%] | cost increase [%] |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     lines += [
         f"| {row['c_sw_eur']:g} | {row['switches_per_ewh_per_day']:.2f} | {row['energy_shed_kwh']:.1f} | "
+        f"{row['energy_shed_planned_kwh']:.1f} | {row['energy_shed_realtime_kwh']:.1f} | "
+        f"{row['guard_heater_energy_kwh']:.1f} | "
         f"{row['total_cost_eur']:.2f} | {_fmt(row['energy_shed_increase_pct'], '.1f')} | "
         f"{_fmt(row['total_cost_increase_pct'], '.2f')} |"
         for row in r["switching_penalty"]
     ]
     lines += [
         "",
-        f"No DR (heating at the cheapest spot prices, PV ignored): "
+        f"No DR (heating at the cheapest spot prices, PV ignored; PV minute model {model}, guard on): "
         f"**{r['no_dr_switches_per_ewh_per_day']:.2f}** "
         f"switches per EWH per day (paper: {paper['no_dr_switches_per_ewh_per_day']}).",
         "",
         "## Table II: forecast inaccuracy",
+        "",
+        f"PV minute model {model}, p_min = {st['p_min_kw']:g} kW, {GUARD_ON}.",
         "",
         "| mode | shed increase, pvdr [%] | paper [%] | cost increase, pvdr [%] | paper [%] |",
         "|---|---:|---:|---:|---:|",
@@ -438,10 +939,26 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
             )
     lines += [
         "",
-        "At the DR hosting capacity the perfect-forecast run sheds (almost) nothing by definition, so a "
-        "relative increase of energy shed is undefined there (n/a); the absolute increase in kWh is given.",
+        "Mean shed over the seeds and its split:",
         "",
-        "## Findings of the paper on our data",
+        "| penetration [%] | mode | shed [kWh] | planned [kWh] | guard shed [kWh] | guard heater energy "
+        "[kWh] |",
+        "|---:|---|---:|---:|---:|---:|",
+    ]
+    for pp in r["mpc_vs_perfect"]["per_penetration"]:
+        for mode in ("perfect", "mpc", "day_ahead"):
+            m = pp[mode]["mean"]
+            lines.append(
+                f"| {pp['penetration_pct']:.2f} | {mode} | {m['energy_shed_kwh']:.1f} | "
+                f"{m['energy_shed_planned_kwh']:.1f} | {m['energy_shed_realtime_kwh']:.1f} | "
+                f"{m['guard_heater_energy_kwh']:.1f} |"
+            )
+    lines += [
+        "",
+        "Where the perfect-forecast run sheds (almost) nothing, a relative increase of energy shed is "
+        "undefined (n/a); the absolute increase in kWh is given.",
+        "",
+        "## Other findings of the paper on our data",
         "",
     ]
     lines += [f"- {s}" for s in _findings(r)]
@@ -463,14 +980,20 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     for p in figures:
         lines += [f"![{FIGURES.get(p.name, p.name)}]({p.name})", "", f"*{FIGURES.get(p.name, p.name)}*", ""]
     run = r["run"]
+    p_mins = "; ".join(f"{m}: {_p_min_text(p)}" for m, p in r["p_min_kw"].items())
     lines += [
         "## Settings",
         "",
         f"- variant: **{v}**; days simulated per task: {st['days_simulated']} (blocks "
         f"{st['variant']['blocks']}); kept days in the data: {data['kept_days']}",
-        f"- p_min_kw = {st['p_min_kw']:g} kW (derived by `pvdr feeder-report`), p_max_kw = "
-        f"{st['p_max_kw']:g} kW, "
-        f"c_shed = {st['c_shed_eur_per_kwh']} EUR/kWh, data seed {st['data_seed']}",
+        f"- PV minute model (headline): **{model}**; p_min per model: {p_mins} "
+        f"(derived from {st['backflow_days_simulated']} days with the no-DR heater schedule unless given); "
+        f"p_max_kw = {st['p_max_kw']:g} kW",
+        f"- curtailment limit of the headline DR criterion: **{st['curtailment_limit_pct']:g} %** of the "
+        f"available PV energy; nothing shed = at most {st['zero_shed_kwh']:g} kWh",
+        f"- flexible energy (headline): {r['flexible_energy_kwh_per_day']:g} kWh/day; sensitivities "
+        f"{'on' if st['sensitivity'] else 'off'}",
+        f"- c_shed = {st['c_shed_eur_per_kwh']} EUR/kWh, data seed {st['data_seed']}",
         f"- PV capacity factor {100 * data['pv_capacity_factor']:.2f} %, consumption "
         f"{data['consumption_kwh_per_household_year']:.0f} kWh per household and year",
         f"- loss grid {st['variant']['loss_penetrations_pct']} %, groups {st['variant']['n_groups']}, "

@@ -190,7 +190,7 @@ def test_task_queue_runs_a_chain_ahead_of_the_sweeps_and_each_task_once(tmp_path
 
     queue.add([*sweep, sweep[0]], 2, lambda out: got.setdefault("sweeps", []).append(out))
     queue.add([chain[0]], 0, link(0))
-    queue.add([sweep[1]], 1, lambda out: got.__setitem__("dup", out))  # queued already: not run twice
+    queue.add([sweep[1]], 1, lambda out: got.__setitem__("dup", out))  # queued: moves up, runs once
     queue.run()
     assert got["chain"] == [0.6, 0.7, 0.8]
     assert got["sweeps"] == [[_fake(t) for t in [*sweep, sweep[0]]]]  # once, in task order
@@ -200,9 +200,10 @@ def test_task_queue_runs_a_chain_ahead_of_the_sweeps_and_each_task_once(tmp_path
     # the sweeps still waiting (one worker is always on a sweep, the other picks the chain up)
     starts = [eng.started.index(t) for t in chain]
     assert starts == [0, 2, 4]
-    # the sweeps longest (highest penetration) first
+    # the sweep point asked for again at priority 1 first, then the sweeps longest (highest penetration) first
     order = [t for t in eng.started if t in sweep]
-    assert order == sorted(sweep, key=lambda t: -t.params["penetration"])
+    rest = sorted((t for t in sweep if t != sweep[1]), key=lambda t: -t.params["penetration"])
+    assert order == [sweep[1], *rest]
     # a second queue on the same cache runs nothing
     eng2 = OrderEngine(n_workers=2)
     again = TaskQueue(CachedRunner(eng2, ResultCache(tmp_path, "v1"), fn=_fake))
@@ -294,14 +295,31 @@ def test_smoke_reproduction_writes_every_key_and_figure(tmp_path):
     paths = reproduce_to(tmp_path, "smoke", engine="serial")
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["variant"] == "smoke"
+    keys = {"dachcz", "load_correlation", "dr", "dr_voltage_only", "dr_without_curtailment"}
     for group in ("hosting_capacity_pct", "kwp_per_household"):
-        assert set(results[group]) == {"dachcz", "load_correlation", "dr"}
+        assert set(results[group]) == keys
         assert all(math.isfinite(v) for v in results[group].values())
+    assert results["pv_minute_model"] == "wvm" and results["curtailment_limit_pct"] == 3.0
+    assert math.isfinite(results["dr_shed_pct_at_hosting_capacity"])
+    assert set(results["p_min_kw"]) == {"wvm", "point_sensor", "interpolated"}
+    assert all(math.isfinite(p["p_min_kw"]) and p["derived"] for p in results["p_min_kw"].values())
+    sens = results["sensitivity"]
+    assert set(sens) == {"pv_minute_model", "flexible_energy_kwh_per_day"}
+    assert set(sens["pv_minute_model"]) == {"wvm", "point_sensor", "interpolated"}
+    assert set(sens["flexible_energy_kwh_per_day"]) == {"206", "360"}
+    for entry in [*sens["pv_minute_model"].values(), *sens["flexible_energy_kwh_per_day"].values()]:
+        assert set(entry["hosting_capacity_pct"]) == keys
+        assert math.isfinite(entry["dr_shed_pct_at_hosting_capacity"])
+    for name in ("load_correlation", "dr"):
+        assert isinstance(results["hosting_search"][name]["non_monotone"], bool)
+        assert results["hosting_search"][name]["runs"]
     for key in ("losses_pct_at_zero_pv", "min_loss_penetration_pct", "no_dr_switches_per_ewh_per_day"):
         assert math.isfinite(results[key]), key
     for key in ("mpc_vs_perfect", "day_ahead_vs_perfect"):
-        for sub in ("energy_shed_increase_pct", "total_cost_increase_pct"):
-            assert math.isfinite(results[key][sub]), (key, sub)
+        assert math.isfinite(results[key]["total_cost_increase_pct"]), key
+        shed = results[key]["energy_shed_increase_pct"]  # undefined when the perfect run sheds nothing
+        at70 = results[key]["per_penetration"][0]
+        assert math.isfinite(shed) if at70["perfect"]["mean"]["energy_shed_kwh"] > 1e-6 else shed is None
         assert len(results[key]["per_penetration"]) == 2
     for key in ("grouping", "switching_penalty", "losses"):
         rows = results[key]
@@ -322,3 +340,149 @@ def test_smoke_reproduction_writes_every_key_and_figure(tmp_path):
     second = json.loads(again["results"].read_text())
     assert second["run"]["tasks_run"] == 0 and second["run"]["tasks_cached"] > 0
     assert second["hosting_capacity_pct"] == results["hosting_capacity_pct"]
+
+
+# ------------------------------------------------------------------------- pipeline (fabricated runs)
+_MODEL_SHIFT = {"wvm": 0.0, "point_sensor": -0.06, "interpolated": 0.02}
+
+
+def _fabricated_run(task):
+    """Plausible results of every task kind, fast: DR fails on shed above 45 %, on voltage in a window."""
+    p = task.params
+    demand = float(p.get("ewh_demand_kwh_per_household_day", 1.03))
+    shift = _MODEL_SHIFT[task.pv_minute_model] + 0.1 * (demand - 1.03)
+    if task.kind == "backflow_limit":
+        return {
+            "p_min_kw": -150.0 - 100.0 * shift,
+            "n_violating_minutes": 12,
+            "penetrations_pct": [40.0, 70.0, 100.0],
+            "quantile": float(p["p_min_quantile"]),
+        }
+    pen = float(p["penetration"])
+    minutes = max(0, round(1000 * (pen - 0.34 - shift)))
+    if task.kind == "load_correlation":
+        return {"violation_minutes": minutes, "max_voltage_rise_pu": 0.03 * pen / 0.34, "days": 2}
+    mode = p["mode"]
+    over = (0.5 + shift < pen < 0.55 + shift) or pen > 0.7 + shift  # non-monotone in voltage
+    shed_pct = max(0.0, 20.0 * (pen - 0.3 - shift)) * (1.1 if mode != "perfect" else 1.0)
+    pv = 1e4 * pen
+    shed = shed_pct * pv / 100.0
+    return {
+        "violation_minutes": 7 if over else 0,
+        "violation_node_minutes": 20 if over else 0,
+        "max_voltage_rise_pu": 0.031 if over else 0.029,
+        "pv_energy_kwh": pv,
+        "energy_shed_kwh": shed,
+        "energy_shed_planned_kwh": 0.7 * shed,
+        "energy_shed_realtime_kwh": 0.3 * shed,
+        "guard_heater_energy_kwh": 5.0 * pen,
+        "guard_heater_minutes": int(60 * pen),
+        "energy_shed_pct_of_available": shed_pct,
+        "days_with_violations": [{"date": "2015-06-20", "minutes": 7}] if over else [],
+        "top_shed_days": [{"date": "2015-06-21", "shed_kwh": shed, "guard_heater_kwh": 5.0 * pen}],
+        "losses_pct": 1.0 + (pen - 0.25) ** 2,
+        "losses_kwh": 10.0,
+        "total_cost_eur": 100.0 + shed * 0.342 - 10 * pen + int(p.get("n_pv_groups", 20) < 20),
+        "switches_per_ewh_per_day": 4.5 - float(p.get("c_sw_eur", 0.0)),
+        "missed_control_hours": 0,
+        "fallback_hours": 0,
+        "decision_sources": {"optimal": 24},
+        "days": 2,
+    }
+
+
+class _CountingSerial(SerialEngine):
+    def __init__(self):
+        self.seen = []
+
+    def submit(self, fn, task):
+        self.seen.append(task)
+        return super().submit(fn, task)
+
+
+def test_pipeline_on_fabricated_runs_gives_every_key_and_runs_each_task_once(tmp_path):
+    from plant_sim.reproduce.pipeline import Settings, reproduce
+    from plant_sim.reproduce.report import write_all
+
+    eng = _CountingSerial()
+    runner = CachedRunner(eng, ResultCache(tmp_path / "cache", "v1"), fn=_fabricated_run)
+    r = reproduce("smoke", runner, Settings(curtailment_limit_pct=3.0))
+    assert len(eng.seen) == len(set(eng.seen))  # identical tasks (DR scan on the losses grid) run once
+    kinds = [t.kind for t in eng.seen]
+    assert kinds.count("backflow_limit") == 4  # 3 PV models + 360 kWh/day
+    keys = {"dachcz", "load_correlation", "dr", "dr_voltage_only", "dr_without_curtailment"}
+    assert set(r["hosting_capacity_pct"]) == keys and set(r["kwp_per_household"]) == keys
+    assert r["pv_minute_model"] == "wvm" and r["curtailment_limit_pct"] == 3.0
+    assert set(r["p_min_kw"]) == {"wvm", "point_sensor", "interpolated"}
+    assert r["p_min_kw"]["wvm"]["p_min_kw"] == -150.0 and r["p_min_kw"]["wvm"]["quantile"] == 0.0
+    assert r["settings"]["p_min_kw"] == -150.0
+    sens = r["sensitivity"]
+    assert set(sens["pv_minute_model"]) == {"wvm", "point_sensor", "interpolated"}
+    assert set(sens["flexible_energy_kwh_per_day"]) == {"206", "360"}
+    flex = sens["flexible_energy_kwh_per_day"]
+    assert flex["360"]["ewh_demand_kwh_per_household_day"] == pytest.approx(1.8)
+    assert sens["flexible_energy_kwh_per_day"]["206"] is sens["pv_minute_model"]["wvm"]
+    for e in [*sens["pv_minute_model"].values(), *sens["flexible_energy_kwh_per_day"].values()]:
+        assert set(e["hosting_capacity_pct"]) == keys
+        assert math.isfinite(e["dr_shed_pct_at_hosting_capacity"])
+        assert isinstance(e["hosting_search"]["dr"]["non_monotone"], bool)
+        assert isinstance(e["hosting_search"]["load_correlation"]["non_monotone"], bool)
+    # a larger heater demand raises consumption: the same kWp is a lower penetration
+    assert sens["flexible_energy_kwh_per_day"]["360"]["hosting_capacity_pct"]["dachcz"] < 28.57
+    assert r["hosting_capacity_pct"]["dachcz"] == pytest.approx(28.57, abs=0.01)
+    dr = r["hosting_search"]["dr"]
+    assert dr["method"] == "scan_refine" and dr["runs"]
+    assert all(set(row["passed"]) == set(keys) - {"dachcz", "load_correlation"} for row in dr["runs"])
+    assert r["dr_shed_pct_at_hosting_capacity"] <= 3.0
+    hc = r["hosting_capacity_pct"]
+    assert hc["dr_without_curtailment"] <= hc["dr"] <= hc["dr_voltage_only"] + 1e-9
+    for row in r["losses"] + r["grouping"] + r["switching_penalty"]:
+        assert {"energy_shed_planned_kwh", "energy_shed_realtime_kwh", "guard_heater_energy_kwh"} <= set(row)
+    # the report and the figures from these numbers
+    paths = write_all(r, tmp_path / "out")
+    report = paths["report"].read_text()
+    for text in ("Table I under each PV minute model", "360", "non-monotone", "guard on", "well above"):
+        assert text in report, text
+    embedded = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    assert sorted(embedded) == sorted(FIGURES)
+    saved = json.loads(paths["results"].read_text())
+    assert saved["sensitivity"]["pv_minute_model"]["point_sensor"]["hosting_capacity_pct"].keys() == keys
+
+
+def test_pipeline_with_a_given_p_min_and_no_sensitivity_runs_one_configuration_without_backflow_task():
+    from plant_sim.reproduce.pipeline import Settings, reproduce
+
+    eng = _CountingSerial()
+    runner = CachedRunner(eng, None, fn=_fabricated_run)
+    st = Settings(p_min_kw=-200.0, sensitivity=False, pv_minute_model="point_sensor")
+    r = reproduce("smoke", runner, st)
+    assert all(t.kind != "backflow_limit" for t in eng.seen)
+    assert {t.pv_minute_model for t in eng.seen} == {"point_sensor"}
+    assert {t.params["p_min_kw"] for t in eng.seen} == {-200.0}
+    assert r["p_min_kw"] == {"point_sensor": {"p_min_kw": -200.0, "derived": False, "quantile": None}}
+    assert list(r["sensitivity"]["pv_minute_model"]) == ["point_sensor"]
+
+
+def test_configurations_map_the_flexible_energy_to_the_heater_demand():
+    from plant_sim.reproduce.pipeline import (
+        Settings,
+        configurations,
+        demand_for_flexible_energy,
+        flex_key,
+    )
+    from plant_sim.reproduce.scenarios import Variant
+
+    v = Variant("x", ((0, 1),), ((0, 1),), ((0, 1),), ((0, 1),))
+    cfgs = configurations(Settings(), v, 200)
+    assert [c.name for c in cfgs] == ["wvm", "point_sensor", "interpolated", "wvm, 360 kWh/day"]
+    assert cfgs[0].headline and not any(c.headline for c in cfgs[1:])
+    assert cfgs[0].ewh_demand_kwh_per_household_day is None  # the data's default, field not set
+    assert cfgs[-1].ewh_demand_kwh_per_household_day == pytest.approx(1.8)
+    assert cfgs[0].flexible_energy_kwh_per_day == pytest.approx(206.0) and flex_key(206.00000001) == "206"
+    assert cfgs[0].scan_step == pytest.approx(v.scan_step_pct / 100)
+    assert cfgs[1].scan_step == pytest.approx(v.sensitivity_scan_step_pct / 100)
+    assert demand_for_flexible_energy(360.0, 200) == pytest.approx(1.8)
+    head360 = configurations(Settings(flexible_energy_kwh_per_day=360.0), v, 200)
+    assert [c.name for c in head360] == ["wvm", "point_sensor", "interpolated"]  # 360 is the headline now
+    with pytest.raises(ValueError, match="pv_minute_model"):
+        Settings(pv_minute_model="fog")
