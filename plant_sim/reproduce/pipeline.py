@@ -30,6 +30,7 @@ import numpy as np
 
 from plant_sim.dachcz import dachcz_hosting_capacity, kwp_per_household_at_penetration, penetration
 from plant_sim.ewh import EwhParams
+from plant_sim.pv_minute import PV_MINUTE_MODELS
 from plant_sim.reproduce import sweeps
 from plant_sim.reproduce.cache import CachedRunner
 from plant_sim.reproduce.hosting import ScanResult, SearchResult, k_section, scan_refine
@@ -38,9 +39,6 @@ from plant_sim.reproduce.scenarios import STUDY_PENETRATION, Variant, make_varia
 
 #: Queue priorities (lower runs first): the headline chain, what waits for it, the sensitivities, sweeps.
 PRIORITY_SEARCH, PRIORITY_AFTER_SEARCH, PRIORITY_SENSITIVITY, PRIORITY_SWEEP = 0, 1, 2, 3
-
-#: The PV minute models (:data:`plant_sim.pv_minute.PV_MINUTE_MODELS`), the default first.
-PV_MINUTE_MODELS = ("wvm", "point_sensor", "interpolated")
 
 #: The paper's numbers (SPEC §6), for the report's "paper" column. The paper gives one DR number, under its
 #: own wording (voltage only: it sheds "in extreme situations also some PV generation").
