@@ -324,7 +324,7 @@ def ewh_step(
     if cols.size == 0:
         return result
     k0 = int(np.argmax(event[:, cols].any(axis=1)))
-    sub = _ewh_step_loop(
+    sub = _ewh_step_runs(
         traj[k0, cols], cmd[k0:, cols], draw[k0:, cols], cap[cols], e_rated[cols], soc_min[cols], dt_min
     )
     result.soc_kwh[k0:, cols] = sub.soc_kwh
@@ -334,6 +334,71 @@ def ewh_step(
     result.forced_on[k0:, cols] = sub.forced_on
     result.unmet_kwh[k0:, cols] = sub.unmet_kwh
     return result
+
+
+def _ewh_step_runs(
+    soc: np.ndarray,
+    cmd: np.ndarray,
+    draw: np.ndarray,
+    cap: np.ndarray,
+    e_rated: np.ndarray,
+    soc_min: np.ndarray,
+    dt_min: float,
+) -> EwhStepResult:
+    """The rules of :func:`heater_minute`, solved per heater and run of constant command.
+
+    While commanded on, ``soc[k+1] = min(cap, soc[k] + e_rated - draw[k])``, a clipped cumulative sum whose
+    closed form is ``soc[k] = T[k] + min(0, min_{i<=k} (cap - T[i]))`` with ``T`` the unclipped sums from
+    the run's start. While off, ``soc`` falls by the draws. Runs in which the safety thermostat or an
+    unmet draw would act (SoC below ``soc_min`` or below 0) are stepped minute by minute instead. Equal to
+    :func:`_ewh_step_loop` to rounding (about 1e-15 kWh).
+    """
+    m, n = cmd.shape
+    traj = np.empty((m + 1, n))
+    traj[0] = soc
+    e_heat = np.zeros((m, n))
+    forced = np.zeros((m, n), dtype=bool)
+    unmet = np.zeros((m, n))
+    for j in range(n):
+        c, d = cmd[:, j], draw[:, j]
+        edges = np.flatnonzero(c[1:] != c[:-1]) + 1
+        s = float(soc[j])
+        starts, stops = [0, *edges.tolist()], [*edges.tolist(), m]
+        for a, b in zip(starts, stops, strict=True):
+            dd = d[a:b]
+            steps = np.empty(b - a + 1)
+            steps[0] = s
+            if c[a]:
+                np.subtract(e_rated[j], dd, out=steps[1:])
+                t = np.cumsum(steps)[1:]
+                val = np.minimum(t + np.minimum(0.0, np.minimum.accumulate(cap[j] - t)), cap[j])
+                ok = val.min() >= 0.0
+            else:
+                np.negative(dd, out=steps[1:])
+                val = np.cumsum(steps)[1:]
+                ok = val.min() >= soc_min[j]
+            if ok:
+                traj[a + 1 : b + 1, j] = val
+                if c[a]:
+                    prev = traj[a:b, j]
+                    e_heat[a:b, j] = np.clip(val - prev + dd, 0.0, e_rated[j])
+                s = float(val[-1])
+                continue
+            sub = _ewh_step_loop(
+                np.array([s]),
+                c[a:b, None],
+                dd[:, None],
+                cap[j : j + 1],
+                e_rated[j : j + 1],
+                soc_min[j : j + 1],
+                dt_min,
+            )
+            traj[a + 1 : b + 1, j] = sub.soc_kwh[1:, 0]
+            e_heat[a:b, j] = sub.e_kwh[:, 0]
+            forced[a:b, j] = sub.forced_on[:, 0]
+            unmet[a:b, j] = sub.unmet_kwh[:, 0]
+            s = float(sub.soc_kwh[-1, 0])
+    return _result(traj, e_heat, e_heat > 0.0, forced, unmet, dt_min)
 
 
 def _ewh_step_loop(

@@ -180,17 +180,28 @@ def test_one_minute_and_many_minutes_agree() -> None:
     assert whole.forced_on.any()
 
 
-def test_fast_path_equals_the_loop() -> None:
+@pytest.mark.parametrize("soc_min_kwh", [0.0, 2.0])
+@pytest.mark.parametrize("on_share", [0.12, 0.6])
+def test_fast_path_equals_the_loop(on_share, soc_min_kwh) -> None:
+    """Cumulative sums, clipped runs and the minute loop give the same heaters (to rounding)."""
     rng = np.random.default_rng(2)
     n = 8
-    soc0 = ewh.initial_soc_kwh(np.full(n, 10.3), rng)
-    cmd = rng.random((1440, n)) < 0.12
-    draw = ewh.draw_kwh_1min(PROFILE, np.full(n, 10.3))
-    fast = ewh.ewh_step(soc0, cmd, draw)
-    args = (np.full(n, 10.3), np.full(n, E_MIN), np.zeros(n), 1.0)
+    soc0 = ewh.initial_soc_kwh(np.full(n, 10.3), rng, low_frac=0.3)
+    # runs of 1-60 minutes of constant command: full tanks, long off runs into the safety thermostat
+    lengths = rng.integers(1, 60, size=(200, n))
+    cmd = np.stack([np.repeat(rng.random(200) < on_share, lengths[:, j])[:1440] for j in range(n)], axis=1)
+    draw = ewh.draw_kwh_1min(PROFILE, np.full(n, 10.3)) * rng.uniform(0.5, 3.0, (1, n))
+    fast = ewh.ewh_step(soc0, cmd, draw, soc_min_kwh=soc_min_kwh)
+    args = (np.full(n, 10.3), np.full(n, E_MIN), np.full(n, soc_min_kwh), 1.0)
     loop = ewh._ewh_step_loop(soc0, cmd, draw, *args)
-    for name in ("soc_kwh", "e_kwh", "p_kw", "on", "forced_on", "unmet_kwh"):
+    for name in ("soc_kwh", "e_kwh", "p_kw", "unmet_kwh"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(loop, name), rtol=0, atol=1e-12, err_msg=name)
+    for name in ("on", "forced_on"):
         assert np.array_equal(getattr(fast, name), getattr(loop, name)), name
+    assert np.all(fast.soc_kwh <= 10.3) and np.all(fast.soc_kwh >= 0.0)
+    assert (fast.soc_kwh == 10.3).any()  # the clipped runs were exercised
+    if on_share < 0.5:
+        assert fast.forced_on.any()  # and the minute-by-minute fallback of the safety thermostat
 
 
 def test_commanded_states_applied_except_thermostat_cases() -> None:
