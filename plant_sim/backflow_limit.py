@@ -1,16 +1,26 @@
 """The backflow limit ``p_min_kw`` derived from the feeder (SPEC §3, paper Discussion).
 
-Method (docs/decisions.md #5): simulate typical years at several evenly distributed PV penetrations,
-pair every minute's transformer power with its highest node-voltage rise, and take the least negative
-transformer power of any minute whose rise exceeded the limit. Every minute whose transformer power stayed
-above that value also stayed within the voltage-rise limit in all simulated years.
+Method (docs/decisions.md #5): simulate typical years at several evenly distributed PV penetrations with
+the heaters on the no-DR (load-correlation) schedule, pair every minute's transformer power with its
+highest node-voltage rise, and take the least negative transformer power of any minute whose rise exceeded
+the limit. Every minute whose transformer power stayed above that value also stayed within the
+voltage-rise limit in all simulated years. With a quantile ``q > 0`` a share ``q`` of the violating
+minutes may lie above the limit (a less conservative limit; the default 0 is the safe one).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from plant_sim.powerflow import PowerFlowEngine
+
+#: Backflow limit of the reference feeder and year per PV minute model [kW], derived by
+#: ``pvdr feeder-report --pv-minute-model MODEL`` (safe: quantile 0; docs/decisions.md #5). The default of
+#: ``pvdr simulate`` and ``pvdr demo``; the reproduction derives its own.
+REFERENCE_P_MIN_KW: dict[str, float] = {"wvm": -86.0, "point_sensor": -152.0, "interpolated": -152.0}
 
 
 @dataclass(frozen=True)
@@ -23,12 +33,16 @@ class BackflowLimit:
     n_minutes : minutes pooled over all simulated years [-].
     n_violating_minutes : minutes whose rise exceeded the limit [-].
     p_transformer_min_kw : most negative transformer power seen in the pooled minutes [kW].
+    quantile : share of the violating minutes allowed above ``p_min_kw`` [-].
+    n_violating_above : violating minutes whose transformer power lies above ``p_min_kw`` [-].
     """
 
     p_min_kw: float
     n_minutes: int
     n_violating_minutes: int
     p_transformer_min_kw: float
+    quantile: float = 0.0
+    n_violating_above: int = 0
 
 
 def backflow_limit_from_samples(
@@ -36,6 +50,7 @@ def backflow_limit_from_samples(
     v_rise_max_pu: np.ndarray,
     v_rise_limit_pu: float = 0.03,
     resolution_kw: float = 1.0,
+    quantile: float = 0.0,
 ) -> BackflowLimit:
     """Derive ``p_min_kw`` from pooled (transformer power, highest rise) pairs.
 
@@ -45,11 +60,14 @@ def backflow_limit_from_samples(
     v_rise_max_pu : (T,) highest node voltage minus busbar voltage per minute [p.u.].
     v_rise_limit_pu : voltage-rise limit [p.u.] (DACHCZ: 0.03).
     resolution_kw : the limit is rounded towards zero (the safe side) to this resolution [kW].
+    quantile : share of the violating minutes allowed above the limit, in ``[0, 1)`` [-]; 0 (default):
+        none, the safe limit.
 
     Returns
     -------
     BackflowLimit
-        ``p_min_kw`` is the least negative transformer power among violating minutes, rounded towards zero.
+        ``p_min_kw`` is the least negative transformer power among violating minutes (``quantile = 0``) or
+        their ``1 - quantile`` quantile, rounded towards zero.
 
     Raises
     ------
@@ -57,6 +75,8 @@ def backflow_limit_from_samples(
         If the arrays differ in shape, contain NaN, or no minute violates the limit (then the simulated
         penetrations were too low to find the limit: simulate higher ones).
     """
+    if not 0.0 <= quantile < 1.0:
+        raise ValueError(f"quantile must be in [0, 1), got {quantile!r}")
     p = np.asarray(p_transformer_kw, dtype=float).ravel()
     r = np.asarray(v_rise_max_pu, dtype=float).ravel()
     if p.shape != r.shape:
@@ -68,7 +88,8 @@ def backflow_limit_from_samples(
         raise ValueError(
             f"no minute exceeds the {v_rise_limit_pu:g} p.u. rise limit: simulate higher PV penetrations"
         )
-    p_limit = float(p[violating].max())
+    p_bad = p[violating]
+    p_limit = float(p_bad.max()) if quantile == 0.0 else float(np.quantile(p_bad, 1.0 - quantile))
     # Round towards zero (less negative = safer), to the stated resolution.
     p_min = -np.floor(-p_limit / resolution_kw) * resolution_kw if p_limit < 0 else p_limit
     return BackflowLimit(
@@ -76,4 +97,52 @@ def backflow_limit_from_samples(
         n_minutes=int(p.size),
         n_violating_minutes=int(violating.sum()),
         p_transformer_min_kw=float(p.min()),
+        quantile=float(quantile),
+        n_violating_above=int(np.sum(p_bad > p_min)),
+    )
+
+
+def derive_backflow_limit(
+    engine: PowerFlowEngine,
+    p_base_kw: np.ndarray,
+    q_base_kvar: np.ndarray,
+    pv_kw_per_kwp: np.ndarray,
+    pv_q_kvar_per_kwp: np.ndarray,
+    kwp_per_bus: Sequence[np.ndarray],
+    v_rise_limit_pu: float = 0.03,
+    quantile: float = 0.0,
+    say: Callable[[str], None] | None = None,
+) -> BackflowLimit:
+    """Run the year at each PV size and derive ``p_min_kw`` from the pooled minutes.
+
+    Only daylight minutes (some PV somewhere) are simulated: without PV there is no backflow.
+
+    Parameters
+    ----------
+    engine : power flow of the feeder.
+    p_base_kw, q_base_kvar : load per bus without PV (passive + heaters on the no-DR schedule), shape (T, n)
+        [kW], [kvar].
+    pv_kw_per_kwp, pv_q_kvar_per_kwp : PV per kWp of each bus, shape (T, n) [kW/kWp], [kvar/kWp]
+        (generator convention).
+    kwp_per_bus : one PV size per simulated penetration, each shape (n,) [kWp].
+    v_rise_limit_pu : voltage-rise limit [p.u.].
+    quantile : share of the violating minutes allowed above the limit [-] (0: the safe limit).
+    say : called with a short message before each year (progress).
+    """
+    pv = np.asarray(pv_kw_per_kwp, dtype=float)
+    daylight = np.any(pv > 0, axis=1)
+    p_base = np.asarray(p_base_kw, dtype=float)[daylight]
+    q_base = np.asarray(q_base_kvar, dtype=float)[daylight]
+    pv = pv[daylight]
+    pv_q = np.broadcast_to(np.asarray(pv_q_kvar_per_kwp, dtype=float), np.shape(pv_kw_per_kwp))[daylight]
+    p_tr, rise = [], []
+    for kwp in kwp_per_bus:
+        k = np.asarray(kwp, dtype=float)[None, :]
+        if say is not None:
+            say(f"power flow: year with {float(k.sum()):.1f} kWp")
+        res = engine.run(p_base - pv * k, q_base - pv_q * k, keep_v=False)
+        p_tr.append(res.p_slack_kw)
+        rise.append(res.max_rise_pu)
+    return backflow_limit_from_samples(
+        np.concatenate(p_tr), np.concatenate(rise), v_rise_limit_pu, quantile=quantile
     )

@@ -9,7 +9,9 @@ from typing import Annotated
 
 import typer
 
+from plant_sim.backflow_limit import REFERENCE_P_MIN_KW
 from plant_sim.errors import PlantSimError
+from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -62,22 +64,59 @@ def feeder_report(
     pv: Annotated[Path | None, typer.Option(help="Own PV-per-kWp file (CSV/Parquet).")] = None,
     prices: Annotated[Path | None, typer.Option(help="Own hourly spot-price file (CSV/Parquet).")] = None,
     hot_water: Annotated[Path | None, typer.Option(help="Own daily hot-water draw profile (CSV).")] = None,
+    pv_minute_model: Annotated[
+        str,
+        typer.Option(help="PV at one minute and per bus: wvm, point_sensor or interpolated (docs/data.md)."),
+    ] = DEFAULT_PV_MINUTE_MODEL,
+    p_min_quantile: Annotated[
+        float,
+        typer.Option(help="Share of the violating minutes allowed above p_min_kw [-] (0: the safe limit)."),
+    ] = 0.0,
 ) -> None:
     """Calibration of the reference data and feeder, the DACHCZ hosting capacity and the backflow limit."""
+    from api.inprocess import direct_client
+    from plant_sim.feeder_geometry import rooftop_positions_m
     from plant_sim.feeder_io import load_reference_feeder, read_feeder
     from plant_sim.feeder_report import build_feeder_report
+    from plant_sim.no_dr_schedule import no_dr_schedule
+    from plant_sim.pv_minute import PV_MINUTE_MODELS
     from plant_sim.reference_data import load_reference_year, load_user_year
 
+    say = (lambda _m: None) if json_out else _say
     try:
         feeder = read_feeder(feeder_file) if feeder_file else load_reference_feeder()
+        sites = rooftop_positions_m(feeder)
         own = [load, pv, prices]
+        others = {}
         if any(own):
             if not all(own):
                 raise _fail("--load, --pv and --prices go together (your own data replaces all three)")
-            year = load_user_year(load, pv, prices, hot_water_path=hot_water)
+            year = load_user_year(
+                load,
+                pv,
+                prices,
+                hot_water_path=hot_water,
+                pv_minute_model=pv_minute_model,
+                site_positions_m=sites,
+            )
         else:
-            year = load_reference_year(seed=seed)
-        report = build_feeder_report(year, feeder, seed=seed, progress=None if json_out else _say)
+            year = load_reference_year(seed=seed, pv_minute_model=pv_minute_model, site_positions_m=sites)
+            others = {
+                m: load_reference_year(seed=seed, pv_minute_model=m, site_positions_m=sites)
+                for m in PV_MINUTE_MODELS
+                if m != pv_minute_model
+            }
+        say("heaters on the no-DR schedule: the controller's spot-price plan, closed loop without PV")
+        with direct_client() as client:
+            schedule = no_dr_schedule(year, feeder, client, seed=seed)
+        report = build_feeder_report(
+            year,
+            feeder,
+            schedule.ewh_p_kw,
+            p_min_quantile=p_min_quantile,
+            other_years=others,
+            progress=say,
+        )
     except PlantSimError as exc:
         raise _fail(str(exc)) from None
     except (OSError, ValueError) as exc:
@@ -101,17 +140,17 @@ def feeder_report(
     typer.echo(f"\npeak at {report.peak_load_time}; DACHCZ {report.dachcz_kwp_per_bus:.2f} kWp per bus")
     typer.echo(
         f"p_min_kw from {report.p_min_violating_minutes} minutes over the 3 % rise at "
-        f"{', '.join(f'{p:.0f}' for p in report.p_min_penetrations_pct)} % penetration"
+        f"{', '.join(f'{p:.0f}' for p in report.p_min_penetrations_pct)} % penetration "
+        f"(PV minute model {report.pv_minute_model}, quantile {report.p_min_quantile:g})"
     )
+    for model, value in report.p_min_kw_by_pv_minute_model.items():
+        typer.echo(f"  p_min_kw with the {model} PV minute model: {value:.0f} kW")
     typer.echo(f"dropped days (missing-data rule): {len(report.dropped_days) or 'none'}")
     for day in report.dropped_days:
         typer.echo(f"  {day['date']}: {'; '.join(day['reasons'])}")
     typer.echo(f"topology plot: {png}")
     sys.stdout.flush()
 
-
-#: Backflow limit of the reference feeder and year from ``pvdr feeder-report`` (docs/decisions.md #5).
-REFERENCE_P_MIN_KW = -155.0
 
 _SUMMARY_ROWS = (
     ("pv_energy_kwh", "PV energy available", "{:,.0f} kWh"),
@@ -161,7 +200,10 @@ def simulate(
     feeder_id: Annotated[str | None, typer.Option(help="Feeder id to register (default: unique).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the data, initial SoC and forecast errors.")] = 0,
     c_sw: Annotated[float, typer.Option("--c-sw", help="Switching penalty per action [EUR].")] = 0.0,
-    p_min_kw: Annotated[float, typer.Option(help="Backflow limit [kW].")] = REFERENCE_P_MIN_KW,
+    p_min_kw: Annotated[
+        float | None,
+        typer.Option(help="Backflow limit [kW] (default: the one derived for the PV minute model)."),
+    ] = None,
     p_max_kw: Annotated[float, typer.Option(help="Peak limit [kW].")] = 220.0,
     ewh_groups: Annotated[int, typer.Option(help="Number of EWH groups.")] = 20,
     pv_groups: Annotated[int, typer.Option(help="Number of PV groups.")] = 20,
@@ -169,6 +211,10 @@ def simulate(
     deadline_s: Annotated[float | None, typer.Option(help="Answer deadline asked for [s].")] = None,
     guard: Annotated[bool, typer.Option(help="Real-time backflow guard at the plant.")] = True,
     feeder_file: Annotated[Path | None, typer.Option("--feeder", help="Feeder file (JSON).")] = None,
+    pv_minute_model: Annotated[
+        str,
+        typer.Option(help="PV at one minute and per bus: wvm, point_sensor or interpolated (docs/data.md)."),
+    ] = DEFAULT_PV_MINUTE_MODEL,
 ) -> None:
     """Run the plant against the controller in closed loop (over HTTP, or in-process)."""
     import contextlib
@@ -181,6 +227,7 @@ def simulate(
     from api.client import ControllerClient
     from api.errors import ControllerClientError
     from plant_sim.closed_loop import ClosedLoop, Scenario
+    from plant_sim.feeder_geometry import rooftop_positions_m
     from plant_sim.feeder_io import load_reference_feeder, read_feeder
     from plant_sim.loop_io import write_results
     from plant_sim.reference_data import load_reference_year
@@ -188,7 +235,11 @@ def simulate(
 
     try:
         feeder = read_feeder(feeder_file) if feeder_file else load_reference_feeder()
-        year = load_reference_year(seed=seed)
+        year = load_reference_year(
+            seed=seed, pv_minute_model=pv_minute_model, site_positions_m=rooftop_positions_m(feeder)
+        )
+        if p_min_kw is None:
+            p_min_kw = REFERENCE_P_MIN_KW[pv_minute_model]
         start_day = 0
         if start is not None:
             try:
@@ -315,7 +366,7 @@ def demo(
                 feeder_id="demo",
                 seed=0,
                 c_sw=0.0,
-                p_min_kw=REFERENCE_P_MIN_KW,
+                p_min_kw=None,
                 p_max_kw=220.0,
                 ewh_groups=20,
                 pv_groups=20,
@@ -323,6 +374,7 @@ def demo(
                 deadline_s=None,
                 guard=True,
                 feeder_file=None,
+                pv_minute_model=DEFAULT_PV_MINUTE_MODEL,
             )
         finally:
             service.terminate()

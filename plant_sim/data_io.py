@@ -30,6 +30,7 @@ column and problem).
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,7 @@ import pandas as pd
 from plant_sim.errors import DataIssue, DataValidationError
 from plant_sim.gaps import apply_gap_rule
 from plant_sim.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY, normalise_profile
+from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL
 
 MINUTES_PER_DAY = 1440
 TIME_COLUMN = "timestamp"
@@ -241,8 +243,13 @@ def read_user_year(
     hot_water_kwh_per_household_day: float = HOT_WATER_KWH_PER_HOUSEHOLD_DAY,
     load_cos_phi: float = 0.97,
     pv_cos_phi: float = 1.0,
+    pv_minute_model: str = DEFAULT_PV_MINUTE_MODEL,
+    site_positions_m: Sequence[np.ndarray] | None = None,
+    cloud_speed_m_per_s: float | None = None,
+    seed: int = 0,
 ):
     """Read, validate and gap-fill user files; see :func:`plant_sim.reference_data.load_user_year`."""
+    from plant_sim import pv_minute
     from plant_sim.reference_data import ReferenceYear, embedded_hot_water_profile, q_from_cos_phi
 
     issues: list[DataIssue] = []
@@ -304,11 +311,48 @@ def read_user_year(
         )
     p = filled["p_load_kw"]
     q = filled["q_load_kvar"] if "q_load_kvar" in filled else q_from_cos_phi(p, load_cos_phi)
-    pv = filled["pv_p_kw_per_kwp"]
-    pv_q = filled["pv_q_kvar_per_kwp"] if "pv_q_kvar_per_kwp" in filled else -q_from_cos_phi(pv, pv_cos_phi)
+    pv_measured = filled["pv_p_kw_per_kwp"]
+    n_bus = p.shape[1]
+    if site_positions_m is None and pv_minute_model != "wvm":
+        site_positions_m = [np.zeros((1, 2)) for _ in range(n_bus)]  # the other models ignore positions
+    if site_positions_m is None:
+        if n_bus != REFERENCE_N_BUS:
+            raise DataValidationError(
+                [
+                    DataIssue(
+                        str(load_path),
+                        "bus_<n>_p_kw",
+                        f"{n_bus} buses: give the feeder (its rooftop positions) for the PV minute model",
+                    )
+                ]
+            )
+        site_positions_m = _reference_sites()
+    if len(site_positions_m) != n_bus:
+        raise ValueError(f"site_positions_m has {len(site_positions_m)} buses, the load file {n_bus}")
+    cloud = pv_minute.USER_CLOUD_SPEED_M_PER_S if cloud_speed_m_per_s is None else float(cloud_speed_m_per_s)
+    try:
+        pv_bus = pv_minute.pv_minutes_from_measured(
+            pv_minute_model,
+            pv_measured,
+            site_positions_m,
+            np.full(int(keep.sum()), cloud),
+            pv_minute.PvMinuteParams.default(),
+            np.random.default_rng(np.random.SeedSequence([int(seed), 20150102])),
+        )
+    except ValueError as exc:
+        raise DataValidationError([DataIssue(str(pv_path), "pv_p_kw_per_kwp", str(exc))]) from None
+    pv = pv_bus.mean(axis=1)
+    if "pv_q_kvar_per_kwp" in filled:
+        # the measured power factor, minute by minute, at every bus; the measured Q where no P is fed in
+        q_measured = filled["pv_q_kvar_per_kwp"]
+        ratio = np.divide(q_measured, pv_measured, out=np.zeros_like(pv_measured), where=pv_measured > 0)
+        pv_bus_q = np.where((pv_measured > 0)[:, None], pv_bus * ratio[:, None], q_measured[:, None])
+    else:
+        pv_bus_q = -q_from_cos_phi(pv_bus, pv_cos_phi)
+    pv_q = pv_bus_q.mean(axis=1)
     if hw is None:
         hw = embedded_hot_water_profile()
-    arrays = (day_start[keep], p, q, pv, pv_q, filled["price_eur_per_mwh"], hw)
+    arrays = (day_start[keep], p, q, pv, pv_q, filled["price_eur_per_mwh"], hw, pv_bus, pv_bus_q)
     for a in arrays:
         a.setflags(write=False)
     return ReferenceYear(
@@ -324,8 +368,29 @@ def read_user_year(
         households_per_bus=int(households_per_bus),
         gap_report=report,
         source=f"user: {Path(load_path).name}, {Path(pv_path).name}, {Path(price_path).name}",
-        params={"load_cos_phi": load_cos_phi, "pv_cos_phi": pv_cos_phi, "bus_columns": p_cols},
+        params={
+            "load_cos_phi": load_cos_phi,
+            "pv_cos_phi": pv_cos_phi,
+            "bus_columns": p_cols,
+            "pv_minute_model": pv_minute_model,
+            "cloud_speed_m_per_s": cloud,
+            "seed": int(seed),
+        },
+        pv_bus_p_kw_per_kwp=pv_bus,
+        pv_bus_q_kvar_per_kwp=pv_bus_q,
+        pv_minute_model=pv_minute_model,
     )
+
+
+#: Load buses of the reference feeder (user data with this many buses may use its rooftop positions).
+REFERENCE_N_BUS = 20
+
+
+def _reference_sites() -> list[np.ndarray]:
+    from plant_sim.feeder_geometry import rooftop_positions_m
+    from plant_sim.feeder_io import load_reference_feeder
+
+    return rooftop_positions_m(load_reference_feeder())
 
 
 def _rfc3339(minutes_local: np.ndarray, offset_min: int) -> np.ndarray:

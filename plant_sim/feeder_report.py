@@ -6,17 +6,16 @@ Pure computation over a :class:`~plant_sim.reference_data.ReferenceYear` and a
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime, timedelta, timezone
 
 import numpy as np
 
-from plant_sim.backflow_limit import BackflowLimit, backflow_limit_from_samples
+from plant_sim.backflow_limit import BackflowLimit, derive_backflow_limit
 from plant_sim.dachcz import DACHCZ_RISE_LIMIT_PU, HOURS_PER_YEAR, dachcz_hosting_capacity, penetration
-from plant_sim.ewh import EwhParams, draw_kwh_1min, initial_soc_kwh
+from plant_sim.ewh import EwhParams
 from plant_sim.feeder import Feeder
-from plant_sim.night_schedule import run_night_schedule
 from plant_sim.powerflow import PowerFlowEngine
 from plant_sim.reference_data import ReferenceYear
 
@@ -37,7 +36,7 @@ class FeederReport:
     hot_water_kwh_per_household_day : water-heating energy per household and day [kWh].
     peak_load_kw : yearly 1-minute peak of the summed passive load [kW].
     peak_load_time : when it happened (RFC 3339, local standard time).
-    peak_load_with_ewh_kw : yearly 1-minute peak of passive load + EWHs on the night schedule [kW].
+    peak_load_with_ewh_kw : yearly 1-minute peak of passive load + EWHs on the no-DR schedule [kW].
     design_peak_kw : passive peak + every EWH at rated power at once [kW] (the coincident worst case
         the controller's ``p_max_kw`` guards against; compare with the paper's 220 kVA).
     min_voltage_pu_at_peak : lowest node voltage at the minute of ``peak_load_with_ewh_kw``, no PV [p.u.].
@@ -46,10 +45,13 @@ class FeederReport:
     min_voltage_pu_year_no_pv : lowest node voltage over the whole year without PV [p.u.].
     dachcz_kwp_per_bus, dachcz_kwp_per_household : DACHCZ hosting capacity [kWp].
     dachcz_hosting_capacity_pct : the same as an energy penetration [%].
-    losses_pct_at_zero_pv : yearly line losses / energy delivered, no PV, EWHs on the night schedule [%].
+    losses_pct_at_zero_pv : yearly line losses / energy delivered, no PV, EWHs on the no-DR schedule [%].
     p_min_kw : derived backflow limit [kW]; see docs/decisions.md #5.
     p_min_penetrations_pct : penetrations simulated for it [%].
     p_min_violating_minutes : minutes above the rise limit pooled over those runs [-].
+    p_min_quantile : share of the violating minutes allowed above ``p_min_kw`` [-] (0: the safe limit).
+    pv_minute_model : how the year's PV minutes and buses were made.
+    p_min_kw_by_pv_minute_model : ``p_min_kw`` derived the same way for every PV minute model given [kW].
     dropped_days : days dropped by the missing-data rule: ISO date and reasons.
     filled_minutes : minutes interpolated per series [-].
     data_start : first timestamp of the reference year (RFC 3339).
@@ -74,6 +76,9 @@ class FeederReport:
     p_min_kw: float
     p_min_penetrations_pct: list[float]
     p_min_violating_minutes: int
+    p_min_quantile: float
+    pv_minute_model: str
+    p_min_kw_by_pv_minute_model: dict[str, float]
     dropped_days: list[dict[str, object]]
     filled_minutes: dict[str, int]
     data_start: str
@@ -91,27 +96,17 @@ def _rfc3339(t: np.datetime64, utc_offset_min: int) -> str:
     return datetime.fromtimestamp(int(ts), tz=UTC).replace(tzinfo=tz).isoformat()
 
 
-def night_schedule_ewh_kw(year: ReferenceYear, feeder: Feeder, params: EwhParams, seed: int) -> np.ndarray:
-    """EWH power per bus and minute under the night schedule, shape (T, n_load_bus) [kW]."""
-    n_bus = feeder.n_load_bus
-    households = feeder.households.astype(float)
-    demand = households * params.demand_kwh_per_household_day * feeder.has_ewh
-    capacity = demand * (params.storage_h / 24.0)
-    draw = np.tile(draw_kwh_1min(year.hot_water_profile, demand), (year.n_days, 1))
-    soc0 = initial_soc_kwh(capacity, seed, params.soc_init_low_frac, params.soc_init_high_frac)
-    res = run_night_schedule(soc0, draw, capacity, np.full(n_bus, params.p_rated_kw), year.n_days)
-    return res.p_kw
-
-
 def build_feeder_report(
     year: ReferenceYear,
     feeder: Feeder,
+    ewh_kw: np.ndarray,
     *,
     ewh_params: EwhParams | None = None,
     p_min_penetrations: Sequence[float] = DEFAULT_P_MIN_PENETRATIONS,
+    p_min_quantile: float = 0.0,
     rise_limit_pu: float = DACHCZ_RISE_LIMIT_PU,
     p_max_kw: float = 220.0,
-    seed: int = 0,
+    other_years: Mapping[str, ReferenceYear] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> FeederReport:
     """Compute the feeder report.
@@ -120,11 +115,15 @@ def build_feeder_report(
     ----------
     year : the reference year (or the user's data).
     feeder : the feeder; its load buses must match ``year``'s columns.
-    ewh_params : EWH parameters (default: SPEC §2).
+    ewh_kw : heater power per bus and minute on the no-DR schedule, shape (T, n_load_bus) [kW]
+        (:func:`plant_sim.no_dr_schedule.no_dr_schedule`).
+    ewh_params : EWH parameters of that schedule (default: SPEC §2).
     p_min_penetrations : PV penetrations simulated to derive ``p_min_kw`` [-].
+    p_min_quantile : share of the violating minutes allowed above ``p_min_kw`` [-] (0: the safe limit).
     rise_limit_pu : voltage-rise limit [p.u.].
     p_max_kw : the controller's transformer limit (SPEC: the yearly peak, 220 kVA) [kW].
-    seed : seed of the random initial EWH SoC.
+    other_years : the same data under other PV minute models, by model name: ``p_min_kw`` is derived for
+        each too (``p_min_kw_by_pv_minute_model``).
     progress : called with a short message before each long step (the CLI prints it).
 
     Returns
@@ -142,8 +141,8 @@ def build_feeder_report(
     hw_kwh_day = float(params.demand_kwh_per_household_day)
     consumption = passive_kwh + hw_kwh_day * DAYS_PER_YEAR
 
-    say("EWH night schedule")
-    ewh_kw = night_schedule_ewh_kw(year, feeder, params, seed)
+    if np.shape(ewh_kw) != year.p_load_kw.shape:
+        raise ValueError(f"ewh_kw must have shape {year.p_load_kw.shape}, got {np.shape(ewh_kw)}")
     engine = PowerFlowEngine(feeder)
 
     p_total = year.p_load_kw.sum(axis=1)
@@ -170,9 +169,34 @@ def build_feeder_report(
     dachcz = dachcz_hosting_capacity(feeder, rise_limit_pu=rise_limit_pu)
     dachcz_pct = 100.0 * penetration(dachcz.kwp_per_household, cf, consumption)
 
-    limit = derive_p_min(
-        year, feeder, ewh_kw, consumption, cf, p_min_penetrations, rise_limit_pu, engine, say
+    households = feeder.households.astype(float) * (feeder.pv_share > 0)
+    kwp = [pen * consumption / (HOURS_PER_YEAR * cf) * households for pen in p_min_penetrations]
+    say(f"backflow limit: {len(kwp)} years with PV ({year.pv_minute_model} minute model)")
+    limit: BackflowLimit = derive_backflow_limit(
+        engine,
+        year.p_load_kw + ewh_kw,
+        year.q_load_kvar,
+        year.pv_bus_p_kw_per_kwp,
+        year.pv_bus_q_kvar_per_kwp,
+        kwp,
+        rise_limit_pu,
+        quantile=p_min_quantile,
+        say=say,
     )
+
+    by_model = {year.pv_minute_model: limit.p_min_kw}
+    for model, other in (other_years or {}).items():
+        say(f"backflow limit with the {model} PV minute model")
+        by_model[model] = derive_backflow_limit(
+            engine,
+            other.p_load_kw + ewh_kw,
+            other.q_load_kvar,
+            other.pv_bus_p_kw_per_kwp,
+            other.pv_bus_q_kvar_per_kwp,
+            kwp,
+            rise_limit_pu,
+            quantile=p_min_quantile,
+        ).p_min_kw
 
     gaps = year.gap_report
     return FeederReport(
@@ -194,42 +218,11 @@ def build_feeder_report(
         p_min_kw=limit.p_min_kw,
         p_min_penetrations_pct=[100.0 * p for p in p_min_penetrations],
         p_min_violating_minutes=limit.n_violating_minutes,
+        p_min_quantile=float(p_min_quantile),
+        pv_minute_model=year.pv_minute_model,
+        p_min_kw_by_pv_minute_model=by_model,
         dropped_days=[{"date": str(d.date), "reasons": list(d.reasons)} for d in gaps.dropped_days],
         filled_minutes={k: int(v) for k, v in gaps.filled_minutes.items()},
         data_start=_rfc3339(year.day_start[0], year.utc_offset_min),
         n_days=int(year.n_days),
     )
-
-
-def derive_p_min(
-    year: ReferenceYear,
-    feeder: Feeder,
-    ewh_kw: np.ndarray,
-    consumption_kwh_per_household: float,
-    capacity_factor: float,
-    penetrations: Sequence[float],
-    rise_limit_pu: float,
-    engine: PowerFlowEngine,
-    say: Callable[[str], None],
-) -> BackflowLimit:
-    """Run the year at each penetration (load correlation, evenly distributed PV) and derive ``p_min_kw``.
-
-    Only daylight minutes are simulated: without PV there is no backflow.
-    """
-    daylight = year.pv_p_kw_per_kwp > 0
-    p_base = (year.p_load_kw + ewh_kw)[daylight]
-    q_base = year.q_load_kvar[daylight]
-    pv = year.pv_p_kw_per_kwp[daylight]
-    pv_q = year.pv_q_kvar_per_kwp[daylight]
-    households = feeder.households.astype(float)
-    p_tr, rise = [], []
-    for pen in penetrations:
-        kwp_hh = pen * consumption_kwh_per_household / (HOURS_PER_YEAR * capacity_factor)
-        kwp_bus = kwp_hh * households * (feeder.pv_share > 0)
-        say(f"power flow: year at {100 * pen:.0f} % penetration ({kwp_hh:.3f} kWp per household)")
-        res = engine.run(
-            p_base - pv[:, None] * kwp_bus[None, :], q_base - pv_q[:, None] * kwp_bus[None, :], keep_v=False
-        )
-        p_tr.append(res.p_slack_kw)
-        rise.append(res.max_rise_pu)
-    return backflow_limit_from_samples(np.concatenate(p_tr), np.concatenate(rise), rise_limit_pu)

@@ -22,6 +22,8 @@ def minute_table(res: LoopResult):  # -> pandas.DataFrame
         "price_eur_per_mwh": res.price_eur_per_mwh,
         "p_load_kw": res.p_load_kw.sum(axis=1),
         "ewh_p_kw": res.ewh_p_kw.sum(axis=1),
+        "ewh_guard_p_kw": (res.ewh_p_kw * res.ewh_guard_on).sum(axis=1),
+        "n_ewh_guard_on": res.ewh_guard_on.sum(axis=1),
         "pv_avail_kw": res.pv_avail_kw.sum(axis=1),
         "pv_kw": res.pv_kw.sum(axis=1),
         "shed_planned_kw": res.shed_planned_kw.sum(axis=1),

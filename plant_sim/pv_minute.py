@@ -65,6 +65,8 @@ DT_S = 60.0
 DATA_DIR = Path(__file__).resolve().parent / "data"
 PARAMS_FILE = DATA_DIR / "pv_minute_params.json"
 CLOUD_SPEED_FILE = DATA_DIR / "cloud_speed_2015.csv"
+#: Cloud speed for bring-your-own data, which has no wind: the median of the embedded 2015 days [m/s].
+USER_CLOUD_SPEED_M_PER_S = 6.92
 #: days processed together when mixing (bounds the memory of the wavelet modes)
 _CHUNK_DAYS = 32
 #: a day is mixed in parts of 240 minutes: each matrix product (240 x n_bus) @ (n_bus x n_bus) is then

@@ -13,23 +13,24 @@ at load time, seeded. :func:`load_user_year` reads bring-your-own files (:mod:`p
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from plant_sim.disaggregation import cap_keeping_means, disaggregate, disaggregate_group_sums, pv_sigma_log
+from plant_sim import pv_minute
+from plant_sim.disaggregation import disaggregate_group_sums
 from plant_sim.gaps import GapReport, apply_gap_rule
 from plant_sim.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY
+from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL
 
 MINUTES_PER_DAY = 1440
 DATA_DIR = Path(__file__).resolve().parent / "data"
 REFERENCE_FILE = "reference_year_2015.npz"
 #: stored value of a missing load sample (profiles are stored as uint16 watts)
 LOAD_MISSING = 65535
-#: threshold below which the clear-sky PV power counts as night [kW/kWp]
-CLEAR_SKY_NIGHT_KW_PER_KWP = 0.01
 
 
 @dataclass(frozen=True)
@@ -92,7 +93,7 @@ class ReferenceYear:
     params: dict = field(default_factory=dict, compare=False)
     pv_bus_p_kw_per_kwp: np.ndarray | None = None
     pv_bus_q_kvar_per_kwp: np.ndarray | None = None
-    pv_minute_model: str = "point_sensor"
+    pv_minute_model: str = DEFAULT_PV_MINUTE_MODEL
 
     def __post_init__(self) -> None:
         shape = self.p_load_kw.shape
@@ -279,13 +280,15 @@ def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], dict]:
     return arrays, meta
 
 
-@lru_cache(maxsize=2)  # one year is about 180 MB
+@lru_cache(maxsize=4)  # one year is about 350 MB with per-bus PV; the reproduction uses 3 PV models
 def _load_cached(
     seed: int,
     path: str,
     load_cos_phi: float | None,
     pv_cos_phi: float | None,
     peak_exponent: float | None,
+    pv_minute_model: str,
+    sites: tuple[tuple[tuple[float, float], ...], ...] | None,
 ) -> ReferenceYear:
     arrays, meta = _read_npz(Path(path))
     par = meta["parameters"]
@@ -329,23 +332,42 @@ def _load_cached(
         rng_load,
     )
     cs_kept = cs15[np.repeat(keep, 96)] * pv_factor
-    with np.errstate(divide="ignore", invalid="ignore"):
-        kc = np.where(cs_kept > CLEAR_SKY_NIGHT_KW_PER_KWP, pv_kept / cs_kept, 0.0)
-    pv = disaggregate(pv_kept, pv_sigma_log(kc, par["pv_sigma_max"]), int(par["pv_window_min"]), rng_pv)
-    pv = cap_keeping_means(pv, par["pv_ac_limit_kw_per_kwp"])
+    kept_days = day_start[keep]
+    pv_params = pv_minute.PvMinuteParams.default()
+    site_positions = (
+        [np.asarray(b, dtype=np.float64) for b in sites] if sites is not None else _reference_sites()
+    )
+    pv_bus = pv_minute.pv_minutes(
+        pv_minute_model,
+        pv_kept,
+        cs_kept,
+        site_positions,
+        pv_minute.read_cloud_speed(kept_days),
+        pv_params,
+        rng_pv,
+    )
+    pv = pv_bus.mean(axis=1)
     q_load = q_from_cos_phi(p_load, load_cos_phi)
     # generator convention; an under-excited PV (absorbing, the usual voltage-support mode) would be
     # negative: the default cos phi = 1 gives zero.
     pv_q = -q_from_cos_phi(pv, pv_cos_phi)
+    pv_bus_q = -q_from_cos_phi(pv_bus, pv_cos_phi) if pv_cos_phi < 1.0 else None
     hw = arrays["hot_water_profile"].astype(np.float64)
-    kept_days = day_start[keep]
-    _freeze(kept_days, p_load, q_load, pv, pv_q, filled["price_eur_per_mwh"], hw)
+    _freeze(kept_days, p_load, q_load, pv, pv_q, pv_bus, filled["price_eur_per_mwh"], hw)
+    if pv_bus_q is not None:
+        _freeze(pv_bus_q)
     params = {
         "seed": int(seed),
         "load_cos_phi": load_cos_phi,
         "pv_cos_phi": pv_cos_phi,
         "load_peak_exponent": gamma,
-        **{k: v for k, v in par.items() if k not in ("load_cos_phi", "pv_cos_phi", "load_peak_exponent")},
+        "pv_minute_model": pv_minute_model,
+        "pv_minute_params": pv_params.source,
+        **{
+            k: v
+            for k, v in par.items()
+            if k not in ("load_cos_phi", "pv_cos_phi", "load_peak_exponent", "pv_sigma_max", "pv_window_min")
+        },
     }
     return ReferenceYear(
         day_start=kept_days,
@@ -361,13 +383,31 @@ def _load_cached(
         gap_report=report,
         source="embedded",
         params=params,
+        pv_bus_p_kw_per_kwp=pv_bus,
+        pv_bus_q_kvar_per_kwp=pv_bus_q,
+        pv_minute_model=pv_minute_model,
     )
+
+
+def _reference_sites() -> list[np.ndarray]:
+    """Rooftop positions of the reference feeder's households, one (n_sites, 2) array per bus [m]."""
+    from plant_sim.feeder_geometry import rooftop_positions_m
+    from plant_sim.feeder_io import load_reference_feeder
+
+    return rooftop_positions_m(load_reference_feeder())
+
+
+def site_key(site_positions_m: Sequence[np.ndarray]) -> tuple[tuple[tuple[float, float], ...], ...]:
+    """A hashable copy of per-bus rooftop positions (the cache key of :func:`load_reference_year`)."""
+    return tuple(tuple((float(x), float(y)) for x, y in np.asarray(b, dtype=float)) for b in site_positions_m)
 
 
 def load_reference_year(
     seed: int = 0,
     data_dir: Path | None = None,
     *,
+    pv_minute_model: str = DEFAULT_PV_MINUTE_MODEL,
+    site_positions_m: Sequence[np.ndarray] | None = None,
     load_cos_phi: float | None = None,
     pv_cos_phi: float | None = None,
     load_peak_exponent: float | None = None,
@@ -380,6 +420,13 @@ def load_reference_year(
         Seed of the minute disaggregation (load and PV) [-].
     data_dir : pathlib.Path, optional
         Directory holding ``reference_year_2015.npz``; default the package's ``plant_sim/data``.
+    pv_minute_model : str
+        How the 15-minute PV becomes one-minute PV at every bus (:data:`plant_sim.pv_minute.PV_MINUTE_MODELS`,
+        ``docs/data.md``): ``"wvm"`` (default: each bus its own series, geographically smoothed),
+        ``"point_sensor"`` (one noisy series at every bus) or ``"interpolated"``.
+    site_positions_m : sequence of numpy.ndarray, optional
+        Rooftop positions of each bus's households, one (n_sites, 2) array per bus [m]
+        (:func:`plant_sim.feeder_geometry.rooftop_positions_m`); default the reference feeder's.
     load_cos_phi : float, optional
         Power factor of the passive load (inductive); default from the data file (0.97) [-].
     pv_cos_phi : float, optional
@@ -394,8 +441,15 @@ def load_reference_year(
     ReferenceYear
         Arrays are read-only (the object is shared by the cache).
     """
+    if pv_minute_model not in pv_minute.PV_MINUTE_MODELS:
+        raise ValueError(
+            f"pv_minute_model must be one of {list(pv_minute.PV_MINUTE_MODELS)}, got {pv_minute_model!r}"
+        )
     path = (Path(data_dir) if data_dir is not None else DATA_DIR) / REFERENCE_FILE
-    return _load_cached(int(seed), str(path.resolve()), load_cos_phi, pv_cos_phi, load_peak_exponent)
+    sites = None if site_positions_m is None else site_key(site_positions_m)
+    return _load_cached(
+        int(seed), str(path.resolve()), load_cos_phi, pv_cos_phi, load_peak_exponent, pv_minute_model, sites
+    )
 
 
 def load_user_year(
@@ -409,6 +463,10 @@ def load_user_year(
     hot_water_kwh_per_household_day: float = HOT_WATER_KWH_PER_HOUSEHOLD_DAY,
     load_cos_phi: float = 0.97,
     pv_cos_phi: float = 1.0,
+    pv_minute_model: str = DEFAULT_PV_MINUTE_MODEL,
+    site_positions_m: Sequence[np.ndarray] | None = None,
+    cloud_speed_m_per_s: float | None = None,
+    seed: int = 0,
 ) -> ReferenceYear:
     """Load a bring-your-own year (format in ``docs/data.md`` and :mod:`plant_sim.data_io`).
 
@@ -426,6 +484,17 @@ def load_user_year(
         Daily hot-water demand per household [kWh].
     load_cos_phi, pv_cos_phi : float
         Power factors used where the files have no reactive-power columns [-].
+    pv_minute_model : str
+        How the measured PV series becomes each bus's series
+        (:func:`plant_sim.pv_minute.pv_minutes_from_measured`): ``"wvm"`` (default), ``"point_sensor"``
+        (the measured minutes at every bus) or ``"interpolated"``.
+    site_positions_m : sequence of numpy.ndarray, optional
+        Rooftop positions per bus [m] (:func:`plant_sim.feeder_geometry.rooftop_positions_m` of the feeder);
+        default the reference feeder's (only for 20 buses).
+    cloud_speed_m_per_s : float, optional
+        Cloud speed of the WVM [m/s]; default ``plant_sim.pv_minute.USER_CLOUD_SPEED_M_PER_S``.
+    seed : int
+        Seed of the WVM's noise realisations [-].
 
     Returns
     -------
@@ -448,6 +517,10 @@ def load_user_year(
         hot_water_kwh_per_household_day=hot_water_kwh_per_household_day,
         load_cos_phi=load_cos_phi,
         pv_cos_phi=pv_cos_phi,
+        pv_minute_model=pv_minute_model,
+        site_positions_m=site_positions_m,
+        cloud_speed_m_per_s=cloud_speed_m_per_s,
+        seed=seed,
     )
 
 

@@ -5,13 +5,21 @@
 half the overhead per request, tested in ``tests/api/test_inprocess.py``) for every block of days,
 summarised by :func:`plant_sim.summary.summarise` and combined over the blocks (:func:`combine_summaries`).
 
-``kind="load_correlation"``: the hosting capacity "by load correlation" (SPEC §5) needs the actual load
-and PV with the EWHs on the no-DR schedule and no guard, so that violations are counted. In ``no_dr`` mode
-the controller ignores PV and the transformer limits (``controller.problem``: ``ignore_grid``) and with
-the guard off the plant never touches PV, so the heaters' power does not depend on the penetration. The
-runner therefore simulates the no-DR closed loop once per process and block set (at zero PV, memoised)
-and each penetration step is one vectorised power flow over the daylight minutes (PV adds no rise at
-night). ``tests/plant_sim/test_reproduce.py`` checks that this equals the full closed loop.
+``kind="load_correlation"``: the hosting capacity "by load correlation" needs the actual load and PV
+with the EWHs on the no-DR schedule and no guard, so that violations are counted. In ``no_dr`` mode the
+controller ignores PV and the transformer limits (``controller.problem``: ``ignore_grid``) and with the
+guard off the plant never touches PV, so the heaters' power does not depend on the penetration
+(:mod:`plant_sim.no_dr_schedule`). The runner therefore simulates the no-DR closed loop once per process
+and block set (at zero PV, memoised) and each penetration step is one vectorised power flow over the
+daylight minutes (PV adds no rise at night). ``tests/plant_sim/test_reproduce.py`` checks that this equals
+the full closed loop.
+
+``kind="backflow_limit"``: the backflow limit ``p_min_kw`` derived for the task's PV minute model with
+the same no-DR schedule (:func:`plant_sim.backflow_limit.derive_backflow_limit`, docs/decisions.md #5).
+
+Scenario fields besides :class:`~plant_sim.closed_loop.Scenario`'s: ``ewh_demand_kwh_per_household_day``
+(the heaters' daily hot-water energy, and with it their tanks) and, for ``backflow_limit``,
+``p_min_quantile``.
 
 This module is what a Dask worker imports: it holds no state besides the per-process memo.
 """
@@ -41,6 +49,8 @@ _EXTENSIVE = (
     "violation_node_minutes",
     "losses_kwh",
     "unmet_hot_water_kwh",
+    "guard_heater_minutes",
+    "guard_heater_energy_kwh",
     "forced_on_minutes",
     "full_tank_stop_minutes",
     "control_hours",
@@ -60,10 +70,24 @@ def _feeder():
     return load_reference_feeder()
 
 
-def _year(data_seed: int):
+def _year(data_seed: int, pv_minute_model: str):
     from plant_sim.reference_data import load_reference_year
 
-    return load_reference_year(seed=data_seed)
+    return load_reference_year(seed=data_seed, pv_minute_model=pv_minute_model)
+
+
+def _ewh_params(params: dict[str, object]):
+    from plant_sim.ewh import EwhParams
+
+    demand = params.get("ewh_demand_kwh_per_household_day")
+    return EwhParams() if demand is None else EwhParams(demand_kwh_per_household_day=float(demand))
+
+
+def _scenario_kwargs(params: dict[str, object]) -> dict[str, object]:
+    """Task scenario fields -> :class:`~plant_sim.closed_loop.Scenario` keyword arguments."""
+    out = {k: v for k, v in params.items() if k not in ("ewh_demand_kwh_per_household_day", "p_min_quantile")}
+    out["ewh"] = _ewh_params(params)
+    return out
 
 
 def combine_summaries(parts: list[dict[str, object]]) -> dict[str, object]:
@@ -87,7 +111,18 @@ def combine_summaries(parts: list[dict[str, object]]) -> dict[str, object]:
     for k in _EXTENSIVE:
         if k in out:
             out[k] = sum(p[k] for p in parts)
-    out["switches_per_ewh_per_day"] = sum(p["switches_per_ewh_per_day"] * p["days"] for p in parts) / days
+    for k in ("switches_per_ewh_per_day", "switches_commanded_per_ewh_per_day"):
+        if k in out:
+            out[k] = sum(p[k] * p["days"] for p in parts) / days
+    avail = float(out.get("pv_energy_kwh", 0.0))
+    if "energy_shed_pct_of_available" in out:
+        shed = float(out["energy_shed_kwh"])
+        out["energy_shed_pct_of_available"] = 100.0 * shed / avail if avail > 0 else 0.0
+    if "days_with_violations" in out:
+        out["days_with_violations"] = [d for p in parts for d in p["days_with_violations"]]
+    if "top_shed_days" in out:
+        top = [d for p in parts for d in p["top_shed_days"]]
+        out["top_shed_days"] = sorted(top, key=lambda d: -float(d["shed_kwh"]))[:5]
     out["max_voltage_rise_pu"] = max(p["max_voltage_rise_pu"] for p in parts)
     out["min_voltage_pu"] = min(p["min_voltage_pu"] for p in parts)
     out["min_transformer_power_kw"] = min(p["min_transformer_power_kw"] for p in parts)
@@ -109,8 +144,8 @@ def _loop_results(task: Task, **override: object):
     from api.inprocess import direct_client
     from plant_sim.closed_loop import ClosedLoop, Scenario
 
-    year, feeder = _year(task.data_seed), _feeder()
-    params = {**task.params, **override}
+    year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
+    params = _scenario_kwargs({**task.params, **override})
     with direct_client() as client:
         for start_day, n_days in task.blocks:
             sc = Scenario(**params, start_day=start_day, n_days=n_days)
@@ -140,18 +175,35 @@ def no_dr_schedule(task_no_pv: Task) -> tuple[np.ndarray, np.ndarray, float]:
         Row indices of the year's minutes covered, shape (T,); EWH power per bus there, shape (T, n)
         [kW]; the schedule's switching count [-].
     """
-    from plant_sim.summary import switches_per_ewh_per_day
+    from api.inprocess import direct_client
+    from plant_sim.no_dr_schedule import no_dr_schedule as run_schedule
 
-    feeder = _feeder()
-    rows, ewh, switches, days = [], [], 0.0, 0
-    for (start_day, n_days), res in zip(
-        task_no_pv.blocks, _loop_results(task_no_pv, penetration=0.0), strict=True
-    ):
-        rows.append(np.arange(start_day * 1440, (start_day + n_days) * 1440))
-        ewh.append(res.ewh_p_kw)
-        switches += switches_per_ewh_per_day(res.ewh_cmd, feeder.has_ewh, n_days) * n_days
-        days += n_days
-    return np.concatenate(rows), np.concatenate(ewh), switches / days
+    year, feeder = _year(task_no_pv.data_seed, task_no_pv.pv_minute_model), _feeder()
+    p = task_no_pv.params
+    with direct_client() as client:
+        sched = run_schedule(
+            year,
+            feeder,
+            client,
+            blocks=task_no_pv.blocks,
+            ewh=_ewh_params(p),
+            seed=int(p.get("seed", 0)),
+            p_min_kw=float(p.get("p_min_kw", -150.0)),
+            p_max_kw=float(p.get("p_max_kw", 220.0)),
+        )
+    return sched.minute_index, sched.ewh_p_kw, sched.switches_per_ewh_per_day
+
+
+def _schedule_task(task: Task) -> Task:
+    """The no-DR schedule task of a load-correlation or backflow-limit task (PV and limits ignored)."""
+    params = task.params
+    base = {k: params[k] for k in ("seed", "ewh_demand_kwh_per_household_day") if k in params}
+    base.update(mode="no_dr", guard=False)
+    return Task("loop", tuple(sorted(base.items())), task.blocks, task.data_seed, task.pv_minute_model)
+
+
+def _consumption_kwh_per_household(year, params: dict[str, object]) -> float:
+    return year.passive_kwh_per_household_year + 365.0 * _ewh_params(params).demand_kwh_per_household_day
 
 
 def run_load_correlation(task: Task, v_rise_limit_pu: float = 0.03) -> dict[str, object]:
@@ -167,22 +219,19 @@ def run_load_correlation(task: Task, v_rise_limit_pu: float = 0.03) -> dict[str,
     from plant_sim.dachcz import kwp_per_household_at_penetration
     from plant_sim.powerflow import PowerFlowEngine
 
-    year, feeder = _year(task.data_seed), _feeder()
+    year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
     params = task.params
-    base = {k: v for k, v in params.items() if k != "penetration"}
-    base.update(mode="no_dr", guard=False)
-    sched_task = Task("loop", tuple(sorted(base.items())), task.blocks, task.data_seed)
-    rows, ewh_kw, switches = no_dr_schedule(sched_task)
+    rows, ewh_kw, switches = no_dr_schedule(_schedule_task(task))
     households = feeder.households.astype(float)
-    cons = year.passive_kwh_per_household_year + 365.0 * _ewh_demand_kwh_per_household_day()
+    cons = _consumption_kwh_per_household(year, params)
     kwp_hh = kwp_per_household_at_penetration(float(params["penetration"]), year.capacity_factor, cons)
     kwp_bus = kwp_hh * households * (feeder.pv_share > 0)
-    pv = np.asarray(year.pv_p_kw_per_kwp)[rows]
-    day = pv > 0
-    p_kw = (np.asarray(year.p_load_kw)[rows] + ewh_kw)[day] - pv[day, None] * kwp_bus[None, :]
+    pv = np.asarray(year.pv_bus_p_kw_per_kwp)[rows]
+    day = np.any(pv > 0, axis=1)
+    p_kw = (np.asarray(year.p_load_kw)[rows] + ewh_kw)[day] - pv[day] * kwp_bus[None, :]
     q_kvar = (
         np.asarray(year.q_load_kvar)[rows][day]
-        - np.asarray(year.pv_q_kvar_per_kwp)[rows][day, None] * (kwp_bus[None, :])
+        - np.asarray(year.pv_bus_q_kvar_per_kwp)[rows][day] * kwp_bus[None, :]
     )
     engine = PowerFlowEngine(feeder)
     res = engine.run(p_kw, q_kvar, keep_v=True)
@@ -196,15 +245,56 @@ def run_load_correlation(task: Task, v_rise_limit_pu: float = 0.03) -> dict[str,
         "violation_node_minutes": int(over.sum()),
         "max_voltage_rise_pu": float(res.max_rise_pu.max()) if res.max_rise_pu.size else 0.0,
         "min_transformer_power_kw": float(res.p_slack_kw.min()) if res.p_slack_kw.size else 0.0,
-        "pv_energy_kwh": float(pv.sum() * kwp_bus.sum() / 60.0),
+        "pv_energy_kwh": float((pv * kwp_bus[None, :]).sum() / 60.0),
         "switches_per_ewh_per_day": switches,
     }
 
 
-def _ewh_demand_kwh_per_household_day() -> float:
-    from plant_sim.ewh import EwhParams
+#: Penetrations simulated to derive the backflow limit (docs/decisions.md #5) [-].
+BACKFLOW_LIMIT_PENETRATIONS: tuple[float, ...] = (0.4, 0.6, 0.8, 1.0)
 
-    return float(EwhParams().demand_kwh_per_household_day)
+
+def run_backflow_limit(task: Task, v_rise_limit_pu: float = 0.03) -> dict[str, object]:
+    """The backflow limit for the task's PV minute model and heaters (no-DR schedule, task's days).
+
+    Returns
+    -------
+    dict
+        ``p_min_kw`` [kW], ``n_violating_minutes``, ``n_violating_above``, ``penetrations_pct``,
+        ``quantile``, ``p_transformer_min_kw``.
+    """
+    from plant_sim.backflow_limit import derive_backflow_limit
+    from plant_sim.dachcz import kwp_per_household_at_penetration
+    from plant_sim.powerflow import PowerFlowEngine
+
+    year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
+    params = task.params
+    rows, ewh_kw, _ = no_dr_schedule(_schedule_task(task))
+    cons = _consumption_kwh_per_household(year, params)
+    households = feeder.households.astype(float) * (feeder.pv_share > 0)
+    kwp = [
+        kwp_per_household_at_penetration(p, year.capacity_factor, cons) * households
+        for p in BACKFLOW_LIMIT_PENETRATIONS
+    ]
+    q = float(params.get("p_min_quantile", 0.0))
+    limit = derive_backflow_limit(
+        PowerFlowEngine(feeder),
+        np.asarray(year.p_load_kw)[rows] + ewh_kw,
+        np.asarray(year.q_load_kvar)[rows],
+        np.asarray(year.pv_bus_p_kw_per_kwp)[rows],
+        np.asarray(year.pv_bus_q_kvar_per_kwp)[rows],
+        kwp,
+        v_rise_limit_pu,
+        quantile=q,
+    )
+    return {
+        "p_min_kw": limit.p_min_kw,
+        "n_violating_minutes": limit.n_violating_minutes,
+        "n_violating_above": limit.n_violating_above,
+        "penetrations_pct": [100.0 * p for p in BACKFLOW_LIMIT_PENETRATIONS],
+        "quantile": q,
+        "p_transformer_min_kw": limit.p_transformer_min_kw,
+    }
 
 
 def run_task(task: Task) -> dict[str, object]:
@@ -213,6 +303,8 @@ def run_task(task: Task) -> dict[str, object]:
         out = run_loop(task)
     elif task.kind == "load_correlation":
         out = run_load_correlation(task)
+    elif task.kind == "backflow_limit":
+        out = run_backflow_limit(task)
     else:  # pragma: no cover - Task validates its kind
         raise ValueError(task.kind)
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}

@@ -31,7 +31,7 @@ RECORDED = ("ewh_cmd", "ewh_p_kw", "pv_kw", "shed_planned_kw", "p_transformer_kw
 def test_direct_client_gives_the_http_path_results(mode):
     """A sunny day at 70 % PV with shedding: every recorded array equal, summary equal."""
     year, feeder = load_reference_year(seed=0), load_reference_feeder()
-    sc = Scenario(mode=mode, penetration=0.7, p_min_kw=-155.0, start_day=170, n_days=1, seed=1)
+    sc = Scenario(mode=mode, penetration=0.7, p_min_kw=-60.0, start_day=170, n_days=1, seed=1)
     with in_process_client() as c:
         via_http = ClosedLoop(year, feeder, sc, c).run()
     with direct_client() as c:

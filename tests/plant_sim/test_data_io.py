@@ -4,7 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from plant_sim.data_io import read_user_year, write_user_files
+from plant_sim.data_io import read_user_year as _read_user_year
+from plant_sim.data_io import write_user_files
 from plant_sim.errors import DataValidationError
 from plant_sim.reference_data import load_user_year
 
@@ -47,13 +48,21 @@ def _write(tmp_path, load, pv, price, suffix="csv"):
     return paths
 
 
+def read_user_year(*args, **kwargs):
+    """The reader with the measured minutes at every bus (the format tests compare them as written)."""
+    kwargs.setdefault("pv_minute_model", "point_sensor")
+    return _read_user_year(*args, **kwargs)
+
+
 def _issues(exc_info) -> list[tuple[str, str, str]]:
     return [(i.file, i.column, i.problem) for i in exc_info.value.issues]
 
 
 def test_happy_path(tmp_path):
     load, pv, price = _frames()
-    ry = load_user_year(*_write(tmp_path, load, pv, price), households_per_bus=10)
+    ry = load_user_year(
+        *_write(tmp_path, load, pv, price), households_per_bus=10, pv_minute_model="point_sensor"
+    )
     assert ry.n_days == 2 and ry.n_bus == 2
     assert ry.day_start[0] == DAY0
     np.testing.assert_allclose(ry.p_load_kw[:, 1], load["bus_2_p_kw"])
@@ -196,3 +205,27 @@ def test_unknown_file_type(tmp_path):
     bad.write_text("x")
     with pytest.raises(DataValidationError, match="unknown file type"):
         read_user_year(bad, paths[1], paths[2])
+
+
+def test_wvm_spreads_measured_pv_over_the_buses(tmp_path):
+    load, pv, price = _frames()
+    rng = np.random.default_rng(5)
+    day = pv["pv_p_kw_per_kwp"].to_numpy()
+    pv["pv_p_kw_per_kwp"] = np.clip(day * rng.uniform(0.5, 1.1, day.size), 0.0, 1.0)  # a cloudy sensor
+    paths = _write(tmp_path, load, pv, price)
+    sites = [np.array([[0.0, 0.0]]), np.array([[300.0, 0.0]])]
+    ry = load_user_year(*paths, site_positions_m=sites)
+    assert ry.pv_minute_model == "wvm"
+    bus = ry.pv_bus_p_kw_per_kwp
+    assert bus.shape == (2 * 1440, 2) and not np.array_equal(bus[:, 0], bus[:, 1])
+    measured = pv["pv_p_kw_per_kwp"].to_numpy()
+    for j in range(2):  # every bus keeps the measured 15-minute energy
+        np.testing.assert_allclose(
+            bus[:, j].reshape(-1, 15).mean(axis=1),
+            measured.reshape(-1, 15).mean(axis=1),
+            rtol=1e-9,
+            atol=1e-12,
+        )
+    np.testing.assert_allclose(ry.pv_p_kw_per_kwp, bus.mean(axis=1))
+    with pytest.raises(DataValidationError, match="rooftop positions"):
+        load_user_year(*paths)  # 2 buses, no feeder to place them

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from api.inprocess import direct_client
 from plant_sim.cli import app
-from plant_sim.ewh import EwhParams
 from plant_sim.feeder_io import load_reference_feeder
-from plant_sim.feeder_report import build_feeder_report, night_schedule_ewh_kw
+from plant_sim.feeder_report import build_feeder_report
+from plant_sim.no_dr_schedule import no_dr_schedule
 from plant_sim.powerflow import PowerFlowEngine
 from plant_sim.reference_data import load_reference_year, select_days
 
@@ -21,8 +22,17 @@ def june():
 
 
 @pytest.fixture(scope="module")
-def report(june):
-    return build_feeder_report(june, load_reference_feeder(), p_min_penetrations=(0.6, 1.0))
+def ewh_kw(june):
+    with direct_client() as client:
+        return no_dr_schedule(june, load_reference_feeder(), client).ewh_p_kw
+
+
+@pytest.fixture(scope="module")
+def report(june, ewh_kw):
+    other = {"point_sensor": select_days(load_reference_year(seed=0, pv_minute_model="point_sensor"), 160, 7)}
+    return build_feeder_report(
+        june, load_reference_feeder(), ewh_kw, p_min_penetrations=(0.6, 1.0), other_years=other
+    )
 
 
 def test_calibration_figures(report, june):
@@ -38,19 +48,28 @@ def test_calibration_figures(report, june):
     assert report.min_voltage_pu_at_p_max >= 0.96  # SPEC: the 220 kVA peak keeps every node >= 0.96
 
 
-def test_p_min_is_backed_by_the_power_flow(report, june):
+def test_p_min_is_backed_by_the_power_flow(report, june, ewh_kw):
     feeder = load_reference_feeder()
     assert -250 < report.p_min_kw < 0
     assert report.p_min_violating_minutes > 0
+    assert report.pv_minute_model == "wvm" and report.p_min_quantile == 0.0
+    assert set(report.p_min_kw_by_pv_minute_model) == {"wvm", "point_sensor"}
+    assert report.p_min_kw_by_pv_minute_model["wvm"] == report.p_min_kw
     # Re-run one penetration: no minute above p_min violates the 3 % rise.
-    ewh = night_schedule_ewh_kw(june, feeder, EwhParams(), 0)
     cons = report.consumption_kwh_per_household_year
     kwp_bus = 1.0 * cons / (8760 * report.pv_capacity_factor) * feeder.households
-    p = june.p_load_kw + ewh - june.pv_p_kw_per_kwp[:, None] * kwp_bus[None, :]
+    p = june.p_load_kw + ewh_kw - june.pv_bus_p_kw_per_kwp * kwp_bus[None, :]
     res = PowerFlowEngine(feeder).run(p, june.q_load_kvar, keep_v=False)
     above = res.p_slack_kw > report.p_min_kw
     assert np.all(res.max_rise_pu[above] <= 0.03 + 1e-12)
     assert np.any(res.max_rise_pu > 0.03)
+
+
+def test_a_quantile_gives_a_less_conservative_limit(june, ewh_kw):
+    feeder = load_reference_feeder()
+    safe = build_feeder_report(june, feeder, ewh_kw, p_min_penetrations=(0.6, 1.0))
+    lax = build_feeder_report(june, feeder, ewh_kw, p_min_penetrations=(0.6, 1.0), p_min_quantile=0.05)
+    assert lax.p_min_kw < safe.p_min_kw  # more negative: 5 % of the violating minutes lie above it
 
 
 def test_losses_and_voltages_are_physical(report):
@@ -58,14 +77,10 @@ def test_losses_and_voltages_are_physical(report):
     assert 0.9 < report.min_voltage_pu_year_no_pv <= report.min_voltage_pu_at_peak <= 1.01
 
 
-def test_night_schedule_delivers_all_hot_water(june):
-    feeder = load_reference_feeder()
-    ewh = night_schedule_ewh_kw(june, feeder, EwhParams(), 0)
+def test_no_dr_schedule_delivers_all_hot_water(ewh_kw):
     # a week of draws is 7 x 10.3 kWh per heater; the heaters refill it (+- the initial SoC offset)
-    e_kwh = ewh.sum(axis=0) / 60.0
+    e_kwh = ewh_kw.sum(axis=0) / 60.0
     assert np.all(np.abs(e_kwh - 7 * 10.3) < 10.3)
-    hour = (np.arange(ewh.shape[0]) % 1440) // 60
-    assert ewh[(hour >= 6) & (hour < 22)].sum() == 0  # only inside the 22:00-06:00 window
 
 
 def test_cli_json_and_errors(tmp_path):
