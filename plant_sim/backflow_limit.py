@@ -20,7 +20,7 @@ from plant_sim.powerflow import PowerFlowEngine
 #: Backflow limit of the reference feeder and year per PV minute model [kW], derived by
 #: ``pvdr feeder-report --pv-minute-model MODEL`` (safe: quantile 0; docs/decisions.md #5). The default of
 #: ``pvdr simulate`` and ``pvdr demo``; the reproduction derives its own.
-REFERENCE_P_MIN_KW: dict[str, float] = {"wvm": -86.0, "point_sensor": -152.0, "interpolated": -152.0}
+REFERENCE_P_MIN_KW: dict[str, float] = {"wvm": -86.0, "point_sensor": -152.0, "interpolated": -155.0}
 
 
 @dataclass(frozen=True)
