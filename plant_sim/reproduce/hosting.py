@@ -216,7 +216,8 @@ class ScanResult:
     criteria : criterion -> its final bracket (``value`` is that criterion's hosting capacity).
     history : ``(penetration, {criterion: passed})`` in evaluation order.
     rounds : rounds of parallel evaluations, ``scan_rounds`` of them on the scan grid [-].
-    start, step, resolution, floor : the search's parameters [-].
+    start, step, floor : the search's parameters [-].
+    resolution : criterion -> the width its bracket was refined to [-].
     """
 
     criteria: dict[str, CriterionBracket]
@@ -225,7 +226,7 @@ class ScanResult:
     scan_rounds: int
     start: float
     step: float
-    resolution: float
+    resolution: dict[str, float]
     floor: float = 0.0
 
     @property
@@ -242,12 +243,15 @@ class ScanResult:
             "method": "scan_refine",
             "start_pct": 100.0 * self.start,
             "scan_step_pct": 100.0 * self.step,
-            "resolution_pct": 100.0 * self.resolution,
+            "resolution_pct": {name: 100.0 * r for name, r in self.resolution.items()},
             "rounds": self.rounds,
             "scan_rounds": self.scan_rounds,
             "points": len(self.history),
             "non_monotone": self.non_monotone,
-            "criteria": {name: b.to_dict(self.floor) for name, b in self.criteria.items()},
+            "criteria": {
+                name: {**b.to_dict(self.floor), "resolution_pct": 100.0 * self.resolution[name]}
+                for name, b in self.criteria.items()
+            },
             "history": [{"penetration_pct": 100.0 * p, "passed": dict(ok)} for p, ok in sorted(self.history)],
         }
 
@@ -278,11 +282,12 @@ def scan_refine(
     start: float,
     step: float,
     hi: float,
-    resolution: float,
+    resolution: float | Mapping[str, float],
     k: int = 2,
     margin_steps: int = 1,
     align: bool = True,
     floor: float = 0.0,
+    accelerate: bool = True,
     digits: int = 6,
 ) -> Generator[list[float], list[Mapping[str, bool]], ScanResult]:
     """Generator form of the non-monotone search (see the module docstring).
@@ -293,11 +298,16 @@ def scan_refine(
     start : lowest scan point (e.g. the DACHCZ hosting capacity) [-].
     step : scan step [-].
     hi : highest scan point [-]; a criterion that passes up to it is capped.
-    resolution : stop refining a criterion when its bracket is no wider [-].
+    resolution : stop refining a criterion when its bracket is no wider [-]; one value, or one per
+        criterion.
     k : points per round of a refinement or the scan (the number of workers) [-].
     margin_steps : scan steps evaluated past the highest first failure of the criteria [-].
     align : scan points after ``start`` on multiples of ``step`` (:func:`scan_grid`).
     floor : penetration that passes by definition (zero PV: no rise, nothing to shed) [-].
+    accelerate : past the margin beyond the first criterion's first failure (the headline criterion), the
+        scan doubles its step from point to point while other criteria still pass (up to ``hi``), so a
+        criterion that fails much later or never costs a few points; its bracket is then refined as any
+        other.
     digits : penetrations are rounded to this many decimals (stable cache keys) [-].
 
     Yields
@@ -313,12 +323,14 @@ def scan_refine(
     names = list(criteria)
     if not names or len(set(names)) != len(names):
         raise ValueError(f"need distinct criteria, got {names}")
-    if not (resolution > 0 and k >= 1 and margin_steps >= 0 and start > floor):
+    res = {c: float(resolution[c] if isinstance(resolution, Mapping) else resolution) for c in names}
+    if not (min(res.values()) > 0 and k >= 1 and margin_steps >= 0 and start > floor):
         raise ValueError(
             f"need resolution > 0, k >= 1, margin_steps >= 0, start > floor; got {resolution}, {k}, "
             f"{margin_steps}, {start}, {floor}"
         )
     grid = [round(p, digits) for p in scan_grid(start, step, hi, align)]
+    top = grid[-1]
     outcomes: dict[float, dict[str, bool]] = {}
     history: list[tuple[float, dict[str, bool]]] = []
     rounds = scan_rounds = 0
@@ -338,25 +350,37 @@ def scan_refine(
         return {c: criterion_bracket(outcomes, c, floor) for c in names}
 
     # Scan upward until every criterion has failed and the margin past the last first failure is covered.
-    i = 0
-    while i < len(grid):
+    last, doubling = -math.inf, 1
+    while True:
         b = brackets()
-        if all(not x.capped for x in b.values()):
-            reach = max(x.hi for x in b.values()) + margin_steps * step + _EPS
-            if grid[i] > reach:
+        failed = [x.hi for x in b.values() if not x.capped]
+        reach = max(failed) + margin_steps * step + _EPS if failed else math.inf
+        lead = b[names[0]].hi + margin_steps * step + _EPS  # inf while the first criterion passes
+        batch = []
+        p = last
+        while len(batch) < k and p < top - _EPS:
+            nxt = next(g for g in grid if g > p + _EPS)
+            if len(failed) == len(names) and nxt > reach:
                 break
-        batch = grid[i : i + k]
-        i += len(batch)
+            if accelerate and nxt > lead:
+                doubling *= 2
+                nxt = min(round(p + doubling * step, digits), top)
+            batch.append(nxt)
+            p = nxt
+        if not batch:
+            break
         yield from evaluate(batch)
+        last = batch[-1]
         scan_rounds += 1
 
     # Refine every criterion's bracket; a criterion with no pass below its first failure steps down.
     while True:
         todo: set[float] = set()
-        for br in brackets().values():
-            if br.capped or br.width <= resolution + _EPS:
+        for name, br in brackets().items():
+            resolution_c = res[name]
+            if br.capped or br.width <= resolution_c + _EPS:
                 continue
-            if br.value <= floor + _EPS and br.hi - step > floor + resolution:
+            if br.value <= floor + _EPS and br.hi - step > floor + resolution_c:
                 pts = [br.hi - j * step for j in range(1, k + 1)]
                 pts = [p for p in pts if p > floor + _EPS]
             else:
@@ -367,7 +391,7 @@ def scan_refine(
             break
         yield from evaluate(batch)
 
-    return ScanResult(brackets(), history, rounds, scan_rounds, start, step, resolution, floor)
+    return ScanResult(brackets(), history, rounds, scan_rounds, start, step, res, floor)
 
 
 def drive(gen: Generator, evaluate: Callable[[list[float]], Sequence[object]]):

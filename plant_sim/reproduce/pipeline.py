@@ -121,8 +121,11 @@ class Configuration:
     ewh_demand_kwh_per_household_day : the same per household [kWh/day]; ``None`` keeps the data's default
         (the scenario field is then not set).
     headline : the headline configuration (its numbers are the top-level ones of ``results.json``).
-    scan_step, resolution, margin_steps : the DR search's scan step and final bracket [-] and margin [-].
+    scan_step, margin_steps : the DR search's scan step [-] and margin [-].
+    resolution : the DR search's final bracket per DR criterion [-].
     lc_resolution : the load-correlation search's final bracket [-].
+    scan_from_dachcz : the DR scan starts at the DACHCZ capacity (else at the first multiple of the step
+        at or above it).
     """
 
     name: str
@@ -131,20 +134,28 @@ class Configuration:
     ewh_demand_kwh_per_household_day: float | None
     headline: bool
     scan_step: float
-    resolution: float
+    resolution: tuple[tuple[str, float], ...]
     margin_steps: int
     lc_resolution: float
+    scan_from_dachcz: bool
 
     def demand_kwh_per_household_day(self) -> float:
         """Hot-water energy per household and day [kWh]."""
         d = self.ewh_demand_kwh_per_household_day
         return float(EwhParams().demand_kwh_per_household_day) if d is None else float(d)
 
+    def scan_start(self, dachcz: float) -> float:
+        """The DR scan's first point for a DACHCZ capacity ``dachcz`` [-]."""
+        if self.scan_from_dachcz:
+            return dachcz
+        return math.ceil(dachcz / self.scan_step - 1e-9) * self.scan_step
+
     def to_dict(self) -> dict[str, object]:
         d = asdict(self)
         d["ewh_demand_kwh_per_household_day"] = self.demand_kwh_per_household_day()
-        for key in ("scan_step", "resolution", "lc_resolution"):
+        for key in ("scan_step", "lc_resolution"):
             d[f"{key}_pct"] = 100.0 * d.pop(key)
+        d["resolution_pct"] = {c: 100.0 * r for c, r in d.pop("resolution")}
         return d
 
 
@@ -175,17 +186,23 @@ def configurations(st: Settings, v: Variant, households_with_ewh: int) -> list[C
 
     def cfg(model: str, fl: float, dem: float | None, headline: bool) -> Configuration:
         name = model if flex_key(fl) == flex_key(flex) else f"{model}, {flex_key(fl)} kWh/day"
-        fine = headline
+        if headline:
+            step, margin = v.scan_step_pct, v.scan_margin_steps
+            res = {c: v.secondary_resolution_pct for c in sweeps.DR_CRITERIA} | {"dr": v.resolution_pct}
+        else:
+            step, margin = v.sensitivity_scan_step_pct, v.sensitivity_margin_steps
+            res = dict.fromkeys(sweeps.DR_CRITERIA, v.sensitivity_resolution_pct)
         return Configuration(
             name,
             model,
             fl,
             dem,
             headline,
-            (v.scan_step_pct if fine else v.sensitivity_scan_step_pct) / 100.0,
-            (v.resolution_pct if fine else v.sensitivity_resolution_pct) / 100.0,
-            v.scan_margin_steps if fine else v.sensitivity_margin_steps,
+            step / 100.0,
+            tuple((c, res[c] / 100.0) for c in sweeps.DR_CRITERIA),
+            margin,
             v.resolution_pct / 100.0,
+            headline,
         )
 
     out = [cfg(st.pv_minute_model, flex, demand, True)]
@@ -449,10 +466,10 @@ def reproduce(
         c.searches["load_correlation"] = k_section(0.0, hi, c.cfg.lc_resolution, k)
         c.searches["dr"] = scan_refine(
             sweeps.DR_CRITERIA,
-            c.dachcz_pct / 100.0,
+            c.cfg.scan_start(c.dachcz_pct / 100.0),
             c.cfg.scan_step,
             hi,
-            c.cfg.resolution,
+            dict(c.cfg.resolution),
             k,
             c.cfg.margin_steps,
         )

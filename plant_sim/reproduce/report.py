@@ -310,7 +310,8 @@ def _p_min_text(p: dict) -> str:
 
 def _search_text(entry: dict) -> str:
     c = entry["configuration"]
-    return f"{c['scan_step_pct']:g} / {c['resolution_pct']:g}"
+    res = sorted(set(c["resolution_pct"].values()))
+    return f"{c['scan_step_pct']:g} / {', '.join(f'{x:g}' for x in res)}"
 
 
 def table1_lines(r: dict) -> list[str]:
@@ -457,17 +458,19 @@ def search_lines(r: dict) -> list[str]:
         f"**{'yes' if lc['non_monotone'] else 'no'}**. Bracket [{lc['lo_pct']:.2f}, {_fmt(lc['hi_pct'])}] % "
         f"in {lc['rounds']} rounds.",
         f"- DR: no monotonicity assumed. A scan from the DACHCZ capacity ({dr['start_pct']:.2f} %) in "
-        "steps of "
-        f"{dr['scan_step_pct']:g} points (on multiples of the step) to {var['scan_margin_steps']} step(s) "
-        "past "
-        "the highest first failure of the three criteria, then k-section refinement of each criterion's "
-        f"bracket to {dr['resolution_pct']:g} points; every point is judged on every criterion (the same "
-        "closed-loop run gives the minutes over 3 % and the shed). Reported: the highest passing point below "
-        "the lowest failing one. A criterion failing at the start steps down by the scan step (zero PV "
-        "passes). "
+        f"steps of {dr['scan_step_pct']:g} points (on multiples of the step) to "
+        f"{var['scan_margin_steps']} step(s) past the highest first failure of the three criteria (past "
+        "the margin beyond the headline criterion's first failure the step doubles from point to point "
+        "while another criterion still passes), then k-section refinement of each criterion's bracket "
+        f"(DR to {dr['resolution_pct']['dr']:g} points, voltage only and without curtailment to "
+        f"{dr['resolution_pct']['dr_voltage_only']:g}); every point is judged on every criterion (the "
+        "same closed-loop run gives the minutes over 3 % and the shed). Reported: the highest passing point "
+        "below the lowest failing one. A criterion failing at the start steps down by the scan step (zero "
+        "PV passes). "
         f"Headline: {dr['points']} points in {dr['rounds']} rounds ({dr['scan_rounds']} scan rounds); "
         f"non-monotone **{'yes' if dr['non_monotone'] else 'no'}**. {_criteria_text(dr)}.",
-        f"- Sensitivity configurations: step {var['sensitivity_scan_step_pct']:g} points, resolution "
+        f"- Sensitivity configurations: the scan starts at the first multiple of its step "
+        f"({var['sensitivity_scan_step_pct']:g} points) at or above the DACHCZ capacity, resolution "
         f"{var['sensitivity_resolution_pct']:g} points, margin {var['sensitivity_margin_steps']} step(s) "
         "(coarser, to keep the full run within its time budget).",
         "",

@@ -195,9 +195,12 @@ class Variant:
     search_blocks : the days of the hosting-capacity searches (the quick variant takes the days that bind
         the hosting capacity: each season's sunniest).
     forecast_blocks : the days of Table II (MPC asks the controller 24 times a day: the costliest runs).
-    backflow_blocks : the days the backflow limit ``p_min_kw`` is derived from (the whole year unless
-        smoke).
-    resolution_pct : width of the final bracket of the headline searches [percentage points].
+    backflow_blocks : the days the backflow limit ``p_min_kw`` is derived from (full: the whole year;
+        quick: its sweep weeks and search days; smoke: its two days).
+    resolution_pct : width of the final bracket of the load-correlation searches and of the headline DR
+        criterion [percentage points].
+    secondary_resolution_pct : the same for the headline configuration's voltage-only and
+        without-curtailment DR numbers [percentage points].
     scan_step_pct : step of the DR searches' scan (from the DACHCZ capacity up) [percentage points].
     scan_margin_steps : scan steps evaluated past the highest first failure of the DR criteria [-].
     sensitivity_resolution_pct, sensitivity_scan_step_pct, sensitivity_margin_steps : the same for the
@@ -216,9 +219,10 @@ class Variant:
     forecast_blocks: tuple[tuple[int, int], ...]
     backflow_blocks: tuple[tuple[int, int], ...]
     resolution_pct: float = 0.5
+    secondary_resolution_pct: float = 1.0
     scan_step_pct: float = 2.5
     scan_margin_steps: int = 1
-    sensitivity_resolution_pct: float = 2.5
+    sensitivity_resolution_pct: float = 5.0
     sensitivity_scan_step_pct: float = 5.0
     sensitivity_margin_steps: int = 0
     search_hi_pct: float = 100.0
@@ -276,6 +280,18 @@ def season_weeks(day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray, days_per_bl
     return tuple(merged)
 
 
+def merge_blocks(*block_sets: tuple[tuple[int, int], ...]) -> tuple[tuple[int, int], ...]:
+    """The union of ``(start_day, n_days)`` blocks as sorted, non-overlapping, non-adjacent blocks."""
+    merged: list[tuple[int, int]] = []
+    for s, n in sorted(b for blocks in block_sets for b in blocks):
+        if merged and s <= merged[-1][0] + merged[-1][1]:
+            ps, pn = merged[-1]
+            merged[-1] = (ps, max(ps + pn, s + n) - ps)
+        else:
+            merged.append((s, n))
+    return tuple(merged)
+
+
 def day_near(day_start: np.ndarray, month: int, day: int) -> int:
     """Index of the kept day closest to ``month``/``day`` of the data's first year [-]."""
     year0 = int(day_start[0].astype("datetime64[Y]").astype(int)) + 1970
@@ -303,12 +319,13 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
         return Variant("full", whole, whole, whole, whole, notes=("the whole kept year as one block",))
     if name == "quick":
         weeks = mid_season_blocks(day_start, 7)
+        sunny = season_weeks(day_start, pv_p_kw_per_kwp, 3)
         return Variant(
             "quick",
             weeks,
-            season_weeks(day_start, pv_p_kw_per_kwp, 3),
+            sunny,
             tuple(b for b in weeks if b[0] in (day_near(day_start, 4, 15), day_near(day_start, 7, 15))),
-            whole,
+            merge_blocks(weeks, sunny),
             search_hi_pct=80.0,
             loss_penetrations_pct=(0, 20, 30, 40, 60, 80),
             n_groups=(1, 2, 5, 20),
@@ -318,8 +335,8 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
                 "sweeps and losses on one week per season (from the 15th of January, April, July, October); "
                 "hosting-capacity searches on each season's sunniest day and its two neighbours (so the DR "
                 "shed share of the available PV is that of sunny days, higher than the year's); p_min "
-                "derived from the whole year; Table II on the April and July weeks; fewer sweep points; "
-                "2 forecast seeds",
+                "derived from those weeks and days; Table II on the April and July weeks; fewer sweep "
+                "points; 2 forecast seeds",
             ),
         )
     if name == "smoke":
@@ -331,6 +348,7 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
             block,
             block,
             resolution_pct=10.0,
+            secondary_resolution_pct=10.0,
             scan_step_pct=20.0,
             sensitivity_resolution_pct=25.0,
             sensitivity_scan_step_pct=25.0,

@@ -93,6 +93,26 @@ def test_several_criteria_share_the_points():
     assert max(points) <= 0.425 + 0.025 * 2 + 1e-9
 
 
+def test_past_the_first_criterion_the_scan_doubles_its_step_for_the_others():
+    def fn(p):
+        return {"a": p <= 0.41, "b": p <= 0.83, "c": True}
+
+    res, batches = _run(
+        fn, criteria=("a", "b", "c"), step=0.025, resolution={"a": 0.005, "b": 0.01, "c": 0.01}
+    )
+    scan = [p for b in batches[: res.scan_rounds] for p in b]
+    assert scan[: scan.index(0.45) + 1] == [pytest.approx(x) for x in scan_grid(DACHCZ, 0.025, 0.45)]
+    beyond = [p for p in scan if p > 0.45 + 1e-9]
+    assert np.allclose(beyond, [0.5, 0.6, 0.8, 1.0])  # steps of 5, 10, 20, then the upper end
+    assert res.criteria["c"].capped and res.value("c") == pytest.approx(1.0)
+    b = res.criteria["b"]
+    assert b.value <= 0.83 < b.hi and b.hi - b.value <= 0.01 + 1e-9
+    a = res.criteria["a"]
+    assert a.value <= 0.41 < a.hi and a.hi - a.value <= 0.005 + 1e-9
+    assert res.to_dict()["criteria"]["b"]["resolution_pct"] == pytest.approx(1.0)
+    assert len(res.history) < 30  # a linear scan to 100 % alone would take 30 points
+
+
 def test_capped_when_nothing_fails_and_the_scan_covers_the_range():
     res, batches = _run(lambda p: {"a": True}, step=0.1, hi=0.8, resolution=0.005, k=2)
     a = res.criteria["a"]

@@ -481,6 +481,10 @@ def test_configurations_map_the_flexible_energy_to_the_heater_demand():
     assert cfgs[0].flexible_energy_kwh_per_day == pytest.approx(206.0) and flex_key(206.00000001) == "206"
     assert cfgs[0].scan_step == pytest.approx(v.scan_step_pct / 100)
     assert cfgs[1].scan_step == pytest.approx(v.sensitivity_scan_step_pct / 100)
+    assert cfgs[0].scan_start(0.2857) == 0.2857  # the headline scans from the DACHCZ capacity
+    assert cfgs[1].scan_start(0.2857) == pytest.approx(0.30)  # the sensitivities from their grid
+    assert dict(cfgs[0].resolution)["dr"] == pytest.approx(v.resolution_pct / 100)
+    assert dict(cfgs[0].resolution)["dr_voltage_only"] == pytest.approx(v.secondary_resolution_pct / 100)
     assert demand_for_flexible_energy(360.0, 200) == pytest.approx(1.8)
     head360 = configurations(Settings(flexible_energy_kwh_per_day=360.0), v, 200)
     assert [c.name for c in head360] == ["wvm", "point_sensor", "interpolated"]  # 360 is the headline now
