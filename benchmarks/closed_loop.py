@@ -38,14 +38,13 @@ sys.path.insert(0, str(ROOT))
 import _service  # noqa: E402
 
 from api.client import ControllerClient  # noqa: E402
+from plant_sim.backflow_limit import REFERENCE_P_MIN_KW  # noqa: E402
 from plant_sim.closed_loop import ClosedLoop, Scenario  # noqa: E402
 from plant_sim.feeder_io import load_reference_feeder  # noqa: E402
 from plant_sim.invariants import invariants_report  # noqa: E402
+from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL, PV_MINUTE_MODELS  # noqa: E402
 from plant_sim.reference_data import load_reference_year  # noqa: E402
 from plant_sim.summary import summarise  # noqa: E402
-
-#: Backflow limit of the reference feeder and year (``pvdr feeder-report``; same value as ``pvdr simulate``).
-REFERENCE_P_MIN_KW = -155.0
 
 
 def main() -> int:
@@ -56,7 +55,10 @@ def main() -> int:
     ap.add_argument("--penetration", type=float, default=0.7)
     ap.add_argument("--mode", default="mpc", choices=["perfect", "day_ahead", "mpc", "no_dr"])
     ap.add_argument("--c-sw", type=float, default=0.0, help="switching penalty per action [EUR]")
-    ap.add_argument("--p-min-kw", type=float, default=REFERENCE_P_MIN_KW)
+    ap.add_argument(
+        "--p-min-kw", type=float, default=None, help="backflow limit [kW] (default: derived for the PV model)"
+    )
+    ap.add_argument("--pv-minute-model", default=DEFAULT_PV_MINUTE_MODEL, choices=list(PV_MINUTE_MODELS))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--executor", choices=["process", "thread"], default="thread")
     ap.add_argument("--workers", type=int, default=1)
@@ -74,12 +76,13 @@ def main() -> int:
     try:
         _service.wait_healthy(service)
         startup_s = time.perf_counter() - t0
-        year = load_reference_year(seed=args.seed)
+        year = load_reference_year(seed=args.seed, pv_minute_model=args.pv_minute_model)
         feeder = load_reference_feeder()
+        p_min_kw = REFERENCE_P_MIN_KW[args.pv_minute_model] if args.p_min_kw is None else args.p_min_kw
         scenario = Scenario(
             mode=args.mode,
             penetration=args.penetration,
-            p_min_kw=args.p_min_kw,
+            p_min_kw=p_min_kw,
             start_day=args.start_day,
             n_days=args.days,
             c_sw_eur=args.c_sw,
@@ -108,6 +111,8 @@ def main() -> int:
         "powerflow_seconds": result.powerflow_seconds,
         "startup_seconds": startup_s,
         "executor": f"{args.executor} x{args.workers}",
+        "pv_minute_model": args.pv_minute_model,
+        "p_min_kw": p_min_kw,
         "cpu_count": os.cpu_count(),
         **{k: v for k, v in summary.items() if not k.endswith("_seconds")},
         "invariants": invariants_report(result, feeder.has_ewh),

@@ -41,14 +41,14 @@ STEPS = 144
 
 
 def load_year() -> dict[str, object]:
-    """Per-day 10-minute arrays: load [kW], PV per kWp, price (each (D, 144)) and draw share (144,)."""
+    """Per-day 10-minute arrays: load [kW], price (D, 144), PV per kWp per bus (D, 144, 20), draw share."""
     try:
         from plant_sim.reference_data import load_reference_year
 
         y = load_reference_year()
         d = len(y.day_start)
         load = y.p_load_kw.sum(axis=1).reshape(d, STEPS, STEP_MIN).mean(axis=2)
-        pv = np.asarray(y.pv_p_kw_per_kwp).reshape(d, STEPS, STEP_MIN).mean(axis=2)
+        pv = np.asarray(y.pv_bus_p_kw_per_kwp).reshape(d, STEPS, STEP_MIN, N_BUS).mean(axis=2)
         price = np.repeat(np.asarray(y.price_eur_per_mwh).reshape(d, 24), 6, axis=1)
         share = np.asarray(y.hot_water_profile).reshape(STEPS, STEP_MIN).sum(axis=1)
         hh = float(y.hot_water_kwh_per_household_day) * int(y.households_per_bus)
@@ -69,6 +69,7 @@ def synthetic_year(reason: str) -> dict[str, object]:
     cloud = rng.uniform(0.2, 1.0, (d, 1))
     pv = shape * 0.8 * cloud
     pv *= 0.0983 * 24 / pv.mean() / 24
+    pv = np.repeat(pv[:, :, None], N_BUS, axis=2)
     load = 200 * (0.22 + 0.12 * np.exp(-(((t - 19) / 2.5) ** 2)) + 0.08 * np.exp(-(((t - 8) / 1.5) ** 2)))
     load = load[None, :] * (1.2 - 0.3 * season) * rng.uniform(0.9, 1.1, (d, 1))
     hourly = 40 + 20 * np.sin((np.arange(24) - 9) / 24 * 2 * np.pi)
@@ -92,12 +93,12 @@ def day_problem(
     share = np.asarray(data["share"])
     draw = share * float(data["draw_kwh_day"])  # type: ignore[arg-type]
     cap = float(data["draw_kwh_day"])  # type: ignore[arg-type]
-    pv = np.asarray(data["pv"])[day] * kwp
+    pv = np.asarray(data["pv"])[day] * kwp  # (144, N_BUS): each bus its own PV
     ewh = tuple(
         EwhGroup(4.5, float(soc[i]), cap, draw.copy(), float(draw[0]), bool(on_before[i]), (i,))
         for i in range(N_BUS)
     )
-    pvg = tuple(PvGroup(kwp, pv.copy(), PvControl.RAMP, (i,)) for i in range(N_BUS))
+    pvg = tuple(PvGroup(kwp, pv[:, i].copy(), PvControl.RAMP, (i,)) for i in range(N_BUS))
     return ControlProblem(
         start_step=0,
         price_eur_per_mwh=np.asarray(data["price"])[day],
