@@ -37,9 +37,29 @@ def increase_pct(value: float, reference: float) -> float | None:
     return 100.0 * (float(value) - float(reference)) / float(reference)
 
 
+#: Scenario fields at the value :class:`plant_sim.closed_loop.Scenario` gives them by default: a closed-loop
+#: task leaves them out, so the same run asked for by two sweeps (individual control at 70 % is the grouping
+#: reference, the 20-group points, the c_sw = 0 point and a losses point) is one task and runs once.
+SCENARIO_DEFAULTS = {
+    "n_ewh_groups": 20,
+    "n_pv_groups": 20,
+    "pv_control": "auto",
+    "c_sw_eur": 0.0,
+    "guard": True,
+}
+
+
 def loop(blocks: Blocks, base: dict[str, object], **kw: object) -> Task:
-    """A closed-loop task on ``blocks`` with ``base`` settings overridden by ``kw``."""
-    return make_task("loop", blocks, **{**base, **kw})
+    """A closed-loop task on ``blocks`` with ``base`` settings overridden by ``kw`` (defaults left out)."""
+    fields = {**base, **kw}
+    for key, default in SCENARIO_DEFAULTS.items():
+        if (
+            key in fields
+            and fields[key] == default
+            and isinstance(fields[key], bool) == isinstance(default, bool)
+        ):
+            del fields[key]
+    return make_task("loop", blocks, **fields)
 
 
 # ------------------------------------------------------------------------------------------- hosting

@@ -75,6 +75,25 @@ def test_task_key_depends_on_content_and_code():
         make_task("teleport", JUNE_20)
 
 
+def test_the_same_closed_loop_run_asked_for_by_several_sweeps_is_one_task():
+    import dataclasses
+
+    from plant_sim.closed_loop import Scenario
+    from plant_sim.reproduce import sweeps
+
+    defaults = {f.name: f.default for f in dataclasses.fields(Scenario)}
+    assert all(defaults[k] == v for k, v in sweeps.SCENARIO_DEFAULTS.items())
+    base = {"p_min_kw": -100.0, "p_max_kw": 220.0, "seed": 0, "pv_minute_model": "wvm"}
+    ref = sweeps.reference_task(JUNE_20, base)
+    group = sweeps.grouping_tasks(JUNE_20, base, (1, 20))
+    sw = sweeps.switching_tasks(JUNE_20, base, (0.0, 0.1))
+    loss = sweeps.losses_tasks(JUNE_20, base, (70.0,))
+    assert group[1] == group[3] == group[4] == ref == sw[0] == loss[0]
+    assert sweeps.dr_task(JUNE_20, base, 0.7) == ref
+    assert len({*group, *sw, *loss}) == 5  # 1 EWH group, 1 PV group, c_sw 0.1, no-DR, the reference
+    assert group[0].params["n_ewh_groups"] == 1 and sw[1].params["c_sw_eur"] == 0.1
+
+
 def test_code_version_is_stable_and_sensitive(tmp_path):
     (tmp_path / "plant_sim").mkdir()
     (tmp_path / "plant_sim" / "physics.py").write_text("X = 1\n")
