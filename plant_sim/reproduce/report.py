@@ -295,8 +295,8 @@ def _shed_at(point: dict | None) -> tuple[str, str]:
 
 def _split(row: dict) -> str:
     return (
-        f"planned {row['energy_shed_planned_kwh']:.1f} kWh, guard {row['energy_shed_realtime_kwh']:.1f} kWh, "
-        f"guard heater energy {row['guard_heater_energy_kwh']:.1f} kWh"
+        f"planned {row['energy_shed_planned_kwh']:.1f} kWh, guard {row['energy_shed_realtime_kwh']:.1f} "
+        f"kWh, guard heater energy {row['guard_heater_energy_kwh']:.1f} kWh"
     )
 
 
@@ -335,12 +335,13 @@ def table1_lines(r: dict) -> list[str]:
     lines = [
         "## Table I: PV hosting capacity",
         "",
-        f"PV minute model **{head_model}** (headline), flexible energy {r['flexible_energy_kwh_per_day']:g} "
-        f"kWh/day, p_min = {_p_min_text(head['p_min_kw'])}. Load correlation: actual load and PV, EWHs on "
-        f"the no-DR (spot-only) schedule, {GUARD_OFF}. DR: closed loop, perfect forecast, {GUARD_ON}.",
+        f"PV minute model **{head_model}** (headline), flexible energy "
+        f"{r['flexible_energy_kwh_per_day']:g} kWh/day, p_min = {_p_min_text(head['p_min_kw'])}. Load "
+        f"correlation: actual load and PV, EWHs on the no-DR (spot-only) schedule, {GUARD_OFF}. DR: closed "
+        f"loop, perfect forecast, {GUARD_ON}.",
         "",
-        "| method | criterion | pvdr [%] | paper [%] | pvdr [kWp/household] | paper [kWp/household] | "
-        "PV shed there [% of available] | PV shed there [kWh] |",
+        "| method | criterion | pvdr [%] | paper [%] | pvdr [kWp/household] | paper [kWp/household] | PV "
+        "shed there [% of available] | PV shed there [kWh] |",
         "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for key in ("dachcz", "load_correlation", "dr", "dr_voltage_only", "dr_without_curtailment"):
@@ -351,8 +352,7 @@ def table1_lines(r: dict) -> list[str]:
         shed_pct, shed_kwh = _shed_at(at[key]) if key in at else ("-", "-")
         lines.append(
             f"| {HC_NAMES[key]} | {criterion[key]} | {hc[key]:.2f} | {pc} | {kwp[key]:.3f} | {pk} | "
-            f"{shed_pct} | "
-            f"{shed_kwh} |"
+            f"{shed_pct} | {shed_kwh} |"
         )
     lines += [
         "",
@@ -364,8 +364,8 @@ def table1_lines(r: dict) -> list[str]:
     ]
     sens = r["sensitivity"]
     cols = (
-        "| {first} | p_min | DACHCZ [%] | load correlation [%] | DR [%] | DR, voltage only [%] | "
-        "DR without curtailment [%] | PV shed at DR [% of available / kWh] | DR search step / resolution "
+        "| {first} | p_min | DACHCZ [%] | load correlation [%] | DR [%] | DR, voltage only [%] | DR "
+        "without curtailment [%] | PV shed at DR [% of available / kWh] | DR search step / resolution "
         "[points] |"
     )
     sep = "|---|---|---:|---:|---:|---:|---:|---:|---|"
@@ -388,9 +388,9 @@ def table1_lines(r: dict) -> list[str]:
         "",
         "How the 15-minute PV is spread to minutes and buses: `wvm` gives every bus its own minute series "
         "with the geographic smoothing of the wavelet variability model, `point_sensor` copies one "
-        "point-sensor minute series to every bus, `interpolated` has no minute variability. Each model has "
-        "its own derived p_min; the other models' DR searches are coarser (step / resolution in the last "
-        "column). Same flexible energy, guards and criteria as above.",
+        "point-sensor minute series to every bus, `interpolated` has no minute variability. Each model "
+        "has its own derived p_min; the other models' DR searches are coarser (step / resolution in the "
+        "last column). Same flexible energy, guards and criteria as above.",
         "",
         cols.format(first="PV minute model"),
         sep,
@@ -452,24 +452,23 @@ def search_lines(r: dict) -> list[str]:
         "## Hosting-capacity searches",
         "",
         f"- Load correlation: k-section with {st['search_points_per_round']} penetration(s) per round to "
-        f"{var['resolution_pct']:g} points, from 0 to {var['search_hi_pct']:g} %. Its outcome is physically "
-        "monotone (no control; the heaters' no-DR schedule does not depend on PV, so more PV raises every "
-        "node's voltage in every minute), so the search assumes it; it still checks: non-monotone "
-        f"**{'yes' if lc['non_monotone'] else 'no'}**. Bracket [{lc['lo_pct']:.2f}, {_fmt(lc['hi_pct'])}] % "
-        f"in {lc['rounds']} rounds.",
+        f"{var['resolution_pct']:g} points, from 0 to {var['search_hi_pct']:g} %. Its outcome is "
+        "physically monotone (no control; the heaters' no-DR schedule does not depend on PV, so more PV "
+        "raises every node's voltage in every minute), so the search assumes it; it still checks: "
+        f"non-monotone **{'yes' if lc['non_monotone'] else 'no'}**. Bracket [{lc['lo_pct']:.2f}, "
+        f"{_fmt(lc['hi_pct'])}] % in {lc['rounds']} rounds.",
         f"- DR: no monotonicity assumed. A scan from the DACHCZ capacity ({dr['start_pct']:.2f} %) in "
-        f"steps of {dr['scan_step_pct']:g} points (on multiples of the step) to "
-        f"{var['scan_margin_steps']} step(s) past the highest first failure of the three criteria (past "
-        "the margin beyond the headline criterion's first failure the step doubles from point to point "
-        "while another criterion still passes), then k-section refinement of each criterion's bracket "
-        f"(DR to {dr['resolution_pct']['dr']:g} points, voltage only and without curtailment to "
-        f"{dr['resolution_pct']['dr_voltage_only']:g}); every point is judged on every criterion (the "
-        "same closed-loop run gives the minutes over 3 % and the shed). Reported: the highest passing point "
+        f"steps of {dr['scan_step_pct']:g} points (on multiples of the step) to {var['scan_margin_steps']} "
+        "step(s) past the highest first failure of the three criteria (past the margin beyond the "
+        "headline criterion's first failure the step doubles from point to point while another criterion "
+        "still passes), then k-section refinement of each criterion's bracket (DR to "
+        f"{dr['resolution_pct']['dr']:g} points, voltage only and without curtailment to "
+        f"{dr['resolution_pct']['dr_voltage_only']:g}); every point is judged on every criterion (the same "
+        "closed-loop run gives the minutes over 3 % and the shed). Reported: the highest passing point "
         "below the lowest failing one. A criterion failing at the start steps down by the scan step (zero "
-        "PV passes). "
-        f"Headline: {dr['points']} points in {dr['rounds']} rounds ({dr['scan_rounds']} scan rounds); "
-        f"non-monotone **{'yes' if dr['non_monotone'] else 'no'}**. {_criteria_text(dr)}.",
-        f"- Sensitivity configurations: the scan starts at the first multiple of its step "
+        f"PV passes). Headline: {dr['points']} points in {dr['rounds']} rounds ({dr['scan_rounds']} scan "
+        f"rounds); non-monotone **{'yes' if dr['non_monotone'] else 'no'}**. {_criteria_text(dr)}.",
+        "- Sensitivity configurations: the scan starts at the first multiple of its step "
         f"({var['sensitivity_scan_step_pct']:g} points) at or above the DACHCZ capacity, resolution "
         f"{var['sensitivity_resolution_pct']:g} points, margin {var['sensitivity_margin_steps']} step(s) "
         "(coarser, to keep the full run within its time budget).",
@@ -484,10 +483,10 @@ def search_lines(r: dict) -> list[str]:
     for row in dr["runs"]:
         lines.append(
             f"| {row['penetration_pct']:.2f} | {row['violation_minutes']} | "
-            f"{row['max_voltage_rise_pu']:.4f} | "
-            f"{row['energy_shed_kwh']:.1f} | {row['shed_pct_of_available']:.2f} | "
-            f"{row['energy_shed_planned_kwh']:.1f} | {row['energy_shed_realtime_kwh']:.1f} | "
-            f"{row['guard_heater_energy_kwh']:.1f} | {_outcomes(row)} |"
+            f"{row['max_voltage_rise_pu']:.4f} | {row['energy_shed_kwh']:.1f} | "
+            f"{row['shed_pct_of_available']:.2f} | {row['energy_shed_planned_kwh']:.1f} | "
+            f"{row['energy_shed_realtime_kwh']:.1f} | {row['guard_heater_energy_kwh']:.1f} | "
+            f"{_outcomes(row)} |"
         )
     pts = ", ".join(
         f"{row['penetration_pct']:.2f} ({'pass' if row['passed'] else 'fail'}, {row['violation_minutes']} "
@@ -502,13 +501,12 @@ def search_lines(r: dict) -> list[str]:
             f"### DR search, sensitivity {label}",
             "",
             f"{s['points']} points in {s['rounds']} rounds; non-monotone "
-            f"**{'yes' if s['non_monotone'] else 'no'}**. "
-            f"{_criteria_text(s)}. Load correlation non-monotone: "
+            f"**{'yes' if s['non_monotone'] else 'no'}**. {_criteria_text(s)}. Load correlation "
+            "non-monotone: "
             f"**{'yes' if e['hosting_search']['load_correlation']['non_monotone'] else 'no'}**.",
             "",
             "| penetration [%] | minutes over 3 % | PV shed [% of available] | guard shed [kWh] | guard "
-            "heater "
-            "energy [kWh] | DR | voltage only | without curtailment |",
+            "heater energy [kWh] | DR | voltage only | without curtailment |",
             "|---:|---:|---:|---:|---:|---|---|---|",
         ]
         for row in s["runs"]:
@@ -553,8 +551,7 @@ def _why_fails(row: dict, limit: float, crit: str) -> str:
     if row["violation_minutes"] > 0:
         reasons.append(
             f"{row['violation_minutes']} minutes over 3 % on {len(row.get('days_with_violations', []))} "
-            "day(s) "
-            f"(most: {_days(row)})"
+            f"day(s) (most: {_days(row)})"
         )
     if crit == "dr" and row["shed_pct_of_available"] > limit and row["energy_shed_kwh"] > 1e-6:
         reasons.append(f"shed {row['shed_pct_of_available']:.2f} % of the available PV (limit {limit:g} %)")
@@ -575,13 +572,11 @@ def dr_findings(r: dict) -> list[str]:
         (
             f"DR raises the hosting capacity {gain:+.2f} points over load correlation ({hc['dr']:.2f} vs "
             f"{hc['load_correlation']:.2f} %; voltage only "
-            f"{hc['dr_voltage_only'] - hc['load_correlation']:+.2f}, "
-            f"without curtailment {hc['dr_without_curtailment'] - hc['load_correlation']:+.2f}); the paper: "
-            f"{paper_gain:+.2f} ({paper['dr']:.2f} vs {paper['load_correlation']:.2f} %). The paper's "
-            "claim that "
-            f"DR raises the hosting capacity well above load correlation (here: by at least "
-            f"{WELL_ABOVE_POINTS:g} points) "
-            + ("**holds** on our data." if holds else "**does not hold** on our data.")
+            f"{hc['dr_voltage_only'] - hc['load_correlation']:+.2f}, without curtailment "
+            f"{hc['dr_without_curtailment'] - hc['load_correlation']:+.2f}); the paper: {paper_gain:+.2f} "
+            f"({paper['dr']:.2f} vs {paper['load_correlation']:.2f} %). The paper's claim that DR raises "
+            f"the hosting capacity well above load correlation (here: by at least {WELL_ABOVE_POINTS:g} "
+            "points) " + ("**holds** on our data." if holds else "**does not hold** on our data.")
         )
     ]
     others = []
@@ -598,14 +593,13 @@ def dr_findings(r: dict) -> list[str]:
     pts = r["dr_at_hosting_capacity"]
     if abs(hc["dr"] - hc["dr_voltage_only"]) < 1e-9:
         out.append(
-            f"The 3 % rise binds before the {limit:g} % curtailment limit: the headline and the voltage-only "
-            "DR numbers coincide."
+            f"The 3 % rise binds before the {limit:g} % curtailment limit: the headline and the "
+            "voltage-only DR numbers coincide."
         )
     elif hc["dr"] < hc["dr_voltage_only"]:
         out.append(
             f"The curtailment limit binds: voltage alone would allow {hc['dr_voltage_only']:.2f} %, but "
-            "above "
-            f"{hc['dr']:.2f} % the year sheds more than {limit:g} % of its available PV."
+            f"above {hc['dr']:.2f} % the year sheds more than {limit:g} % of its available PV."
         )
     else:
         out.append(
@@ -618,19 +612,17 @@ def dr_findings(r: dict) -> list[str]:
         if at is not None:
             out.append(
                 f"At the {name} hosting capacity ({at['penetration_pct']:.2f} %) the guard switched "
-                "heaters on "
-                f"for {at['guard_heater_minutes']} heater-minutes ({at['guard_heater_energy_kwh']:.1f} kWh); "
-                f"PV shed {at['energy_shed_kwh']:.1f} kWh = {at['shed_pct_of_available']:.2f} % of the "
-                f"available {at['pv_energy_kwh']:.0f} kWh ({_split(at)}); {at['violation_minutes']} "
-                "minutes over "
-                f"3 %. Days shedding most: {_shed_days(at)}."
+                f"heaters on for {at['guard_heater_minutes']} heater-minutes "
+                f"({at['guard_heater_energy_kwh']:.1f} kWh); PV shed {at['energy_shed_kwh']:.1f} kWh = "
+                f"{at['shed_pct_of_available']:.2f} % of the available {at['pv_energy_kwh']:.0f} kWh "
+                f"({_split(at)}); {at['violation_minutes']} minutes over 3 %. Days shedding most: "
+                f"{_shed_days(at)}."
             )
         if fail is not None:
             out.append(
                 f"The first failing point above it ({fail['penetration_pct']:.2f} %) fails on "
                 f"{_why_fails(fail, limit, crit)}; PV shed {fail['energy_shed_kwh']:.1f} kWh "
-                f"({_split(fail)}). "
-                f"Days shedding most: {_shed_days(fail)}."
+                f"({_split(fail)}). Days shedding most: {_shed_days(fail)}."
             )
         elif at is not None:
             out.append(
@@ -647,9 +639,9 @@ def dr_findings(r: dict) -> list[str]:
             f"Where load correlation first fails ({f0['penetration_pct']:.2f} %: {f0['violation_minutes']} "
             "minutes over 3 % with the no-DR schedule), the DR run nearest to it "
             f"({near['penetration_pct']:.2f} %) has {near['violation_minutes']} minutes over 3 %. DR acts "
-            "there through the controller's heater schedule and shed (planned against p_min) and the guard's "
-            f"heater switching and shed: {_split(near)}; {near['shed_pct_of_available']:.2f} % of the "
-            "available PV shed."
+            "there through the controller's heater schedule and shed (planned against p_min) and the "
+            f"guard's heater switching and shed: {_split(near)}; {near['shed_pct_of_available']:.2f} % of "
+            "the available PV shed."
         )
     return out
 
@@ -657,9 +649,9 @@ def dr_findings(r: dict) -> list[str]:
 def grouping_explanations(rows: list[dict]) -> list[str]:
     """One sentence per grouping row that sheds less than a finer control, attributed with the split (pure).
 
-    Grouping only removes choices from the plan, so a coarser control cannot plan to shed less on the
-    same state; the sentences say which part of the shed (plan or guard) and the guard's heater energy
-    made the difference.
+    Each row is compared with the next finer one and with the finest (individual control). The total
+    shed is the controller's planned shed plus the guard's real-time shed; the sentence says which of
+    the two made the difference, and how the heater energy the guard switched on changed.
     """
     out = []
     for kind in ("ewh", "pv"):
@@ -668,8 +660,8 @@ def grouping_explanations(rows: list[dict]) -> list[str]:
             finer = part[:i]
             if not finer:
                 continue
-            cands = {id(x): x for x in (finer[-1], finer[0])}.values()  # the next finer and the finest
-            for ref in cands:
+            refs = {id(x): x for x in (finer[-1], finer[0])}.values()  # the next finer and the finest
+            for ref in refs:
                 d_total = row["energy_shed_kwh"] - ref["energy_shed_kwh"]
                 if d_total >= -_BEATS_KWH:
                     continue
@@ -678,25 +670,27 @@ def grouping_explanations(rows: list[dict]) -> list[str]:
                 d_heat = row["guard_heater_energy_kwh"] - ref["guard_heater_energy_kwh"]
                 if d_guard <= 0.5 * d_total:
                     why = (
-                        "mostly the guard's real-time shed: the minute-level plant, not the plan, makes the "
-                        f"difference (its heater switching {d_heat:+.1f} kWh)"
+                        "mostly the guard's real-time shed: the minute-level plant, not the plan, makes "
+                        f"the difference (the guard's heater energy {d_heat:+.1f} kWh)"
+                    )
+                elif kind == "ewh":
+                    why = (
+                        "mostly the planned shed: an EWH group is planned on its members' summed power "
+                        "and summed SoC, so grouping removes switching choices but loosens the tank "
+                        "limits (the plan can count on a member whose tank is full), and the days start "
+                        "from other tank states; the guard makes up part of it in real time"
                     )
                 else:
                     why = (
-                        "mostly the planned shed: grouping only removes choices, so the plans start from "
-                        "other "
-                        "states (the tanks after the previous days' guard switching differ) and are "
-                        "optimal only "
-                        "to the MIP gap"
+                        "mostly the planned shed: the plans start from other tank states (the previous "
+                        "days' guard switching differs) and are optimal only to the MIP gap"
                     )
                 cost = row["total_cost_eur"] - ref["total_cost_eur"]
                 out.append(
                     f"{kind.upper()}, {row['n_groups']} group(s) shed {-d_total:.1f} kWh less than "
                     f"{ref['n_groups']} ({row['energy_shed_kwh']:.1f} vs {ref['energy_shed_kwh']:.1f} kWh; "
-                    "cost "
-                    f"{cost:+.2f} EUR): planned shed {d_plan:+.1f} kWh, guard shed {d_guard:+.1f} kWh, "
-                    "guard heater "
-                    f"energy {d_heat:+.1f} kWh; {why}."
+                    f"cost {cost:+.2f} EUR): planned shed {d_plan:+.1f} kWh, guard shed {d_guard:+.1f} "
+                    f"kWh, guard heater energy {d_heat:+.1f} kWh; {why}."
                 )
     return out
 
@@ -707,8 +701,8 @@ def _findings(r: dict) -> list[str]:
     out = []
     if hc["dr"] > hc["dachcz"]:
         out.append(
-            f"DR raises the hosting capacity above DACHCZ by {hc['dr'] - hc['dachcz']:.1f} points "
-            "(paper: 24.2)."
+            f"DR raises the hosting capacity above DACHCZ by {hc['dr'] - hc['dachcz']:.1f} points (paper: "
+            "24.2)."
         )
     else:
         out.append("**Does not hold:** the DR hosting capacity is not above the DACHCZ one.")
@@ -721,8 +715,8 @@ def _findings(r: dict) -> list[str]:
         )
     else:
         out.append(
-            f"**Does not hold:** losses at {top:.0f} % ({loss[top]:.2f} %) are well above the no-PV "
-            f"level ({l0:.2f} %)."
+            f"**Does not hold:** losses at {top:.0f} % ({loss[top]:.2f} %) are well above the no-PV level "
+            f"({l0:.2f} %)."
         )
     g = {(row["grouped"], row["n_groups"]): row for row in r["grouping"]}
     n_min = min(row["n_groups"] for row in r["grouping"])
@@ -736,8 +730,8 @@ def _findings(r: dict) -> list[str]:
         pv_fast = pv["energy_shed_increase_pct"] > 2 * max(pv["total_cost_increase_pct"] or 0.0, 1e-9)
         out.append(
             f"With {n_min} PV group(s), energy shed rises {pv['energy_shed_increase_pct']:.0f} % and cost "
-            f"{_fmt(pv['total_cost_increase_pct'], '.1f')} %: PV grouping raises shed much faster than cost "
-            + ("(holds)." if pv_fast else "(**does not hold**).")
+            f"{_fmt(pv['total_cost_increase_pct'], '.1f')} %: PV grouping raises shed much faster than "
+            "cost " + ("(holds)." if pv_fast else "(**does not hold**).")
         )
         small = abs(ewh["energy_shed_increase_pct"]) < 5 and abs(ewh["total_cost_increase_pct"] or 0) < 5
         out.append(
@@ -758,9 +752,9 @@ def _findings(r: dict) -> list[str]:
         holds = da["energy_shed_increase_pct"] > mpc["energy_shed_increase_pct"]
         if holds and da["energy_shed_increase_pct"] - mpc["energy_shed_increase_pct"] < 5:
             out.append(
-                f"Hourly MPC sheds only slightly less than the day-ahead schedule "
-                f"({mpc['energy_shed_increase_pct']:.1f} % vs {da['energy_shed_increase_pct']:.1f} %; paper "
-                "4.17 % vs 29.61 %): the paper's large gap **does not hold** here."
+                "Hourly MPC sheds only slightly less than the day-ahead schedule "
+                f"({mpc['energy_shed_increase_pct']:.1f} % vs {da['energy_shed_increase_pct']:.1f} %; "
+                "paper 4.17 % vs 29.61 %): the paper's large gap **does not hold** here."
             )
             return out
         out.append(
@@ -783,25 +777,23 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     ]
     if v != "full":
         lines += [
-            f"> **This is the {v} variant**, not the full reproduction: {'; '.join(st['variant']['notes'])}. "
-            f"The sweeps simulate {st['days_simulated']} days per run, the hosting-capacity searches "
-            f"{st['search_days_simulated']} and Table II {st['forecast_days_simulated']} "
-            "(penetrations are still annual: the kWp per household is set from the whole year's consumption "
-            "and PV yield). Voltage-based hosting capacities found on a subset of days are upper bounds of "
-            "the "
-            "full-year ones (a day left out can only remove violations); the DR shed share of the "
-            "available PV "
-            "is that of the simulated days.",
+            f"> **This is the {v} variant**, not the full reproduction: "
+            f"{'; '.join(st['variant']['notes'])}. The sweeps simulate {st['days_simulated']} days per "
+            f"run, the hosting-capacity searches {st['search_days_simulated']} and Table II "
+            f"{st['forecast_days_simulated']} (penetrations are still annual: the kWp per household is set "
+            "from the whole year's consumption and PV yield). Voltage-based hosting capacities found on a "
+            "subset of days are upper bounds of the full-year ones (a day left out can only remove "
+            "violations); the DR shed share of the available PV is that of the simulated days.",
             "",
         ]
     lines += [
-        "Our numbers differ from the paper's, and are not tuned toward them. The inputs differ: "
-        "other load, PV "
-        "and price data (an embedded 2015 reference year), a reconstructed feeder (calibrated only to the "
-        "paper's stated inputs: DACHCZ 3 % at 0.865 kWp per household, >= 0.96 p.u. at peak), a substituted "
-        f"hot-water profile, and a passive peak of {data['passive_peak_kw']:.0f} kW instead of the paper's "
-        "220 kVA (the controller's p_max stays 220 kW as the paper states). Where a difference can be "
-        "explained it is explained below; the findings sections say plainly which qualitative results hold.",
+        "Our numbers differ from the paper's, and are not tuned toward them. The inputs differ: other "
+        "load, PV and price data (an embedded 2015 reference year), a reconstructed feeder (calibrated "
+        "only to the paper's stated inputs: DACHCZ 3 % at 0.865 kWp per household, >= 0.96 p.u. at peak), "
+        f"a substituted hot-water profile, and a passive peak of {data['passive_peak_kw']:.0f} kW instead "
+        "of the paper's 220 kVA (the controller's p_max stays 220 kW as the paper states). Where a "
+        "difference can be explained it is explained below; the findings sections say plainly which "
+        "qualitative results hold.",
         "",
     ]
     lines += table1_lines(r)
@@ -820,12 +812,12 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         f"{paper['losses_pct_at_zero_pv']:.2f} |",
         f"| penetration of minimum losses [%] | {r['min_loss_penetration_pct']:.1f} | "
         f"{paper['min_loss_penetration_pct']:.1f} |",
-        f"| DR first sheds PV above [%] (highest loss-grid point without shed) | "
-        f"{r['dr_sheds_above_pct']:.0f} | "
-        f"about {paper['dr_first_needed_above_pct']:.0f} (DR first needed) |",
+        "| DR first sheds PV above [%] (highest loss-grid point without shed) | "
+        f"{r['dr_sheds_above_pct']:.0f} | about {paper['dr_first_needed_above_pct']:.0f} (DR first needed) "
+        "|",
         "",
-        "| penetration [%] | losses [%] | PV shed [kWh] | [% of available] | planned shed [kWh] | guard shed "
-        "[kWh] | guard heater energy [kWh] | minutes over 3 % |",
+        "| penetration [%] | losses [%] | PV shed [kWh] | [% of available] | planned shed [kWh] | guard "
+        "shed [kWh] | guard heater energy [kWh] | minutes over 3 % |",
         "|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     lines += [
@@ -846,8 +838,7 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         "switched on.",
         "",
         "| grouped | groups | PV control | shed [kWh] | planned [kWh] | guard shed [kWh] | guard heater "
-        "energy "
-        "[kWh] | total cost [EUR] | shed increase [%] | cost increase [%] |",
+        "energy [kWh] | total cost [EUR] | shed increase [%] | cost increase [%] |",
         "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     lines += [
@@ -861,15 +852,14 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     expl = grouping_explanations(r["grouping"])
     lines += [
         "",
-        "The paper gives this study as figures only (EWH grouping: shed and cost rise at similar rates; PV "
-        "grouping: shed rises much faster than cost).",
+        "The paper gives this study as figures only (EWH grouping: shed and cost rise at similar rates; "
+        "PV grouping: shed rises much faster than cost).",
         "",
     ]
     if expl:
         lines += [
-            "Rows where a coarser control sheds less than a finer one (grouping only removes choices from "
-            "the "
-            "plan, so the difference is attributed with the split columns):",
+            "Rows where a coarser control sheds less than a finer one, attributed with the split columns "
+            "(planned shed, guard shed, guard heater energy):",
             "",
             *[f"- {s}" for s in expl],
             "",
@@ -879,27 +869,25 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     lines += [
         "## Switching penalty at 70 % penetration",
         "",
-        f"{used}. One heater's step (4.5 kW for 10 min) shed costs {st['one_heater_step_shed_cost_eur']:.3f} "
-        f"EUR at c_shed = {st['c_shed_eur_per_kwh']} EUR/kWh.",
+        f"{used}. One heater's step (4.5 kW for 10 min) shed costs "
+        f"{st['one_heater_step_shed_cost_eur']:.3f} EUR at c_shed = {st['c_shed_eur_per_kwh']} EUR/kWh.",
         "",
         "| c_sw [EUR] | switches per EWH per day | shed [kWh] | planned [kWh] | guard shed [kWh] | guard "
-        "heater "
-        "energy [kWh] | total cost [EUR] | shed increase [%] | cost increase [%] |",
+        "heater energy [kWh] | total cost [EUR] | shed increase [%] | cost increase [%] |",
         "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     lines += [
         f"| {row['c_sw_eur']:g} | {row['switches_per_ewh_per_day']:.2f} | {row['energy_shed_kwh']:.1f} | "
         f"{row['energy_shed_planned_kwh']:.1f} | {row['energy_shed_realtime_kwh']:.1f} | "
-        f"{row['guard_heater_energy_kwh']:.1f} | "
-        f"{row['total_cost_eur']:.2f} | {_fmt(row['energy_shed_increase_pct'], '.1f')} | "
-        f"{_fmt(row['total_cost_increase_pct'], '.2f')} |"
+        f"{row['guard_heater_energy_kwh']:.1f} | {row['total_cost_eur']:.2f} | "
+        f"{_fmt(row['energy_shed_increase_pct'], '.1f')} | {_fmt(row['total_cost_increase_pct'], '.2f')} |"
         for row in r["switching_penalty"]
     ]
     lines += [
         "",
         f"No DR (heating at the cheapest spot prices, PV ignored; PV minute model {model}, guard on): "
-        f"**{r['no_dr_switches_per_ewh_per_day']:.2f}** "
-        f"switches per EWH per day (paper: {paper['no_dr_switches_per_ewh_per_day']}).",
+        f"**{r['no_dr_switches_per_ewh_per_day']:.2f}** switches per EWH per day (paper: "
+        f"{paper['no_dr_switches_per_ewh_per_day']}).",
         "",
         "## Table II: forecast inaccuracy",
         "",
@@ -915,8 +903,8 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         t = r[key]
         lines.append(
             f"| {label} | {_fmt(t['energy_shed_increase_pct'])} | "
-            f"{paper[key]['energy_shed_increase_pct']:.2f} | "
-            f"{_fmt(t['total_cost_increase_pct'])} | {paper[key]['total_cost_increase_pct']:.2f} |"
+            f"{paper[key]['energy_shed_increase_pct']:.2f} | {_fmt(t['total_cost_increase_pct'])} | "
+            f"{paper[key]['total_cost_increase_pct']:.2f} |"
         )
     lines += [
         "",
@@ -925,8 +913,7 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         "deviation and range over the seeds):",
         "",
         "| penetration [%] | mode | shed increase [%] (std; min..max) | shed increase [kWh] | cost "
-        "increase [%] "
-        "(std; min..max) |",
+        "increase [%] (std; min..max) |",
         "|---:|---|---|---:|---|",
     ]
     for pp in r["mpc_vs_perfect"]["per_penetration"]:
@@ -935,10 +922,8 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
             s, c = m["energy_shed_increase_spread"], m["total_cost_increase_spread"]
             lines.append(
                 f"| {pp['penetration_pct']:.2f} | {mode} | {_fmt(s['mean'])} ({_fmt(s['std'])}; "
-                f"{_fmt(s['min'])}.."
-                f"{_fmt(s['max'])}) | {m['energy_shed_increase_kwh']:.1f} | {_fmt(c['mean'])} "
-                f"({_fmt(c['std'])}; "
-                f"{_fmt(c['min'])}..{_fmt(c['max'])}) |"
+                f"{_fmt(s['min'])}..{_fmt(s['max'])}) | {m['energy_shed_increase_kwh']:.1f} | "
+                f"{_fmt(c['mean'])} ({_fmt(c['std'])}; {_fmt(c['min'])}..{_fmt(c['max'])}) |"
             )
     lines += [
         "",
@@ -974,10 +959,11 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
             "",
             f"Over {ans['runs']} closed-loop runs the controller gave {ans['answers']} plans: {src} "
             f"({100 * ans['optimal_share']:.2f} % proven optimal); {ans['runs_with_fallback']} run(s) used "
-            "the service's fallback at least once. `incumbent` is the best plan at the solver's wall-clock "
-            "limit (set by the answer deadline, 30 s in-process), so those plans, and the numbers that "
-            "depend on them, vary with the machine's speed and load; `previous_plan` and `safe_rule` are "
-            "fallbacks, not optimisations. Table II's per-seed rows in results.json list each run's sources.",
+            "the service's fallback at least once. `incumbent` is the best plan at the solver's "
+            "wall-clock limit (set by the answer deadline, 30 s in-process), so those plans, and the "
+            "numbers that depend on them, vary with the machine's speed and load; `previous_plan` and "
+            "`safe_rule` are fallbacks, not optimisations. Table II's per-seed rows in results.json list "
+            "each run's sources.",
         ]
     lines += ["", "## Figures", ""]
     for p in figures:
@@ -989,9 +975,9 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         "",
         f"- variant: **{v}**; days simulated per task: {st['days_simulated']} (blocks "
         f"{st['variant']['blocks']}); kept days in the data: {data['kept_days']}",
-        f"- PV minute model (headline): **{model}**; p_min per model: {p_mins} "
-        f"(derived from {st['backflow_days_simulated']} days with the no-DR heater schedule unless given); "
-        f"p_max_kw = {st['p_max_kw']:g} kW",
+        f"- PV minute model (headline): **{model}**; p_min per model: {p_mins} (derived from "
+        f"{st['backflow_days_simulated']} days with the no-DR heater schedule unless given); p_max_kw = "
+        f"{st['p_max_kw']:g} kW",
         f"- curtailment limit of the headline DR criterion: **{st['curtailment_limit_pct']:g} %** of the "
         f"available PV energy; nothing shed = at most {st['zero_shed_kwh']:g} kWh",
         f"- flexible energy (headline): {r['flexible_energy_kwh_per_day']:g} kWh/day; sensitivities "
@@ -999,12 +985,11 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         f"- c_shed = {st['c_shed_eur_per_kwh']} EUR/kWh, data seed {st['data_seed']}",
         f"- PV capacity factor {100 * data['pv_capacity_factor']:.2f} %, consumption "
         f"{data['consumption_kwh_per_household_year']:.0f} kWh per household and year",
-        f"- loss grid {st['variant']['loss_penetrations_pct']} %, groups {st['variant']['n_groups']}, "
-        f"c_sw {st['variant']['c_sw_eur']} EUR, forecast seeds {st['variant']['forecast_seeds']}",
-        f"- engine: {run.get('engine', '?')} with {run.get('workers', '?')} worker(s); "
-        f"{run['tasks_run']} tasks run, "
-        f"{run['tasks_cached']} from the cache; wall time {run['wall_seconds']:.0f} s; code version "
-        f"`{str(run.get('code_version', ''))[:12]}`",
+        f"- loss grid {st['variant']['loss_penetrations_pct']} %, groups {st['variant']['n_groups']}, c_sw "
+        f"{st['variant']['c_sw_eur']} EUR, forecast seeds {st['variant']['forecast_seeds']}",
+        f"- engine: {run.get('engine', '?')} with {run.get('workers', '?')} worker(s); {run['tasks_run']} "
+        f"tasks run, {run['tasks_cached']} from the cache; wall time {run['wall_seconds']:.0f} s; code "
+        f"version `{str(run.get('code_version', ''))[:12]}`",
         "",
     ]
     path = out / "report.md"
