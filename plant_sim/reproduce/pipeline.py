@@ -55,9 +55,6 @@ PAPER = {
     "flexible_energy_kwh_per_day": 360.0,
 }
 
-#: The hosting capacities of Table I, in the report's order.
-TABLE1_KEYS = ("dachcz", "load_correlation", *sweeps.DR_CRITERIA)
-
 
 @dataclass(frozen=True)
 class Settings:
@@ -371,7 +368,7 @@ def reproduce(
     t0 = time.perf_counter()
     say = say or (lambda _m: None)
     st = settings or Settings()
-    year = load_reference_year(seed=st.data_seed)
+    year = load_reference_year(seed=st.data_seed, pv_minute_model=st.pv_minute_model)
     feeder = load_reference_feeder()
     v: Variant = make_variant(variant_name, year.day_start, year.pv_p_kw_per_kwp)
     blocks = v.blocks
