@@ -235,72 +235,96 @@ def run_block(
         present = p_rated > 0
         e_rated = p_rated / 60.0
         soc_min = np.zeros(n)
-        t = 0
-        while t < m:
-            if not held_min.any():
-                # transformer power estimated with the heater power of the current trajectory
-                p_tr_est = p_tr[t:] + kappa[t:] * (p_heat[t:].sum(axis=1) - p_heat_pf[t:].sum(axis=1))
-                late = np.flatnonzero(p_tr_est < config.p_min_kw - gp.tol_kw)
-                if late.size == 0:
-                    break
-                t += int(late[0])
-            s = soc[t].copy()
+        held_hist = np.zeros((m + 1, n), dtype=np.int64)  # hold state at the start of every minute
+        held_hist[0] = held_min
+
+        def sequential(t: int) -> None:
+            """The guard minute by minute from ``t`` on (with the hold state ``held_hist[t]``)."""
+            held_min = held_hist[t].copy()
             while t < m:
-                on_c = cmd[t]
-                held_min[on_c] = 0  # the plan takes over the heaters it commands on
-                held = held_min > 0
-                on = on_c | held
-                d = draw[t]
-                e, s_new, f, u = heater_minute(s, on, np.where(on, e_rated, 0.0), d, cap, e_rated, soc_min)
-                est = p_tr[t] + kappa[t] * (e.sum() * 60.0 - p_heat_pf[t].sum())
-                surplus = est - config.p_min_kw
-                if surplus < -gp.tol_kw:
-                    absorb = absorbable_kw(s, d, cap, p_rated)
-                    candidate = present & ~on & (absorb > 1e-9)
-                    if candidate.any():
-                        order = pick_order(s, cap, distance, gp.order)
-                        pick = switch_on(-surplus, kappa[t], candidate, absorb, order)
-                        if pick.any():
-                            held |= pick
-                            on = on | pick
+                if not held_min.any():
+                    # transformer power estimated with the heater power of the current trajectory
+                    p_tr_est = p_tr[t:] + kappa[t:] * (p_heat[t:].sum(axis=1) - p_heat_pf[t:].sum(axis=1))
+                    late = np.flatnonzero(p_tr_est < config.p_min_kw - gp.tol_kw)
+                    if late.size == 0:
+                        held_hist[t + 1 :] = 0
+                        return
+                    held_hist[t + 1 : t + int(late[0]) + 1] = 0
+                    t += int(late[0])
+                s = soc[t].copy()
+                while t < m:
+                    on_c = cmd[t]
+                    held_min[on_c] = 0  # the plan takes over the heaters it commands on
+                    held = held_min > 0
+                    on = on_c | held
+                    d = draw[t]
+                    e, s_new, f, u = heater_minute(
+                        s, on, np.where(on, e_rated, 0.0), d, cap, e_rated, soc_min
+                    )
+                    est = p_tr[t] + kappa[t] * (e.sum() * 60.0 - p_heat_pf[t].sum())
+                    surplus = est - config.p_min_kw
+                    if surplus < -gp.tol_kw:
+                        absorb = absorbable_kw(s, d, cap, p_rated)
+                        candidate = present & ~on & (absorb > 1e-9)
+                        if candidate.any():
+                            order = pick_order(s, cap, distance, gp.order)
+                            pick = switch_on(-surplus, kappa[t], candidate, absorb, order)
+                            if pick.any():
+                                held |= pick
+                                on = on | pick
+                                e, s_new, f, u = heater_minute(
+                                    s, on, np.where(on, e_rated, 0.0), d, cap, e_rated, soc_min
+                                )
+                    elif held.any():
+                        rel = release(surplus, kappa[t], held, held_min, e * 60.0, s, cap, gp)
+                        if rel.any():
+                            held &= ~rel
+                            on = on & ~rel
                             e, s_new, f, u = heater_minute(
                                 s, on, np.where(on, e_rated, 0.0), d, cap, e_rated, soc_min
                             )
-                elif held.any():
-                    rel = release(surplus, kappa[t], held, held_min, e * 60.0, s, cap, gp)
-                    if rel.any():
-                        held &= ~rel
-                        on = on & ~rel
-                        e, s_new, f, u = heater_minute(
-                            s, on, np.where(on, e_rated, 0.0), d, cap, e_rated, soc_min
-                        )
-                held &= e > 0.0  # a full tank's thermostat stops (and so releases) a guard heater
-                guard_on[t] = held
-                held_min = np.where(held, held_min + 1, 0)
-                p_heat[t] = e * 60.0
-                ewh_on[t] = e > 0.0
-                forced[t] = f
-                unmet[t] = u
-                soc[t + 1] = s_new
-                s = s_new
-                t += 1
-                if not held_min.any():
-                    break
-            if t < m:  # the commanded physics from the actual SoC on
-                sub = ewh_step(s, cmd[t:], draw[t:], capacity_kwh=cap, p_rated_kw=p_rated)
-                p_heat[t:] = sub.p_kw
-                soc[t:] = sub.soc_kwh
-                ewh_on[t:] = sub.on
-                forced[t:] = sub.forced_on
-                unmet[t:] = sub.unmet_kwh
-        rows = np.flatnonzero(np.any(p_heat != p_heat_pf, axis=1))
-        if rows.size:
-            sub_pf = solve(rows, pv_final[rows])
-            p_tr[rows] = sub_pf.p_slack_kw
-            p_loss[rows] = sub_pf.p_loss_kw
-            v_max[rows] = sub_pf.v_max_pu
-            v_min[rows] = sub_pf.v_min_pu
-            n_over[rows] = over(sub_pf.v_pu)
+                    held &= e > 0.0  # a full tank's thermostat stops (and so releases) a guard heater
+                    guard_on[t] = held
+                    held_min = np.where(held, held_min + 1, 0)
+                    held_hist[t + 1] = held_min
+                    p_heat[t] = e * 60.0
+                    ewh_on[t] = e > 0.0
+                    forced[t] = f
+                    unmet[t] = u
+                    soc[t + 1] = s_new
+                    s = s_new
+                    t += 1
+                    if not held_min.any():
+                        break
+                if t < m:  # the commanded physics from the actual SoC on
+                    sub = ewh_step(s, cmd[t:], draw[t:], capacity_kwh=cap, p_rated_kw=p_rated)
+                    p_heat[t:] = sub.p_kw
+                    soc[t:] = sub.soc_kwh
+                    ewh_on[t:] = sub.on
+                    forced[t:] = sub.forced_on
+                    unmet[t:] = sub.unmet_kwh
+                    guard_on[t:] = False
+
+        t_start = 0
+        for _ in range(max_guard_iterations):
+            sequential(t_start)
+            rows = np.flatnonzero(np.any(p_heat != p_heat_pf, axis=1))
+            if rows.size:
+                sub_pf = solve(rows, pv_final[rows])
+                p_tr[rows] = sub_pf.p_slack_kw
+                p_loss[rows] = sub_pf.p_loss_kw
+                v_max[rows] = sub_pf.v_max_pu
+                v_min[rows] = sub_pf.v_min_pu
+                n_over[rows] = over(sub_pf.v_pu)
+                p_heat_pf[rows] = p_heat[rows]
+            # a minute the estimate judged covered that still passes the limit, with a heater left off and not
+            # full: the guard goes again from there (the power flow of that minute is now exact)
+            left_off = present[None, :] & ~cmd & ~guard_on & (soc[:-1] < cap[None, :] - 1e-6)
+            again = np.flatnonzero((p_tr < config.p_min_kw - gp.tol_kw) & left_off.any(axis=1))
+            if again.size == 0:
+                break
+            t_start = int(again[0])
+        held_min = held_hist[m].copy()
 
     if config.guard:
         for _ in range(max_guard_iterations):
