@@ -232,9 +232,8 @@ def test_invariants_module_detects_broken_results(runs, feeder):
     soc[5, 0] = -0.1
     assert not invariants_report(dataclasses.replace(res, soc_kwh=soc), feeder.has_ewh)["soc_bounds"]["ok"]
     # PV shed by the guard in a minute where a heater was left off with room: not heaters first
-    t = int(np.argmax(res.pv_kw.sum(axis=1)))
-    off = ~(res.ewh_cmd[t] | res.ewh_guard_on[t]) & (res.soc_kwh[t] < res.soc_max_kwh - 1e-6)
-    assert off.any()
+    off = ~(res.ewh_cmd | res.ewh_guard_on) & (res.soc_kwh[:-1] < res.soc_max_kwh[None, :] - 1e-6)
+    t = int(np.flatnonzero(off.any(axis=1) & (res.pv_kw.sum(axis=1) > 1.0))[0])
     shed = res.shed_realtime_kw.copy()
     shed[t, 0] += 0.5
     pv = res.pv_kw.copy()
