@@ -37,7 +37,7 @@ from controller.formulation import (
     soc_trajectory,
 )
 from controller.result import SolveResult, SolveStatus
-from controller.rounding_cuts import RoundingCuts
+from controller.rounding_cuts import RoundingCuts, hull_class
 
 INF = highspy.kHighsInf
 
@@ -359,10 +359,11 @@ def build(
         # two-integer cuts: coef_on K + coef_off (groups of the class off) + other shed + under >= rhs
         ch = cuts.step_hull
 
+        in_class = hull_class(pp.pv_kw[:, ch], pp.pv_on_off, cuts.pv_hull_kw)
+
         def hull_coef(s_: int) -> np.ndarray:
             """Per cut: ``coef_off`` for a group of the cut's class, its forecast [kW] for any other."""
-            f = pp.pv_kw[s_, ch]
-            return np.where(f == cuts.pv_hull_kw, cuts.coef_hull_off_kw, f)
+            return np.where(in_class[s_], cuts.coef_hull_off_kw, pp.pv_kw[s_, ch])
 
         cut_rows(
             ch, pos_min, np.tile(cuts.coef_hull_on_kw, (g, 1)), lay_under, 1.0, hull_coef,

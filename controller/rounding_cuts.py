@@ -16,8 +16,11 @@ machine precision in most hours. A cut is only made where it is not redundant (`
 still be met with fewer than all groups on).
 
 With whole-group (on_off) PV shedding the lower limit couples two integers per step, the heater count
-``K`` and the number ``m`` of equal PV groups off; :func:`hull_cuts` gives the facets of the convex hull of
+``K`` and the number ``m`` of PV groups off; :func:`hull_cuts` gives the facets of the convex hull of
 that two-integer set (the one-integer MIR cuts are its projections, much weaker when both matter).
+Groups whose forecasts differ (every bus its own PV) enter by a relaxation: a class of on_off groups
+whose forecasts at the step are at most ``v`` sheds at most ``v * m`` with ``m`` of them off, so the
+two-integer set with the common value ``v`` holds for every plan (:func:`hull_class`).
 """
 
 from __future__ import annotations
@@ -31,6 +34,29 @@ from controller.formulation import Prepared
 
 #: Smallest fractional part [-] for which a cut is made (below it the row is integral already).
 MIN_FRACTION = 1e-6
+#: Forecast below which an on_off group counts as producing nothing [kW].
+PV_EPS_KW = 1e-6
+#: Two-integer cut families per step at most: the classes of the largest forecast values.
+MAX_HULL_CLASSES = 3
+
+
+def hull_class(pv_kw: np.ndarray, on_off: np.ndarray, value_kw: np.ndarray) -> np.ndarray:
+    """Members of each two-integer cut's class: on_off groups producing at most the cut's value.
+
+    Parameters
+    ----------
+    pv_kw : (S, C) forecast of every PV group at each cut's step [kW].
+    on_off : (S,) bool, whole-group (on_off) PV groups.
+    value_kw : (C,) the cut's class value ``v`` [kW] (:attr:`RoundingCuts.pv_hull_kw`).
+
+    Returns
+    -------
+    numpy.ndarray
+        (S, C) bool.
+    """
+    v = np.asarray(value_kw, dtype=float)[None, :]
+    f = np.asarray(pv_kw, dtype=float)
+    return np.asarray(on_off, dtype=bool)[:, None] & (f > PV_EPS_KW) & (f <= v + 1e-12 * np.maximum(v, 1.0))
 
 
 @dataclass(frozen=True)
@@ -45,8 +71,8 @@ class RoundingCuts:
     rhs_max_kw : (Cx,) right-hand side of ``coef*K - over <= rhs`` [kW].
     step_shed, coef_shed_kw, rhs_shed_kw : (Cs,) cuts of :func:`shed_cuts`.
     step_hull : (Ch,) int, steps of the two-integer cuts of :func:`hull_cuts`.
-    pv_hull_kw : (Ch,) forecast of one group of the cut's class [kW] (the on_off groups whose forecast
-        at the step equals it exactly).
+    pv_hull_kw : (Ch,) the cut's class value ``v`` [kW]: its class is the on_off groups whose forecast at
+        the step lies in ``(0, v]`` (:func:`hull_class`).
     coef_hull_on_kw, coef_hull_off_kw : (Ch,) coefficient per heater on / per group of the class off [kW].
     rhs_hull_kw : (Ch,) right-hand side of
         ``coef_on*K + coef_off*m + ramp shed + other on_off shed + under >= rhs`` [kW].
@@ -80,12 +106,13 @@ def _empty() -> RoundingCuts:
 
 
 def shed_cuts(pp: Prepared, steps_min: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """MIR cuts on the whole-group PV shedding (on_off groups of one forecast at the step).
+    """MIR cuts on the whole-group PV shedding of the on_off groups.
 
-    With ``M`` on_off groups of forecast ``pv`` each at step ``k``, ``m`` of them off, and everything else
-    that raises the transformer power lumped into ``c = sum_g P_g B_g + ramp shed + under >= 0``, the row
-    reads ``pv*m + c >= need``; with ``q = need/pv``, ``f = q - floor(q)`` every integer ``m`` satisfies
-    ``c + pv*f*m >= pv*f*ceil(q)`` (valid for any EWH powers).
+    With ``M`` on_off groups at step ``k``, ``m`` of them off, the largest forecast among them ``pv`` (each
+    group off sheds at most ``pv``), and everything else that raises the transformer power lumped into
+    ``c = sum_g P_g B_g + ramp shed + under >= 0``, every plan satisfies ``pv*m + c >= need``; with
+    ``q = need/pv``, ``f = q - floor(q)`` every integer ``m`` satisfies ``c + pv*f*m >= pv*f*ceil(q)``
+    (valid for any EWH powers; exact when the groups' forecasts are equal).
 
     Returns
     -------
@@ -96,8 +123,9 @@ def shed_cuts(pp: Prepared, steps_min: np.ndarray) -> tuple[np.ndarray, np.ndarr
     if idx.size == 0 or km.size == 0:
         return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
     f_pv = pp.pv_kw[idx][:, km]
-    same = np.all(np.abs(f_pv - f_pv[:1]) <= 1e-9, axis=0) & (f_pv[0] > 1e-6)
-    km, pv = km[same], f_pv[0, same]
+    pv = f_pv.max(axis=0)
+    some = pv > PV_EPS_KW
+    km, pv = km[some], pv[some]
     need = pp.p_min_kw - (pp.p_load_kw[km] - pp.p_pv_kw[km])
     q = need / pv
     f = q - np.floor(q)
@@ -154,11 +182,12 @@ def hull_cuts(pp: Prepared, steps_min: np.ndarray) -> tuple[np.ndarray, ...]:
     """Two-integer cuts on the lower limit of eq. (1) with equal EWH powers and whole-group shedding.
 
     At a step ``k`` with ``need = p_min - (load - pv) > 0``, the heater count ``K`` (power ``P`` each) and
-    the number ``m`` of the on_off groups of one forecast ``pv`` that are off satisfy
-    ``P*K + pv*m + w >= need`` with ``w = ramp shed + other on_off shed + under >= 0``. Every facet
-    ``a*K + b*m + w >= c`` of the convex hull of that set (:func:`envelope_facets`) holds for every integer
-    plan; the LP of the coupled problem otherwise mixes fractional heaters and fractional groups off.
-    One family per step and distinct forecast value of the on_off groups.
+    the number ``m`` of the on_off groups of a class (forecast at the step in ``(0, v]``, :func:`hull_class`)
+    that are off satisfy ``P*K + v*m + w >= need`` with ``w = ramp shed + other on_off shed + under >= 0``
+    (each group of the class sheds at most ``v``). Every facet ``a*K + b*m + w >= c`` of the convex hull of
+    that set (:func:`envelope_facets`) holds for every integer plan; the LP of the coupled problem
+    otherwise mixes fractional heaters and fractional groups off. One family per step and class value,
+    for the :data:`MAX_HULL_CLASSES` largest distinct forecast values of the on_off groups.
 
     Returns
     -------
@@ -176,10 +205,9 @@ def hull_cuts(pp: Prepared, steps_min: np.ndarray) -> tuple[np.ndarray, ...]:
         if need[k] <= 0:
             continue
         f = pp.pv_kw[idx, k]
-        for v in np.unique(f):
-            if v <= 1e-6:
-                continue
-            a, b, c = envelope_facets(p, pp.g, float(v), int(np.sum(f == v)), float(need[k]))
+        for v in np.unique(f[f > PV_EPS_KW])[::-1][:MAX_HULL_CLASSES]:
+            n_off = int(np.sum((f > PV_EPS_KW) & (f <= v)))
+            a, b, c = envelope_facets(p, pp.g, float(v), n_off, float(need[k]))
             for col, val in zip(out, (np.full(a.size, k), np.full(a.size, v), a, b, c), strict=True):
                 col.extend(val.tolist())
     return tuple(np.asarray(o, dtype=int if i == 0 else float) for i, o in enumerate(out))
@@ -189,8 +217,7 @@ def rounding_cuts(pp: Prepared, steps_max: np.ndarray, steps_min: np.ndarray) ->
     """MIR cuts at the steps where eq. (1) can bind.
 
     The heater-count cuts and the two-integer cuts of :func:`hull_cuts` need equal EWH powers (none
-    otherwise); the whole-group shedding cuts of :func:`shed_cuts` need on_off PV groups of one forecast
-    at the step.
+    otherwise); the whole-group shedding cuts of :func:`shed_cuts` need on_off PV groups.
 
     Parameters
     ----------
@@ -233,4 +260,4 @@ def rounding_cuts(pp: Prepared, steps_max: np.ndarray, steps_min: np.ndarray) ->
     )
 
 
-__all__ = ["RoundingCuts", "envelope_facets", "hull_cuts", "rounding_cuts", "shed_cuts"]
+__all__ = ["RoundingCuts", "envelope_facets", "hull_class", "hull_cuts", "rounding_cuts", "shed_cuts"]

@@ -14,7 +14,7 @@ import controller.colgen as colgen
 from controller.formulation import Prepared, binding_steps, prepare
 from controller.highs_route import build, solve_model
 from controller.problem import ControlProblem, EwhGroup, PvControl, PvGroup, SolverOptions
-from controller.rounding_cuts import RoundingCuts, envelope_facets, rounding_cuts
+from controller.rounding_cuts import RoundingCuts, envelope_facets, hull_class, rounding_cuts
 from controller.solve import solve
 from tests.controller.helpers import check_invariants
 
@@ -45,7 +45,7 @@ def cuts_hold(
     lhs_shed = (pp.p_ewh_kw @ on)[k] + ramp_shed[k] + under[k] + cuts.coef_shed_kw * m_off
     h = cuts.step_hull
     f_h = pp.pv_kw[:, h]
-    in_class = pp.pv_on_off[:, None] & (f_h == cuts.pv_hull_kw[None, :])
+    in_class = hull_class(f_h, pp.pv_on_off, cuts.pv_hull_kw)
     m_class = ((shed_kw[:, h] > 0) & in_class).sum(axis=0)
     other_shed = np.where(in_class, 0.0, shed_kw[:, h]).sum(axis=0)
     lhs_hull = cuts.coef_hull_on_kw * k_on[h] + cuts.coef_hull_off_kw * m_class + other_shed + under[h]
@@ -175,11 +175,18 @@ def equal_power_problems(draw: st.DrawFn) -> ControlProblem:
                 on_before=bool(rng.integers(2)),
             )
         )
-    identical = draw(st.booleans())  # equal PV groups of one profile: the whole-group shedding cuts apply
+    # PV groups of one profile (the exact case of the whole-group cuts), of one profile within +-15 % (every
+    # bus its own PV: the cuts by relaxation), or independent
+    kind = draw(st.sampled_from(["identical", "similar", "independent"]))
     pv = []
     f0 = rng.uniform(0, 4, n) * (rng.random(n) < 0.8)
     for _ in range(draw(st.integers(1, 3))):
-        f = f0.copy() if identical else rng.uniform(0, 7, n) * (rng.random(n) < 0.8)
+        if kind == "identical":
+            f = f0.copy()
+        elif kind == "similar":
+            f = f0 * rng.uniform(0.85, 1.15, n)
+        else:
+            f = rng.uniform(0, 7, n) * (rng.random(n) < 0.8)
         pv.append(PvGroup(float(max(f.max(), 0.1)), f, PvControl.ON_OFF if grouped_pv else PvControl.RAMP))
     return ControlProblem(
         start_step=24 - n,
