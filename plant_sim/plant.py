@@ -252,6 +252,7 @@ def run_block(
                     held_hist[t + 1 : t + int(late[0]) + 1] = 0
                     t += int(late[0])
                 s = soc[t].copy()
+                touched = np.zeros(n, dtype=bool)  # heaters the guard held in this stretch
                 while t < m:
                     on_c = cmd[t]
                     held_min[on_c] = 0  # the plan takes over the heaters it commands on
@@ -284,6 +285,7 @@ def run_block(
                                 s, on, np.where(on, e_rated, 0.0), d, cap, e_rated, soc_min
                             )
                     held &= e > 0.0  # a full tank's thermostat stops (and so releases) a guard heater
+                    touched |= held
                     guard_on[t] = held
                     held_min = np.where(held, held_min + 1, 0)
                     held_hist[t + 1] = held_min
@@ -296,19 +298,28 @@ def run_block(
                     t += 1
                     if not held_min.any():
                         break
-                if t < m:  # the commanded physics from the actual SoC on
-                    sub = ewh_step(s, cmd[t:], draw[t:], capacity_kwh=cap, p_rated_kw=p_rated)
-                    p_heat[t:] = sub.p_kw
-                    soc[t:] = sub.soc_kwh
-                    ewh_on[t:] = sub.on
-                    forced[t:] = sub.forced_on
-                    unmet[t:] = sub.unmet_kwh
+                if t < m:  # the commanded physics from the actual SoC on, for the heaters the guard moved
+                    cols = np.flatnonzero(touched)
+                    if cols.size:
+                        sub = ewh_step(
+                            s[cols],
+                            cmd[t:, cols],
+                            draw[t:, cols],
+                            capacity_kwh=cap[cols],
+                            p_rated_kw=p_rated[cols],
+                        )
+                        p_heat[t:, cols] = sub.p_kw
+                        soc[t:, cols] = sub.soc_kwh
+                        ewh_on[t:, cols] = sub.on
+                        forced[t:, cols] = sub.forced_on
+                        unmet[t:, cols] = sub.unmet_kwh
                     guard_on[t:] = False
 
         t_start = 0
         for _ in range(max_guard_iterations):
             sequential(t_start)
-            rows = np.flatnonzero(np.any(p_heat != p_heat_pf, axis=1))
+            # minutes whose heater power moved (beyond rounding) since their power flow was solved
+            rows = np.flatnonzero(np.any(np.abs(p_heat - p_heat_pf) > 1e-9, axis=1))
             if rows.size:
                 sub_pf = solve(rows, pv_final[rows])
                 p_tr[rows] = sub_pf.p_slack_kw
