@@ -430,6 +430,10 @@ def reproduce_cmd(
             "--sensitivity/--no-sensitivity", help="Table I under the other PV models and flexible energies."
         ),
     ] = True,
+    deadline_s: Annotated[
+        float,
+        typer.Option(help="Answer deadline of every controller request [s] (the solver gets part of it)."),
+    ] = 10.0,
 ) -> None:
     """Reproduce the paper: Tables I and II, the sweeps and every figure (docs/reproduction.md)."""
     from tqdm import tqdm
@@ -449,6 +453,7 @@ def reproduce_cmd(
             flexible_energy_kwh_per_day=flexible_energy_kwh_per_day,
             sensitivity_flexible_energy_kwh_per_day=tuple(flex_sensitivity_kwh_per_day or (360.0,)),
             sensitivity=sensitivity,
+            deadline_s=deadline_s,
         )
     except ValueError as exc:
         raise _fail(str(exc)) from None

@@ -75,6 +75,8 @@ class Settings:
     sensitivity_flexible_energy_kwh_per_day : further flexible energies for Table I as sensitivities
         (default PV model) [kWh/day]; the paper states 360 (20 x 4.5 kW x 4 h).
     sensitivity : run the sensitivities (other PV models, other flexible energies) at all.
+    deadline_s : answer deadline of every controller request of the closed loops [s]: a solve that has
+        not proven its optimum by then answers with its incumbent (counted in ``controller_answers``).
     k : penetrations per search round (default: the engine's workers) [-].
     """
 
@@ -87,6 +89,7 @@ class Settings:
     flexible_energy_kwh_per_day: float | None = None
     sensitivity_flexible_energy_kwh_per_day: tuple[float, ...] = (360.0,)
     sensitivity: bool = True
+    deadline_s: float = 10.0
     k: int | None = None
 
     def __post_init__(self) -> None:
@@ -95,6 +98,8 @@ class Settings:
             problems.append(
                 f"pv_minute_model must be one of {PV_MINUTE_MODELS}, got {self.pv_minute_model!r}"
             )
+        if not (math.isfinite(self.deadline_s) and self.deadline_s > 0):
+            problems.append(f"deadline_s must be > 0, got {self.deadline_s}")
         if not (math.isfinite(self.curtailment_limit_pct) and self.curtailment_limit_pct >= 0):
             problems.append(f"curtailment_limit_pct must be >= 0, got {self.curtailment_limit_pct}")
         if not 0.0 <= self.p_min_quantile < 1.0:
@@ -382,7 +387,12 @@ def reproduce(
 
     runs: dict[str, _ConfigRun] = {}
     for cfg in configurations(st, v, households_with_ewh):
-        base: dict[str, object] = {"p_max_kw": st.p_max_kw, "seed": 0, "data_seed": st.data_seed}
+        base: dict[str, object] = {
+            "p_max_kw": st.p_max_kw,
+            "seed": 0,
+            "data_seed": st.data_seed,
+            "deadline_s": st.deadline_s,
+        }
         base["pv_minute_model"] = cfg.pv_minute_model
         if cfg.ewh_demand_kwh_per_household_day is not None:
             base["ewh_demand_kwh_per_household_day"] = cfg.ewh_demand_kwh_per_household_day

@@ -194,12 +194,17 @@ def no_dr_schedule(task_no_pv: Task) -> tuple[np.ndarray, np.ndarray, float]:
     return sched.minute_index, sched.ewh_p_kw, sched.switches_per_ewh_per_day
 
 
+#: The no-DR schedule runs at zero PV, so it does not depend on the PV minute model: one model (the
+#: quickest to load) serves them all.
+SCHEDULE_PV_MINUTE_MODEL = "interpolated"
+
+
 def _schedule_task(task: Task) -> Task:
     """The no-DR schedule task of a load-correlation or backflow-limit task (PV and limits ignored)."""
     params = task.params
     base = {k: params[k] for k in ("seed", "ewh_demand_kwh_per_household_day") if k in params}
     base.update(mode="no_dr", guard=False)
-    return Task("loop", tuple(sorted(base.items())), task.blocks, task.data_seed, task.pv_minute_model)
+    return Task("loop", tuple(sorted(base.items())), task.blocks, task.data_seed, SCHEDULE_PV_MINUTE_MODEL)
 
 
 def _consumption_kwh_per_household(year, params: dict[str, object]) -> float:

@@ -45,6 +45,7 @@ SCENARIO_FIELDS = (
     "guard",
     "ewh_demand_kwh_per_household_day",
     "p_min_quantile",
+    "deadline_s",
 )
 
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
@@ -222,7 +223,7 @@ class Variant:
     secondary_resolution_pct: float = 1.0
     scan_step_pct: float = 2.5
     scan_margin_steps: int = 1
-    sensitivity_resolution_pct: float = 5.0
+    sensitivity_resolution_pct: float = 1.0
     sensitivity_scan_step_pct: float = 5.0
     sensitivity_margin_steps: int = 0
     search_hi_pct: float = 100.0
