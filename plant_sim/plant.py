@@ -222,6 +222,16 @@ def run_block(
     v_max = res.v_max_pu.copy()
     v_min = res.v_min_pu.copy()
     n_over = over(res.v_pu)
+
+    def resolve(rows: np.ndarray) -> None:
+        """Solve the power flow of ``rows`` again with their current heater power and PV."""
+        sub = solve(rows, pv_final[rows])
+        p_tr[rows] = sub.p_slack_kw
+        p_loss[rows] = sub.p_loss_kw
+        v_max[rows] = sub.v_max_pu
+        v_min[rows] = sub.v_min_pu
+        n_over[rows] = over(sub.v_pu)
+
     held_min = np.zeros(n, dtype=np.int64) if guard_held_min is None else np.asarray(guard_held_min).copy()
 
     if config.guard and gp.heaters_first and np.any(p_rated > 0):
@@ -321,12 +331,7 @@ def run_block(
             # minutes whose heater power moved (beyond rounding) since their power flow was solved
             rows = np.flatnonzero(np.any(np.abs(p_heat - p_heat_pf) > 1e-9, axis=1))
             if rows.size:
-                sub_pf = solve(rows, pv_final[rows])
-                p_tr[rows] = sub_pf.p_slack_kw
-                p_loss[rows] = sub_pf.p_loss_kw
-                v_max[rows] = sub_pf.v_max_pu
-                v_min[rows] = sub_pf.v_min_pu
-                n_over[rows] = over(sub_pf.v_pu)
+                resolve(rows)
                 p_heat_pf[rows] = p_heat[rows]
             # a minute the estimate judged covered that still passes the limit, with a heater left off and not
             # full: the guard goes again from there (the power flow of that minute is now exact)
@@ -346,12 +351,7 @@ def run_block(
             total = pv_final[rows].sum(axis=1)
             frac = np.clip(np.divide(deficit, total, out=np.ones_like(total), where=total > 0), 0.0, 1.0)
             pv_final[rows] *= (1.0 - frac)[:, None]
-            sub = solve(rows, pv_final[rows])
-            p_tr[rows] = sub.p_slack_kw
-            p_loss[rows] = sub.p_loss_kw
-            v_max[rows] = sub.v_max_pu
-            v_min[rows] = sub.v_min_pu
-            n_over[rows] = over(sub.v_pu)
+            resolve(rows)
     return BlockResult(
         soc_kwh=soc,
         ewh_p_kw=p_heat,
