@@ -256,6 +256,7 @@ class ClosedLoop:
         self.soc0 = initial_soc_kwh(cap, sc.seed, sc.ewh.soc_init_low_frac, sc.ewh.soc_init_high_frac)
         self.draw_day_kwh = draw_kwh_1min(year.hot_water_profile, self.demand_kwh_day)  # (1440, n)
         self.draw_step_kwh = draw_kwh_per_step(year.hot_water_profile, self.demand_kwh_day, DT_MIN)
+        self._plan_cache: tuple | None = None
 
     # ----------------------------------------------------------------------------------------- feeder
     def feeder_config(self) -> FeederCreate:
@@ -344,26 +345,34 @@ class ClosedLoop:
             objective="no_dr" if sc.mode == "no_dr" else "dr",
         )
 
+    def _plan_steps(self, plan: PlanPublic) -> tuple[np.ndarray, np.ndarray]:
+        """The plan's (K, G) heater group states and (K, S) PV limits [kW] per step (``inf``: no limit)."""
+        key = id(plan)
+        if self._plan_cache is not None and self._plan_cache[0] == key:
+            return self._plan_cache[1], self._plan_cache[2]
+        by_id = {p.group_id: p for p in plan.ewh}
+        on = np.stack(
+            [np.asarray(by_id[f"ewh-{g + 1}"].on, dtype=bool) for g in range(len(self.ewh_groups))], axis=1
+        )
+        pv_by_id = {p.group_id: p for p in plan.pv}
+        setpoints = [pv_by_id[f"pv-{s + 1}"].setpoint_kw for s in range(len(self.pv_groups))]
+        limit = np.stack(
+            [np.array([np.inf if x is None else x for x in sp], dtype=float) for sp in setpoints], axis=1
+        )
+        self._plan_cache = (key, on, limit, plan)  # the plan is kept so that its id stays its own
+        return on, limit
+
     def _hour_commands(self, plan: PlanPublic | None, d_plan: int | None, d: int, hour: int):
         """(60, G) heater group states and (60, S) PV limits [kW] for ``hour`` from ``plan``."""
         g_n, s_n = len(self.ewh_groups), len(self.pv_groups)
-        on = np.zeros((60, g_n), dtype=bool)
-        limit = np.full((60, s_n), np.inf)
         if plan is None or d_plan != d:
-            return on, limit, False
+            return np.zeros((60, g_n), dtype=bool), np.full((60, s_n), np.inf), False
         i0 = hour * STEPS_PER_HOUR - plan.start_step
         if i0 < 0:
-            return on, limit, False
+            return np.zeros((60, g_n), dtype=bool), np.full((60, s_n), np.inf), False
+        on, limit = self._plan_steps(plan)
         steps = slice(i0, i0 + STEPS_PER_HOUR)
-        by_id = {p.group_id: p for p in plan.ewh}
-        for g in range(g_n):
-            on[:, g] = np.repeat(np.asarray(by_id[f"ewh-{g + 1}"].on[steps], dtype=bool), DT_MIN)
-        pv_by_id = {p.group_id: p for p in plan.pv}
-        for s in range(s_n):
-            sp = pv_by_id[f"pv-{s + 1}"].setpoint_kw[steps]
-            lim = np.array([np.inf if x is None else x for x in sp], dtype=float)
-            limit[:, s] = np.repeat(lim, DT_MIN)
-        return on, limit, True
+        return np.repeat(on[steps], DT_MIN, axis=0), np.repeat(limit[steps], DT_MIN, axis=0), True
 
     def run(self, progress: Callable[[int, int], None] | None = None) -> LoopResult:
         """Run every day of the scenario; ``progress(done_hours, total_hours)`` is called each hour."""

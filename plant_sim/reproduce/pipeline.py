@@ -461,7 +461,7 @@ def reproduce(
         say(f"[{c.cfg.name}] DR search done: {vals}{flag}")
         p_dr = res.value("dr")
         if c.cfg.headline and p_dr > 0:
-            tasks = sweeps.forecast_tasks(v.forecast_blocks, c.base, p_dr, v.forecast_seeds)
+            tasks = sweeps.forecast_tasks(v.forecast_blocks, c.base, p_dr, v.forecast_seeds_at_dr)
             say(f"Table II at the DR hosting capacity ({100 * p_dr:.2f} %): {len(tasks)} tasks")
             queue.add(tasks, PRIORITY_AFTER_SEARCH, collect("fc_dr"))
 
@@ -537,7 +537,7 @@ def reproduce(
 
     loss_rows = sweeps.losses_rows(v.loss_penetrations_pct, loss_r)
     fc70 = sweeps.forecast_rows(STUDY_PENETRATION, v.forecast_seeds, fc70_r)
-    fc_dr = sweeps.forecast_rows(p_dr, v.forecast_seeds, fc_dr_r) if fc_dr_r else None
+    fc_dr = sweeps.forecast_rows(p_dr, v.forecast_seeds_at_dr, fc_dr_r) if fc_dr_r else None
     zero = [r for r in loss_rows if r["penetration_pct"] == 0.0]
     no_dr = sw_r[-1]
 

@@ -909,8 +909,9 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     lines += [
         "",
         f"The values above are at {r['mpc_vs_perfect']['at_penetration_pct']:.0f} % penetration, mean over "
-        f"{len(st['variant']['forecast_seeds'])} forecast-error seeds. Per penetration (mean, standard "
-        "deviation and range over the seeds):",
+        f"{len(st['variant']['forecast_seeds'])} forecast-error seeds (at the DR hosting capacity: "
+        f"{len(st['variant'].get('forecast_seeds_at_dr', st['variant']['forecast_seeds']))}). Per "
+        "penetration (mean, standard deviation and range over the seeds):",
         "",
         "| penetration [%] | mode | shed increase [%] (std; min..max) | shed increase [kWh] | cost "
         "increase [%] (std; min..max) |",

@@ -211,7 +211,8 @@ class Variant:
     loss_penetrations_pct : penetrations of the losses figure [%].
     n_groups : numbers of EWH / PV groups of the grouping figures [-].
     c_sw_eur : switching penalties [EUR per action].
-    forecast_seeds : seeds of the forecast errors (and initial SoC) of Table II [-].
+    forecast_seeds : seeds of the forecast errors (and initial SoC) of Table II at 70 % [-].
+    forecast_seeds_at_dr : the same for Table II at the DR hosting capacity [-].
     """
 
     name: str
@@ -228,9 +229,10 @@ class Variant:
     sensitivity_margin_steps: int = 0
     search_hi_pct: float = 100.0
     loss_penetrations_pct: tuple[float, ...] = (0, 10, 20, 24, 30, 40, 50, 60, 70, 80)
-    n_groups: tuple[int, ...] = (1, 2, 4, 5, 10, 20)
-    c_sw_eur: tuple[float, ...] = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
+    n_groups: tuple[int, ...] = (1, 2, 5, 20)
+    c_sw_eur: tuple[float, ...] = (0.0, 0.03, 0.1, 0.3, 1.0, 3.0)
     forecast_seeds: tuple[int, ...] = (0, 1, 2)
+    forecast_seeds_at_dr: tuple[int, ...] = (0,)
     notes: tuple[str, ...] = field(default_factory=tuple)
 
     def to_dict(self) -> dict[str, object]:
