@@ -325,12 +325,6 @@ def evaluate(pp: Prepared, on: np.ndarray, shed_kw: np.ndarray) -> dict[str, obj
     }
 
 
-def total_cost(pp: Prepared, on: np.ndarray, shed_kw: np.ndarray) -> float:
-    """Objective including slack penalties [EUR] of a plan."""
-    ev = evaluate(pp, on, shed_kw)
-    return float(ev["spot"]) + float(ev["shed"]) + float(ev["sw"]) + float(ev["penalty"])  # type: ignore[arg-type]
-
-
 def build_result(
     pp: Prepared,
     on: np.ndarray | None,
