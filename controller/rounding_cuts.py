@@ -99,12 +99,6 @@ class RoundingCuts:
         return int(self.step_min.size + self.step_max.size + self.step_shed.size + self.step_hull.size)
 
 
-def _empty() -> RoundingCuts:
-    e = np.zeros(0)
-    i = np.zeros(0, dtype=int)
-    return RoundingCuts(i, e, e, i, e, e)
-
-
 def shed_cuts(pp: Prepared, steps_min: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """MIR cuts on the whole-group PV shedding of the on_off groups.
 
