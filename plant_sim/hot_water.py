@@ -44,33 +44,3 @@ def normalise_profile(values: np.ndarray) -> np.ndarray:
         raise ValueError("hot water profile is all zero")
     per_min = np.repeat(v / total, MINUTES_PER_DAY // v.size) / (MINUTES_PER_DAY // v.size)
     return per_min / per_min.sum()
-
-
-def hourly_fractions(profile_1min: np.ndarray) -> np.ndarray:
-    """Fraction of the daily draw per hour, shape (24,) [-] (for plots and the controller's 10-min steps)."""
-    p = np.asarray(profile_1min, dtype=np.float64)
-    return p.reshape(24, 60).sum(axis=1)
-
-
-def draw_kwh_per_minute(
-    profile_1min: np.ndarray,
-    households: int,
-    kwh_per_household_day: float = HOT_WATER_KWH_PER_HOUSEHOLD_DAY,
-) -> np.ndarray:
-    """Hot-water energy drawn per minute by a group of households.
-
-    Parameters
-    ----------
-    profile_1min : numpy.ndarray
-        Minute fractions of the daily draw, shape (1440,), sums to 1 [-].
-    households : int
-        Households served [-].
-    kwh_per_household_day : float
-        Daily hot-water demand per household [kWh].
-
-    Returns
-    -------
-    numpy.ndarray
-        Energy drawn in each minute of the day, shape (1440,) [kWh].
-    """
-    return np.asarray(profile_1min, dtype=np.float64) * (households * kwh_per_household_day)
