@@ -22,7 +22,7 @@ from pydantic import (
     model_validator,
 )
 
-#: Controller step [min] and steps per day (SPEC §1).
+#: Controller step [min] (the paper's 10 minutes), steps per day and per hour.
 STEP_MIN = 10
 STEPS_PER_DAY = 144
 STEPS_PER_HOUR = 6

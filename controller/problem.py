@@ -14,7 +14,7 @@ import numpy as np
 
 from controller.errors import ProblemValidationError, ValidationIssue
 
-#: Controller step [min] (SPEC §1).
+#: Controller step [min]: the paper's 10 minutes, 144 steps a day.
 DT_MIN_DEFAULT = 10.0
 #: Minutes in a (standard-time) day.
 MINUTES_PER_DAY = 1440
