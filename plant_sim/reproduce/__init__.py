@@ -1,4 +1,4 @@
-"""Reproduction of the paper's results (issue 6): tasks, runs, searches, sweeps, cache, engines, report.
+"""Reproduction of the paper's results: tasks, runs, searches, sweeps, cache, engines, report.
 
 Layout (arrows point down only)::
 

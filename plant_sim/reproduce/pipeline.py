@@ -40,7 +40,7 @@ from plant_sim.reproduce.scenarios import STUDY_PENETRATION, Variant, make_varia
 #: Queue priorities (lower runs first): the headline chain, what waits for it, the sensitivities, sweeps.
 PRIORITY_SEARCH, PRIORITY_AFTER_SEARCH, PRIORITY_SENSITIVITY, PRIORITY_SWEEP = 0, 1, 2, 3
 
-#: The paper's numbers (SPEC §6), for the report's "paper" column. The paper gives one DR number, under its
+#: The paper's published numbers, for the report's "paper" column. The paper gives one DR number, under its
 #: own wording (voltage only: it sheds "in extreme situations also some PV generation").
 PAPER = {
     "hosting_capacity_pct": {"dachcz": 28.57, "load_correlation": 39.97, "dr": 52.78},

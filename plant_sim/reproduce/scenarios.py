@@ -314,8 +314,7 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
 
     The quick variant's sweeps run on one week per season (from the 15th of January, April, July,
     October), its searches on each season's three sunniest-centred days and Table II on the April and July
-    weeks. (Session 1 had to cut this to one day per season while the controller needed seconds per
-    perfect-forecast day; with the faster controller the weeks fit the 10 minutes again.)
+    weeks; with these days the quick variant stays within its 10-minute target (docs/reproduction.md).
     """
     whole = ((0, len(day_start)),)
     if name == "full":

@@ -90,8 +90,8 @@ def backflow_limit_task(blocks: Blocks, base: dict[str, object], p_min_quantile:
     return make_task("backflow_limit", blocks, **kw, p_min_quantile=float(p_min_quantile))
 
 
-#: The DR criteria, the headline first (SPEC §5): 3 % rise never exceeded and the year's shed within the
-#: curtailment limit; the paper's wording (voltage only); "DR without curtailment" (nothing shed).
+#: The DR criteria, the headline first (docs/decisions.md #12): 3 % rise never exceeded and the year's shed
+#: within the curtailment limit; the paper's wording (voltage only); "DR without curtailment" (nothing shed).
 DR_CRITERIA = ("dr", "dr_voltage_only", "dr_without_curtailment")
 
 #: PV shed counted as none (numerical floor of the closed loop's energy balance) [kWh].
