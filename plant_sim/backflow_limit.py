@@ -1,4 +1,4 @@
-"""The backflow limit ``p_min_kw`` derived from the feeder (SPEC §3, paper Discussion).
+"""The backflow limit ``p_min_kw`` derived from the feeder, not tuned (paper Discussion).
 
 Method (docs/decisions.md #5): simulate typical years at several evenly distributed PV penetrations with
 the heaters on the no-DR (load-correlation) schedule, pair every minute's transformer power with its

@@ -1,7 +1,7 @@
 """The closed loop: the plant replays the data minute by minute and asks the controller every hour.
 
-The plant sends the controller only what SPEC §4 allows it to see (transformer power measured over the
-last hour, forecasts to midnight, the day's prices, EWH SoC per group) through
+The plant sends the controller only what a DSO's field devices would report (transformer power measured
+over the last hour, forecasts to midnight, the day's prices, EWH SoC per group) through
 :class:`api.client.ControllerClient`, and applies the commands it gets back. Every operating mode uses the
 same plant; they differ only in when the plant asks and what forecast it sends:
 

@@ -6,7 +6,7 @@ the rule is evaluated with the AC power flow: no load, every PV unit at its rate
 PV distributed over the buses by ``feeder.pv_share``. The capacity is found by root finding (Brent's
 method, a bracketed bisection variant) on the installed kWp.
 
-Penetration (SPEC §5) is energy based, so it needs the PV yield and the consumption:
+Penetration (docs/decisions.md #3 and #10) is energy based, so it needs the PV yield and the consumption:
 ``penetration = kWp per household * 8760 h * capacity factor / consumption per household [kWh]``.
 """
 

@@ -1,4 +1,4 @@
-"""Electric water heater (EWH) physics at minute resolution, vectorised over heaters (paper II.C, SPEC §2).
+"""Electric water heater (EWH) physics at minute resolution, vectorised over heaters (paper II.C).
 
 The state of charge ``soc_kwh`` of a heater is the usable heat stored in its tank [kWh], between 0 (cold)
 and ``capacity_kwh`` (full). Each minute ``k`` of length ``dt`` the heater receives the commanded on/off
@@ -37,7 +37,7 @@ MINUTES_PER_DAY = 1440
 
 @dataclass(frozen=True)
 class EwhParams:
-    """Parameters of the reference EWHs (one per load bus, SPEC §2).
+    """Parameters of the reference EWHs (one per load bus).
 
     Attributes
     ----------

@@ -26,7 +26,7 @@ DAYS_PER_YEAR = 365.0
 
 @dataclass(frozen=True)
 class FeederReport:
-    """Calibration figures of the embedded data and feeder (issue: plant foundation, §5).
+    """Calibration figures of the embedded data and feeder (docs/calibration.md).
 
     Attributes
     ----------
@@ -117,11 +117,12 @@ def build_feeder_report(
     feeder : the feeder; its load buses must match ``year``'s columns.
     ewh_kw : heater power per bus and minute on the no-DR schedule, shape (T, n_load_bus) [kW]
         (:func:`plant_sim.no_dr_schedule.no_dr_schedule`).
-    ewh_params : EWH parameters of that schedule (default: SPEC §2).
+    ewh_params : EWH parameters of that schedule (default: the reference EWHs,
+        :class:`~plant_sim.ewh.EwhParams`).
     p_min_penetrations : PV penetrations simulated to derive ``p_min_kw`` [-].
     p_min_quantile : share of the violating minutes allowed above ``p_min_kw`` [-] (0: the safe limit).
     rise_limit_pu : voltage-rise limit [p.u.].
-    p_max_kw : the controller's transformer limit (SPEC: the yearly peak, 220 kVA) [kW].
+    p_max_kw : the controller's transformer limit (the paper's yearly peak, 220 kVA) [kW].
     other_years : the same data under other PV minute models, by model name: ``p_min_kw`` is derived for
         each too (``p_min_kw_by_pv_minute_model``).
     progress : called with a short message before each long step (the CLI prints it).

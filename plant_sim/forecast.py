@@ -1,4 +1,4 @@
-r"""PV (and passive-load) forecasts with the artificial error model of the paper (II.E, SPEC §2).
+r"""PV (and passive-load) forecasts with the artificial error model of the paper (II.E).
 
 The forecast of the 10-min mean PV power for target step ``k``, issued at step ``t <= k`` of the same day, is
 

@@ -1,4 +1,4 @@
-"""Missing-data rule of the paper (II.B, SPEC §2), pure numpy.
+"""Missing-data rule of the paper (II.B), pure numpy.
 
 Gaps (runs of NaN) shorter than ``max_gap_min`` minutes (default 15) are linearly interpolated; a day
 that contains any part of a gap of ``max_gap_min`` or more consecutive minutes, in any series, is

@@ -312,8 +312,8 @@ def _load_cached(
         {"p_load_kw": (hh_kw, 15), "pv_p_kw_per_kwp": (pv15, 15), "price_eur_per_mwh": (price, 60)},
         day_start,
     )
-    # Calibration to SPEC §1 over the KEPT days (the minute disaggregation keeps the 15-minute means,
-    # so these hold exactly for the minute data too).
+    # Calibration to the paper's stated inputs (docs/calibration.md) over the KEPT days (the minute
+    # disaggregation keeps the 15-minute means, so these hold exactly for the minute data too).
     n_kept = int(keep.sum())
     hh_kept = filled["p_load_kw"]
     hh_kept *= par["passive_kwh_per_household_year"] / (
@@ -434,7 +434,7 @@ def load_reference_year(
     load_peak_exponent : float, optional
         Opt-in peak sharpening exponent of the household profiles (see ``docs/data.md``); default
         from the data file (1.0: the measured shapes). The build report gives the value that would
-        lift the yearly peak to SPEC's 220 kW, at the price of unphysical bus peaks [-].
+        lift the yearly peak to the paper's 220 kW, at the price of unphysical bus peaks [-].
 
     Returns
     -------

@@ -1,4 +1,4 @@
-"""Yearly (or any period) figures of a closed-loop run (SPEC §5 definitions)."""
+"""Yearly (or any period) figures of a closed-loop run (defined in docs/closed_loop.md)."""
 
 from __future__ import annotations
 
@@ -63,7 +63,7 @@ def top_shed_days(res: LoopResult, n: int = 5) -> list[dict[str, object]]:
 
 
 def summarise(res: LoopResult, has_ewh: np.ndarray, v_rise_limit_pu: float = 0.03) -> dict[str, object]:
-    """The summary of a run; every energy in kWh, every cost in EUR, as SPEC §5 defines them.
+    """The summary of a run; every energy in kWh, every cost in EUR, as docs/closed_loop.md defines them.
 
     ``energy_shed_realtime_kwh`` is the PV the guard shed; ``guard_heater_energy_kwh`` the heaters' energy
     in the minutes the guard had them on (``guard_heater_minutes`` heater-minutes); switches count the
