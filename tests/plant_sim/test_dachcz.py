@@ -50,7 +50,7 @@ def test_reference_feeder_capacity():
     np.testing.assert_allclose(result.kwp_per_bus, result.kwp_per_pv_bus)
     assert result.kwp_per_bus.shape == (20,)
     assert result.max_rise_pu == pytest.approx(0.03, abs=1e-8)
-    # the paper's 28.57 % with SPEC's capacity factor and consumption
+    # the paper's 28.57 % with the paper's capacity factor and consumption
     assert result.penetration(0.0983, 2607.0) == pytest.approx(0.2857, abs=0.003)
 
 

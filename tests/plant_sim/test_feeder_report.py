@@ -36,7 +36,7 @@ def report(june, ewh_kw):
 
 
 def test_calibration_figures(report, june):
-    # DACHCZ is a property of the feeder alone: calibrated to 8.65 kWp per bus (SPEC §1)
+    # DACHCZ is a property of the feeder alone: calibrated to 8.65 kWp per bus (the paper's stated input)
     assert report.dachcz_kwp_per_bus == pytest.approx(8.65, abs=0.01)
     assert report.dachcz_kwp_per_household == pytest.approx(0.865, abs=0.01)
     assert report.hot_water_kwh_per_household_day == pytest.approx(1.03)
@@ -45,7 +45,7 @@ def test_calibration_figures(report, june):
     assert report.n_days == 7
     assert report.peak_load_kw == pytest.approx(float(june.p_load_kw.sum(axis=1).max()))
     assert report.design_peak_kw == pytest.approx(report.peak_load_kw + 20 * 4.5)
-    assert report.min_voltage_pu_at_p_max >= 0.96  # SPEC: the 220 kVA peak keeps every node >= 0.96
+    assert report.min_voltage_pu_at_p_max >= 0.96  # the paper: the 220 kVA peak keeps every node >= 0.96
 
 
 def test_p_min_is_backed_by_the_power_flow(report, june, ewh_kw):

@@ -215,7 +215,7 @@ def test_error_shrinks_on_average_with_partial_issue_correlation() -> None:
 
     maes = [mean_abs_error(t) for t in (0, 24, 48, 72)]
     assert np.all(np.diff(maes) < 0)
-    # and the issues are no longer rescaled copies of each other
+    # and, unlike with issue_correlation = 1, the issues are not rescaled copies of each other
     a = fc.pv_error_factor(0, fc.issue_draws(1, 0, 0, params), params)[DAY] - 1
     b = fc.pv_error_factor(48, fc.issue_draws(1, 0, 48, params), params)[DAY] - 1
     ramp0, ramp48 = fc.lookahead_ramp(0, params)[DAY], fc.lookahead_ramp(48, params)[DAY]

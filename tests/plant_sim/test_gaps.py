@@ -1,4 +1,4 @@
-"""Missing-data rule (SPEC §2): interpolate gaps < 15 min, drop days with a gap >= 15 min."""
+"""Missing-data rule (paper II.B): interpolate gaps < 15 min, drop days with a gap >= 15 min."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""The embedded reference year: shapes, time base, calibration (SPEC §1), gap rule, seeding."""
+"""The embedded reference year: shapes, time base, calibration (docs/calibration.md), gap rule, seeding."""
 
 import numpy as np
 import pytest
@@ -70,9 +70,9 @@ def test_hot_water(ry):
 
 
 def test_yearly_peak_is_a_winter_evening_with_a_realistic_diversified_demand(ry):
-    """Measured shapes (default): the 1-minute peak of 200 households is far below SPEC's 220 kVA.
+    """Measured shapes (default): the 1-minute peak of 200 households is far below the paper's 220 kVA.
 
-    See docs/data.md: the diversified peak of these households is about 0.6 kW each; SPEC's 220 kVA
+    See docs/data.md: the diversified peak of these households is about 0.6 kW each; the paper's 220 kVA
     is reachable only with the opt-in peak sharpening, tested below.
     """
     assert ry.params["load_peak_exponent"] == 1.0

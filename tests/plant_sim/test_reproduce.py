@@ -506,6 +506,7 @@ def test_configurations_map_the_flexible_energy_to_the_heater_demand():
     assert dict(cfgs[0].resolution)["dr_voltage_only"] == pytest.approx(v.secondary_resolution_pct / 100)
     assert demand_for_flexible_energy(360.0, 200) == pytest.approx(1.8)
     head360 = configurations(Settings(flexible_energy_kwh_per_day=360.0), v, 200)
-    assert [c.name for c in head360] == ["wvm", "point_sensor", "interpolated"]  # 360 is the headline now
+    # with 360 kWh/day as the headline there is no separate 360 kWh/day sensitivity
+    assert [c.name for c in head360] == ["wvm", "point_sensor", "interpolated"]
     with pytest.raises(ValueError, match="pv_minute_model"):
         Settings(pv_minute_model="fog")
