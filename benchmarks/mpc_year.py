@@ -1,11 +1,12 @@
 """Benchmark (not a test): hourly MPC over the reference year with the fast route, against plain HiGHS.
 
-Scenario (SPEC §1-3, issue 3): 20 buses, one 4.5 kW EWH per bus (individually controlled), capacity 24 h
-of the bus's average hot-water demand (10 households x 1.03 kWh = 10.3 kWh), initial SoC seeded uniform
-in [30 %, 90 %] of capacity on the first day and then carried over (the plan itself is the plant: the SoC
-evolves as planned); 20 individually controlled (ramp) PV units with ``penetration * 2607 kWh * 10 /
-(8760 h * 0.0983)`` kWp per bus; P_max = 220 kW, P_min = -150 kW (parameter); c_shed = 0.342 EUR/kWh;
-c_sw = 0.1 EUR. Forecasts are the actual data (the benchmark times the solver, not the forecast).
+Scenario (the paper's reference system): 20 buses, one 4.5 kW EWH per bus (individually controlled),
+capacity 24 h of the bus's average hot-water demand (10 households x 1.03 kWh = 10.3 kWh), initial SoC
+seeded uniform in [30 %, 90 %] of capacity on the first day and then carried over (the plan itself is the
+plant: the SoC evolves as planned); 20 individually controlled (ramp) PV units with
+``penetration * 2607 kWh * 10 / (8760 h * 0.0983)`` kWp per bus; P_max = 220 kW, P_min = -150 kW
+(parameter); c_shed = 0.342 EUR/kWh; c_sw = 0.1 EUR. Forecasts are the actual data (the benchmark times
+the solver, not the forecast).
 Data: ``plant_sim.reference_data.load_reference_year()`` averaged from minutes to 10-minute steps; if that
 cannot be loaded, a documented synthetic year (clear-sky PV with seeded cloudiness, double-peaked load,
 daily price cycle) is used and ``inputs`` says so.

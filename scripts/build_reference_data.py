@@ -50,7 +50,7 @@ UTC_OFFSET_MIN = 60
 N_BUS = 20
 HOUSEHOLDS_PER_BUS = 10
 
-# Calibration inputs (SPEC §1) and documented model parameters.
+# Calibration inputs (the paper's stated inputs, docs/calibration.md) and documented model parameters.
 PASSIVE_KWH_PER_HOUSEHOLD_YEAR = 2231.0
 PEAK_TARGET_KW = 220.0
 CAPACITY_FACTOR = 0.0983
@@ -400,7 +400,7 @@ def main(argv: list[str] | None = None) -> int:
         i = int(np.argmax(tot))
         return float(tot[i]), str(ry.minute_times[i])
 
-    # The measured shapes (gamma = 1) give a yearly 1-minute peak well below SPEC's 220 kW. The peak
+    # The measured shapes (gamma = 1) give a yearly 1-minute peak well below the paper's 220 kW. The peak
     # sharpening exponent that would reach it (seed 0) is found by bisection and REPORTED, but not used
     # by default: it makes single buses peak near 100 kW (docs/data.md).
     peak_measured, when_measured = peak_kw(1.0)
