@@ -578,6 +578,7 @@ def reproduce(
         "min_loss_penetration_pct": sweeps.min_loss_penetration_pct(loss_rows),
         "dr_sheds_above_pct": max(shed_free) if shed_free else 0.0,
         "no_dr_switches_per_ewh_per_day": float(no_dr["switches_per_ewh_per_day"]),
+        "no_dr_switches_commanded_per_ewh_per_day": float(no_dr["switches_commanded_per_ewh_per_day"]),
         "no_dr_at_70pct": {
             k2: no_dr[k2] for k2 in ("energy_shed_kwh", "total_cost_eur", "violation_minutes")
         },
@@ -588,6 +589,7 @@ def reproduce(
         "settings": {
             "variant": v.to_dict(),
             "pv_minute_model": head.cfg.pv_minute_model,
+            "deadline_s": st.deadline_s,
             "pv_minute_models": list(by_model),
             "p_min_kw": float(head.base["p_min_kw"]),
             "p_min_override_kw": st.p_min_kw,

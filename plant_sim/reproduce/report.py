@@ -746,7 +746,17 @@ def _findings(r: dict) -> list[str]:
         c = min(row["c_sw_eur"] for row in low)
         out.append(f"A switching penalty of {c:g} EUR brings switching under 4 per EWH and day: holds.")
     else:
-        out.append("**Does not hold:** no penalty of the sweep brings switching under 4 per EWH and day.")
+        cmd = [row for row in sw if (row.get("switches_commanded_per_ewh_per_day") or 99.0) < 4.0]
+        out.append(
+            "**Does not hold:** no penalty of the sweep brings switching, the guard's switchings included, "
+            "under 4 per EWH and day"
+            + (
+                f" (the controller's commands alone are under 4 from c_sw = "
+                f"{min(row['c_sw_eur'] for row in cmd):g} EUR)."
+                if cmd
+                else "."
+            )
+        )
     mpc, da = r["mpc_vs_perfect"], r["day_ahead_vs_perfect"]
     if None not in (mpc["energy_shed_increase_pct"], da["energy_shed_increase_pct"]):
         holds = da["energy_shed_increase_pct"] > mpc["energy_shed_increase_pct"]
@@ -872,12 +882,17 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         f"{used}. One heater's step (4.5 kW for 10 min) shed costs "
         f"{st['one_heater_step_shed_cost_eur']:.3f} EUR at c_shed = {st['c_shed_eur_per_kwh']} EUR/kWh.",
         "",
-        "| c_sw [EUR] | switches per EWH per day | shed [kWh] | planned [kWh] | guard shed [kWh] | guard "
+        "Switches per EWH per day count the changes of each heater's applied on/off state, the guard's "
+        "switchings included (the paper's measure); the controller's commanded states alone are beside them.",
+        "",
+        "| c_sw [EUR] | switches per EWH per day | commanded alone | shed [kWh] | "
+        "planned [kWh] | guard shed [kWh] | guard "
         "heater energy [kWh] | total cost [EUR] | shed increase [%] | cost increase [%] |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     lines += [
-        f"| {row['c_sw_eur']:g} | {row['switches_per_ewh_per_day']:.2f} | {row['energy_shed_kwh']:.1f} | "
+        f"| {row['c_sw_eur']:g} | {row['switches_per_ewh_per_day']:.2f} | "
+        f"{_fmt(row.get('switches_commanded_per_ewh_per_day'))} | {row['energy_shed_kwh']:.1f} | "
         f"{row['energy_shed_planned_kwh']:.1f} | {row['energy_shed_realtime_kwh']:.1f} | "
         f"{row['guard_heater_energy_kwh']:.1f} | {row['total_cost_eur']:.2f} | "
         f"{_fmt(row['energy_shed_increase_pct'], '.1f')} | {_fmt(row['total_cost_increase_pct'], '.2f')} |"
@@ -886,7 +901,8 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     lines += [
         "",
         f"No DR (heating at the cheapest spot prices, PV ignored; PV minute model {model}, guard on): "
-        f"**{r['no_dr_switches_per_ewh_per_day']:.2f}** switches per EWH per day (paper: "
+        f"**{r['no_dr_switches_per_ewh_per_day']:.2f}** switches per EWH per day, guard included "
+        f"({_fmt(r.get('no_dr_switches_commanded_per_ewh_per_day'))} commanded alone; paper: "
         f"{paper['no_dr_switches_per_ewh_per_day']}).",
         "",
         "## Table II: forecast inaccuracy",
@@ -961,7 +977,8 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
             f"Over {ans['runs']} closed-loop runs the controller gave {ans['answers']} plans: {src} "
             f"({100 * ans['optimal_share']:.2f} % proven optimal); {ans['runs_with_fallback']} run(s) used "
             "the service's fallback at least once. `incumbent` is the best plan at the solver's "
-            "wall-clock limit (set by the answer deadline, 30 s in-process), so those plans, and the "
+            f"wall-clock limit (set by the answer deadline, {_fmt(r['settings'].get('deadline_s'), 'g')} s), "
+            "so those plans, and the "
             "numbers that depend on them, vary with the machine's speed and load; `previous_plan` and "
             "`safe_rule` are fallbacks, not optimisations. Table II's per-seed rows in results.json list "
             "each run's sources.",

@@ -263,6 +263,7 @@ def switching_rows(c_sw_eur: Sequence[float], results: Sequence[Result]) -> list
         {
             "c_sw_eur": float(c),
             "switches_per_ewh_per_day": float(r["switches_per_ewh_per_day"]),
+            "switches_commanded_per_ewh_per_day": float(r["switches_commanded_per_ewh_per_day"]),
             "energy_shed_kwh": float(r["energy_shed_kwh"]),
             **guard_split(r),
             "total_cost_eur": float(r["total_cost_eur"]),

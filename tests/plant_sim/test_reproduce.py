@@ -403,6 +403,7 @@ def _fabricated_run(task):
         "losses_kwh": 10.0,
         "total_cost_eur": 100.0 + shed * 0.342 - 10 * pen + int(p.get("n_pv_groups", 20) < 20),
         "switches_per_ewh_per_day": 4.5 - float(p.get("c_sw_eur", 0.0)),
+        "switches_commanded_per_ewh_per_day": 3.5 - float(p.get("c_sw_eur", 0.0)),
         "missed_control_hours": 0,
         "fallback_hours": 0,
         "decision_sources": {"optimal": 24},
@@ -457,10 +458,25 @@ def test_pipeline_on_fabricated_runs_gives_every_key_and_runs_each_task_once(tmp
     assert hc["dr_without_curtailment"] <= hc["dr"] <= hc["dr_voltage_only"] + 1e-9
     for row in r["losses"] + r["grouping"] + r["switching_penalty"]:
         assert {"energy_shed_planned_kwh", "energy_shed_realtime_kwh", "guard_heater_energy_kwh"} <= set(row)
+    # switches with the guard's switchings and the controller's commands alone, both reported
+    for row in r["switching_penalty"]:
+        c = row["c_sw_eur"]
+        assert row["switches_per_ewh_per_day"] == pytest.approx(4.5 - c)
+        assert row["switches_commanded_per_ewh_per_day"] == pytest.approx(3.5 - c)
+    assert r["no_dr_switches_commanded_per_ewh_per_day"] == pytest.approx(3.5)
+    assert r["settings"]["deadline_s"] == 10.0
     # the report and the figures from these numbers
     paths = write_all(r, tmp_path / "out")
     report = paths["report"].read_text()
-    for text in ("Table I under each PV minute model", "360", "non-monotone", "guard on", "well above"):
+    for text in (
+        "Table I under each PV minute model",
+        "360",
+        "non-monotone",
+        "guard on",
+        "well above",
+        "commanded alone",
+        "the answer deadline, 10 s",
+    ):
         assert text in report, text
     embedded = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
     assert sorted(embedded) == sorted(FIGURES)
