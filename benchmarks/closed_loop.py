@@ -13,7 +13,7 @@ summary numbers of :func:`plant_sim.summary.summarise` and ``invariants`` (every
 Usage::
 
     python benchmarks/closed_loop.py --json [--days N] [--start-day 0] [--penetration 0.7] [--mode mpc]
-        [--c-sw 0.0] [--executor thread|process] [--workers 1] [--deadline-s 30]
+        [--c-sw 0.0] [--executor thread|process] [--workers 1] [--deadline-s 5]
 
 Without ``--days`` the whole year (363 kept days of the reference data) is run. Traffic goes to 127.0.0.1
 only; the service is stopped on exit, also on SIGTERM.
@@ -62,7 +62,12 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--executor", choices=["process", "thread"], default="thread")
     ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--deadline-s", type=float, default=30.0, help="default answer deadline of the service")
+    ap.add_argument(
+        "--deadline-s",
+        type=float,
+        default=5.0,
+        help="default answer deadline of the service [s]",
+    )
     ap.add_argument("--progress", action="store_true", help="print one line per simulated day to stderr")
     args = ap.parse_args()
     # SIGTERM -> SystemExit, so the ``finally`` below stops the service.
