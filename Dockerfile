@@ -11,6 +11,7 @@ COPY pyproject.toml README.md ./
 COPY controller ./controller
 COPY api ./api
 COPY plant_sim ./plant_sim
+COPY pvdr ./pvdr
 RUN pip install . && useradd --create-home --uid 1000 pvdr && mkdir -p /data /results \
     && chown pvdr:pvdr /data /results
 

@@ -20,7 +20,7 @@ import typer.main
 import yaml
 
 from api.settings import Settings
-from plant_sim.cli import app
+from pvdr.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
 COMPOSE = ROOT / "docker-compose.yml"

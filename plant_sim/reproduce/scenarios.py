@@ -52,7 +52,6 @@ _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 #: Source trees whose code decides a task's numbers (the report and plotting code do not).
 _CODE_DIRS = ("controller", "api", "plant_sim")
 _CODE_EXCLUDE = (
-    "plant_sim/cli.py",
     "plant_sim/feeder_plot.py",
     "plant_sim/forecast_plot.py",
     "plant_sim/loop_io.py",
@@ -161,9 +160,10 @@ def _decides_numbers(rel: str) -> bool:
 def code_version(root: Path | None = None) -> str:
     """SHA-256 over the source files and data that decide a task's numbers.
 
-    Every ``*.py`` under ``controller/``, ``api/`` and ``plant_sim/`` (except the CLI, the plotting and,
-    of ``plant_sim/reproduce/``, everything but the runner) and the embedded data files. Any edit to the
-    physics, the controller or the data changes it, so cached results of older code are never reused.
+    Every ``*.py`` under ``controller/``, ``api/`` and ``plant_sim/`` (except the plotting, the
+    minute-file I/O and, of ``plant_sim/reproduce/``, everything but the runner) and the embedded data
+    files. Any edit to the physics, the controller or the data changes it, so cached results of older code
+    are never reused.
     """
     base = Path(root) if root is not None else _PACKAGE_ROOT
     files: list[Path] = []

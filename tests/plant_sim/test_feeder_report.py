@@ -7,12 +7,12 @@ import pytest
 from typer.testing import CliRunner
 
 from api.inprocess import direct_client
-from plant_sim.cli import app
 from plant_sim.feeder_io import load_reference_feeder
 from plant_sim.feeder_report import build_feeder_report
 from plant_sim.no_dr_schedule import no_dr_schedule
 from plant_sim.powerflow import PowerFlowEngine
 from plant_sim.reference_data import load_reference_year, select_days
+from pvdr.cli import app
 
 
 @pytest.fixture(scope="module")

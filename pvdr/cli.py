@@ -337,7 +337,7 @@ def demo(
         port = _free_port()
         url = f"http://127.0.0.1:{port}"
         typer.echo(f"... starting the controller service: pvdr serve --port {port}", err=True)
-        cmd = [sys.executable, "-m", "plant_sim", "serve", "--port", str(port), "--database-url", url_db]
+        cmd = [sys.executable, "-m", "pvdr", "serve", "--port", str(port), "--database-url", url_db]
         service = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         try:
             deadline = time.monotonic() + 60.0
