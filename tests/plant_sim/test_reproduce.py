@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -307,6 +309,51 @@ def _numbers(obj):
         yield obj
 
 
+GOLDEN_SMOKE = Path(__file__).resolve().parents[1] / "data" / "smoke_results.json"
+
+
+def _golden_smoke(results: dict) -> dict:
+    """The committed smoke results; ``PVDR_UPDATE_GOLDEN=1`` writes ``results`` there instead."""
+    if os.environ.get("PVDR_UPDATE_GOLDEN") == "1":
+        kept = {k: v for k, v in results.items() if k != "run"}
+        GOLDEN_SMOKE.write_text(json.dumps(kept, indent=1, sort_keys=True) + "\n")
+    return json.loads(GOLDEN_SMOKE.read_text())
+
+
+def _assert_same_numbers(got, want, path: str = "results") -> None:
+    """``got`` equals ``want`` key by key (``run``, the timing and engine record, left out); floats to
+    1e-9 relative (the last bits of a float may differ between CPUs' vector paths), the rest exactly."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict), path
+        keys = set(want) - {"run"}
+        assert set(got) - {"run"} == keys, f"{path}: keys {sorted(set(got) ^ set(want) - {'run'})}"
+        for k in sorted(keys):
+            _assert_same_numbers(got[k], want[k], f"{path}.{k}")
+    elif isinstance(want, list):
+        assert isinstance(got, list) and len(got) == len(want), path
+        for i, (g, w) in enumerate(zip(got, want, strict=True)):
+            _assert_same_numbers(g, w, f"{path}[{i}]")
+    elif isinstance(want, float) and not isinstance(got, bool):
+        assert isinstance(got, int | float), path
+        assert math.isclose(got, want, rel_tol=1e-9, abs_tol=1e-9), f"{path}: {got!r} != {want!r}"
+    else:
+        assert got == want, f"{path}: {got!r} != {want!r}"
+
+
+def test_same_numbers_catches_a_moved_number():
+    want = {"a": [1.0, {"b": 2}], "run": {"wall_seconds": 3.0}}
+    _assert_same_numbers({"a": [1.0 + 1e-12, {"b": 2}], "run": {}}, want)
+    bad_cases = (
+        {"a": [1.001, {"b": 2}]},
+        {"a": [1.0, {"b": 3}]},
+        {"a": [1.0]},
+        {"a": [1.0, {"b": 2}], "c": 1},
+    )
+    for bad in bad_cases:
+        with pytest.raises(AssertionError):
+            _assert_same_numbers(bad, want)
+
+
 @pytest.mark.slow
 def test_smoke_reproduction_writes_every_key_and_figure(tmp_path):
     from plant_sim.reproduce.report import reproduce_to
@@ -353,6 +400,9 @@ def test_smoke_reproduction_writes_every_key_and_figure(tmp_path):
     for name in FIGURES:
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert paths["report"] == tmp_path / "report.md"
+
+    # Every number equals the committed golden file (a refactoring must not move any).
+    _assert_same_numbers(results, _golden_smoke(results))
 
     # A second run takes everything from the cache.
     again = reproduce_to(tmp_path, "smoke", engine="serial")
