@@ -16,18 +16,23 @@ from __future__ import annotations
 
 import datetime as dt
 import time
-from collections.abc import Iterator
-from typing import Any, TypeVar
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
+from typing import Any, Protocol, TypeVar
 
 import httpx
 from pydantic import BaseModel, ValidationError
 
 from api import errors
+from api.errors import ServerError, TransportError
 from api.schemas import (
     CommandPage,
     CommandRecord,
     ControlRequestCreate,
     ControlResponse,
+    DrawForecast,
+    EwhGroupConfig,
+    EwhState,
     FeederCreate,
     FeederPage,
     FeederPublic,
@@ -35,9 +40,67 @@ from api.schemas import (
     PlanPublic,
     PricesPublic,
     PricesPut,
+    PvForecast,
+    PvGroupConfig,
 )
 
+#: The request and answer types and the errors a plant needs besides :class:`ControllerApi`: the
+#: controller interface is these names, whatever carries the requests (HTTP or the in-process service).
+__all__ = [
+    "ClientFactory",
+    "ControlRequestCreate",
+    "ControlResponse",
+    "ControllerApi",
+    "ControllerClient",
+    "DrawForecast",
+    "EwhGroupConfig",
+    "EwhState",
+    "FeederCreate",
+    "FeederPublic",
+    "FeederUpdate",
+    "FeederUpsert",
+    "PlanPublic",
+    "PricesPublic",
+    "PvForecast",
+    "PvGroupConfig",
+    "ServerError",
+    "TransportError",
+]
+
 M = TypeVar("M", bound=BaseModel)
+
+
+class ControllerApi(Protocol):
+    """The operations a plant needs from the controller, over HTTP (:class:`ControllerClient`) or
+    in-process (:class:`api.inprocess.DirectClient`); the closed loop and the studies are typed against it.
+
+    Errors are :class:`api.errors.ApiError` subclasses by status; :class:`TransportError` when the service
+    could not be reached (HTTP only), :class:`ServerError` on a 5xx.
+    """
+
+    def register_or_update_feeder(self, feeder: FeederCreate) -> FeederPublic:
+        """Register ``feeder``, or replace its configuration if it exists."""
+        ...
+
+    def put_prices(self, feeder_id: str, day: dt.date, price_eur_per_mwh: list[float]) -> PricesPublic:
+        """Store the day's 24 hourly spot prices [EUR/MWh] (local standard time)."""
+        ...
+
+    def control(
+        self, feeder_id: str, request: ControlRequestCreate, idempotency_key: str | None = None
+    ) -> ControlResponse:
+        """The hourly control request; the answer holds the next hour's commands and the plan."""
+        ...
+
+    def get_plan(self, feeder_id: str) -> PlanPublic:
+        """The feeder's newest plan."""
+        ...
+
+
+#: Opens a controller for a run and closes it afterwards: ``with factory() as client: ...``. Top-level
+#: functions (e.g. :func:`api.inprocess.direct_client`) pickle by name, so a factory can travel to a
+#: worker process with the task.
+ClientFactory = Callable[[], AbstractContextManager[ControllerApi]]
 
 
 class FeederUpsert:

@@ -15,6 +15,9 @@ import time
 
 
 def main() -> None:
+    import functools
+
+    from api.inprocess import direct_client
     from plant_sim.reproduce.engine import DaskEngine
     from plant_sim.reproduce.runner import run_task
     from plant_sim.reproduce.scenarios import make_task
@@ -31,11 +34,12 @@ def main() -> None:
     warm = [make_task("loop", block, mode="perfect", penetration=0.0, p_min_kw=-155.0)]
     out: dict[str, object] = {"tasks": len(tasks), "block": block}
     results = {}
+    run = functools.partial(run_task, client_factory=direct_client)
     for n in (1, 2):
         with DaskEngine(n_workers=n) as eng:
-            eng.map(run_task, warm * n)
+            eng.map(run, warm * n)
             t0 = time.perf_counter()
-            results[n] = eng.map(run_task, tasks)
+            results[n] = eng.map(run, tasks)
             out[f"wall_seconds_{n}_workers"] = time.perf_counter() - t0
     out["speedup"] = out["wall_seconds_1_workers"] / out["wall_seconds_2_workers"]
     keys = ("energy_shed_kwh", "total_cost_eur", "violation_minutes")

@@ -2,8 +2,8 @@
 
 The plant sends the controller only what a DSO's field devices would report (transformer power measured
 over the last hour, forecasts to midnight, the day's prices, EWH SoC per group) through
-:class:`api.client.ControllerClient`, and applies the commands it gets back. Every operating mode uses the
-same plant; they differ only in when the plant asks and what forecast it sends:
+:class:`api.client.ControllerApi` (over HTTP or in-process), and applies the commands it gets back. Every
+operating mode uses the same plant; they differ only in when the plant asks and what forecast it sends:
 
 ========== ======================================== =====================================================
 mode       asks the controller                      PV forecast sent
@@ -28,9 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from api.client import ControllerClient
-from api.errors import ServerError, TransportError
-from api.schemas import (
+from api.client import (
+    ControllerApi,
     ControlRequestCreate,
     DrawForecast,
     EwhGroupConfig,
@@ -39,6 +38,8 @@ from api.schemas import (
     PlanPublic,
     PvForecast,
     PvGroupConfig,
+    ServerError,
+    TransportError,
 )
 from plant_sim.ewh import EwhParams, draw_kwh_1min, draw_kwh_per_step, initial_soc_kwh
 from plant_sim.feeder import Feeder
@@ -214,9 +215,10 @@ def _as_datetime(t: np.datetime64, utc_offset_min: int) -> dt.datetime:
 
 
 class ClosedLoop:
-    """Drives one controller over HTTP through ``client`` with the plant of ``feeder`` and ``year``."""
+    """Drives one controller through ``client`` (any :class:`api.client.ControllerApi`) with the plant of
+    ``feeder`` and ``year``."""
 
-    def __init__(self, year: ReferenceYear, feeder: Feeder, scenario: Scenario, client: ControllerClient):
+    def __init__(self, year: ReferenceYear, feeder: Feeder, scenario: Scenario, client: ControllerApi):
         if year.p_load_kw.shape[1] != feeder.n_load_bus:
             raise ValueError(f"the data has {year.p_load_kw.shape[1]} buses, the feeder {feeder.n_load_bus}")
         self.year, self.feeder, self.sc, self.client = year, feeder, scenario, client

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from api.client import ControllerClient
+from api.client import ControllerApi
 from plant_sim.closed_loop import ClosedLoop, Scenario
 from plant_sim.ewh import EwhParams
 from plant_sim.feeder import Feeder
@@ -40,7 +40,7 @@ class NoDrSchedule:
 def no_dr_schedule(
     year: ReferenceYear,
     feeder: Feeder,
-    client: ControllerClient,
+    client: ControllerApi,
     *,
     blocks: tuple[tuple[int, int], ...] | None = None,
     ewh: EwhParams | None = None,
@@ -54,7 +54,7 @@ def no_dr_schedule(
     Parameters
     ----------
     year, feeder : the data and the feeder.
-    client : the controller (any :class:`api.client.ControllerClient`).
+    client : the controller (any :class:`api.client.ControllerApi`).
     blocks : ``(start_day, n_days)`` runs of kept days; each starts from the seeded initial SoC.
     ewh : heater parameters (default: the reference heaters).
     seed : seed of the initial SoC [-].

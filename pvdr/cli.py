@@ -438,6 +438,7 @@ def reproduce_cmd(
     """Reproduce the paper: Tables I and II, the sweeps and every figure (docs/reproduction.md)."""
     from tqdm import tqdm
 
+    from api.inprocess import direct_client
     from plant_sim.reproduce.pipeline import Settings
     from plant_sim.reproduce.report import reproduce_to
 
@@ -467,6 +468,7 @@ def reproduce_cmd(
             paths = reproduce_to(
                 out,
                 variant,
+                client_factory=direct_client,
                 engine=engine,
                 workers=workers,
                 scheduler_address=dask_scheduler,

@@ -98,7 +98,8 @@ class CachedRunner:
     engine : an engine of :mod:`plant_sim.reproduce.engine` (``map``; ``submit``/``wait_first`` for
         :class:`plant_sim.reproduce.queue.TaskQueue`).
     cache : the result cache, or ``None`` for no caching.
-    fn : the task function (default :func:`plant_sim.reproduce.runner.run_task`).
+    fn : the task function, ``fn(task) -> result`` (the reproduction's:
+        ``functools.partial(plant_sim.reproduce.runner.run_task, client_factory=...)``).
     on_done : called as ``on_done(task, result, cached)`` for every task of every batch.
 
     Attributes
@@ -110,13 +111,9 @@ class CachedRunner:
         self,
         engine,
         cache: ResultCache | None,
-        fn: Callable[[Task], dict[str, object]] | None = None,
+        fn: Callable[[Task], dict[str, object]],
         on_done: Callable[[Task, dict[str, object], bool], None] | None = None,
     ):
-        if fn is None:
-            from plant_sim.reproduce.runner import run_task
-
-            fn = run_task
         self.engine, self.cache, self.fn, self.on_done = engine, cache, fn, on_done
         self.n_run = 0
         self.n_cached = 0

@@ -13,9 +13,13 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    from api.client import ClientFactory
 
 #: Figure files, in the order the report embeds them, with their captions.
 FIGURES = {
@@ -1035,6 +1039,7 @@ def reproduce_to(
     settings=None,
     on_task=None,
     say=None,
+    client_factory: ClientFactory,
 ) -> dict[str, Path]:
     """Run the reproduction ``variant`` on an engine through the cache and write everything into ``out``.
 
@@ -1047,12 +1052,17 @@ def reproduce_to(
     settings : :class:`plant_sim.reproduce.pipeline.Settings`.
     on_task : ``on_task(task, result, cached)`` after every task (progress).
     say : ``say(message)`` at every round (progress).
+    client_factory : opens the controller of every closed loop (:data:`api.client.ClientFactory`, a
+        top-level function so that it pickles to worker processes; ``pvdr reproduce`` passes
+        :func:`api.inprocess.direct_client`).
     """
+    import functools
     import time
 
     from plant_sim.reproduce.cache import CachedRunner, ResultCache
     from plant_sim.reproduce.engine import make_engine
     from plant_sim.reproduce.pipeline import reproduce
+    from plant_sim.reproduce.runner import run_task
     from plant_sim.reproduce.scenarios import code_version
 
     out = Path(out)
@@ -1061,7 +1071,8 @@ def reproduce_to(
     cache = ResultCache(cache_dir if cache_dir is not None else out / "cache", version)
     t0 = time.perf_counter()
     with make_engine(engine, workers, scheduler_address) as eng:
-        runner = CachedRunner(eng, cache, on_done=on_task)
+        fn = functools.partial(run_task, client_factory=client_factory)
+        runner = CachedRunner(eng, cache, fn=fn, on_done=on_task)
         results = reproduce(variant, runner, settings, say)
         results["run"].update(
             engine=eng.name if scheduler_address is None else f"dask @ {scheduler_address}",

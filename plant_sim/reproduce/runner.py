@@ -1,7 +1,8 @@
 """Run one :class:`~plant_sim.reproduce.scenarios.Task` and return its summary (a JSON-able dict).
 
-``kind="loop"``: the closed loop of :mod:`plant_sim.closed_loop` against a fresh in-process controller
-(:func:`api.inprocess.direct_client`: the service layer without HTTP, the same answers as over HTTP at
+``kind="loop"``: the closed loop of :mod:`plant_sim.closed_loop` against a fresh controller opened by the
+caller's client factory (:data:`api.client.ClientFactory`; the ``pvdr reproduce`` command passes
+:func:`api.inprocess.direct_client`: the service layer without HTTP, the same answers as over HTTP at
 half the overhead per request, tested in ``tests/api/test_inprocess.py``) for every block of days,
 summarised by :func:`plant_sim.summary.summarise` and combined over the blocks (:func:`combine_summaries`).
 
@@ -31,6 +32,7 @@ import math
 
 import numpy as np
 
+from api.client import ClientFactory
 from plant_sim.reproduce.scenarios import Task
 
 #: Summary fields that add up over blocks.
@@ -139,35 +141,36 @@ def combine_summaries(parts: list[dict[str, object]]) -> dict[str, object]:
     return out
 
 
-def _loop_results(task: Task, **override: object):
+def _loop_results(task: Task, client_factory: ClientFactory, **override: object):
     """Yield the :class:`~plant_sim.closed_loop.LoopResult` of every block of ``task``."""
-    from api.inprocess import direct_client
     from plant_sim.closed_loop import ClosedLoop, Scenario
 
     year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
     params = _scenario_kwargs({**task.params, **override})
-    with direct_client() as client:
+    with client_factory() as client:
         for start_day, n_days in task.blocks:
             sc = Scenario(**params, start_day=start_day, n_days=n_days)
             yield ClosedLoop(year, feeder, sc, client).run()
 
 
-def run_loop(task: Task) -> dict[str, object]:
-    """Closed loop over every block of ``task``; the combined summary."""
+def run_loop(task: Task, client_factory: ClientFactory) -> dict[str, object]:
+    """Closed loop over every block of ``task`` against a controller of ``client_factory``; the combined
+    summary."""
     from plant_sim.summary import summarise
 
     feeder = _feeder()
-    parts = [summarise(res, feeder.has_ewh) for res in _loop_results(task)]
+    parts = [summarise(res, feeder.has_ewh) for res in _loop_results(task, client_factory)]
     return combine_summaries(parts)
 
 
 @functools.lru_cache(maxsize=4)
-def no_dr_schedule(task_no_pv: Task) -> tuple[np.ndarray, np.ndarray, float]:
+def no_dr_schedule(task_no_pv: Task, client_factory: ClientFactory) -> tuple[np.ndarray, np.ndarray, float]:
     """EWH power of the no-DR schedule over the task's blocks (memoised per process).
 
     Parameters
     ----------
     task_no_pv : a ``loop`` task in mode ``no_dr`` with the guard off (penetration ignored).
+    client_factory : opens the controller the schedule is asked from.
 
     Returns
     -------
@@ -175,12 +178,11 @@ def no_dr_schedule(task_no_pv: Task) -> tuple[np.ndarray, np.ndarray, float]:
         Row indices of the year's minutes covered, shape (T,); EWH power per bus there, shape (T, n)
         [kW]; the schedule's switching count [-].
     """
-    from api.inprocess import direct_client
     from plant_sim.no_dr_schedule import no_dr_schedule as run_schedule
 
     year, feeder = _year(task_no_pv.data_seed, task_no_pv.pv_minute_model), _feeder()
     p = task_no_pv.params
-    with direct_client() as client:
+    with client_factory() as client:
         sched = run_schedule(
             year,
             feeder,
@@ -211,7 +213,9 @@ def _consumption_kwh_per_household(year, params: dict[str, object]) -> float:
     return year.passive_kwh_per_household_year + 365.0 * _ewh_params(params).demand_kwh_per_household_day
 
 
-def run_load_correlation(task: Task, v_rise_limit_pu: float = 0.03) -> dict[str, object]:
+def run_load_correlation(
+    task: Task, client_factory: ClientFactory, v_rise_limit_pu: float = 0.03
+) -> dict[str, object]:
     """Voltage-rise violations with actual load and PV, EWHs on the no-DR schedule, no guard.
 
     Returns
@@ -226,7 +230,7 @@ def run_load_correlation(task: Task, v_rise_limit_pu: float = 0.03) -> dict[str,
 
     year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
     params = task.params
-    rows, ewh_kw, switches = no_dr_schedule(_schedule_task(task))
+    rows, ewh_kw, switches = no_dr_schedule(_schedule_task(task), client_factory)
     households = feeder.households.astype(float)
     cons = _consumption_kwh_per_household(year, params)
     kwp_hh = kwp_per_household_at_penetration(float(params["penetration"]), year.capacity_factor, cons)
@@ -259,7 +263,9 @@ def run_load_correlation(task: Task, v_rise_limit_pu: float = 0.03) -> dict[str,
 BACKFLOW_LIMIT_PENETRATIONS: tuple[float, ...] = (0.4, 0.6, 0.8, 1.0)
 
 
-def run_backflow_limit(task: Task, v_rise_limit_pu: float = 0.03) -> dict[str, object]:
+def run_backflow_limit(
+    task: Task, client_factory: ClientFactory, v_rise_limit_pu: float = 0.03
+) -> dict[str, object]:
     """The backflow limit for the task's PV minute model and heaters (no-DR schedule, task's days).
 
     Returns
@@ -274,7 +280,7 @@ def run_backflow_limit(task: Task, v_rise_limit_pu: float = 0.03) -> dict[str, o
 
     year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
     params = task.params
-    rows, ewh_kw, _ = no_dr_schedule(_schedule_task(task))
+    rows, ewh_kw, _ = no_dr_schedule(_schedule_task(task), client_factory)
     cons = _consumption_kwh_per_household(year, params)
     households = feeder.households.astype(float) * (feeder.pv_share > 0)
     kwp = [
@@ -302,14 +308,16 @@ def run_backflow_limit(task: Task, v_rise_limit_pu: float = 0.03) -> dict[str, o
     }
 
 
-def run_task(task: Task) -> dict[str, object]:
-    """Run ``task`` and return its summary; every value is a JSON number, string, list or dict."""
+def run_task(task: Task, client_factory: ClientFactory) -> dict[str, object]:
+    """Run ``task`` against controllers opened by ``client_factory`` (e.g.
+    :func:`api.inprocess.direct_client`, chosen by the caller) and return its summary; every value is a
+    JSON number, string, list or dict."""
     if task.kind == "loop":
-        out = run_loop(task)
+        out = run_loop(task, client_factory)
     elif task.kind == "load_correlation":
-        out = run_load_correlation(task)
+        out = run_load_correlation(task, client_factory)
     elif task.kind == "backflow_limit":
-        out = run_backflow_limit(task)
+        out = run_backflow_limit(task, client_factory)
     else:  # pragma: no cover - Task validates its kind
         raise ValueError(task.kind)
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}

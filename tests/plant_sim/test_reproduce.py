@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -11,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from api.inprocess import direct_client
 from plant_sim.reproduce.cache import CachedRunner, ResultCache
 from plant_sim.reproduce.engine import SerialEngine
 from plant_sim.reproduce.hosting import k_section, search
@@ -20,6 +22,9 @@ from plant_sim.reproduce.runner import combine_summaries, run_task
 from plant_sim.reproduce.scenarios import code_version, make_task, season_weeks, task_key
 
 JUNE_20 = ((170, 1),)
+
+#: run_task against the in-process service, as ``pvdr reproduce`` runs it (pickles to Dask workers).
+_run = functools.partial(run_task, client_factory=direct_client)
 
 
 # ------------------------------------------------------------------------------------------- search
@@ -99,10 +104,10 @@ def test_the_same_closed_loop_run_asked_for_by_several_sweeps_is_one_task():
 def test_code_version_is_stable_and_sensitive(tmp_path):
     (tmp_path / "plant_sim").mkdir()
     (tmp_path / "plant_sim" / "physics.py").write_text("X = 1\n")
-    (tmp_path / "plant_sim" / "cli.py").write_text("Y = 1\n")
+    (tmp_path / "plant_sim" / "feeder_plot.py").write_text("Y = 1\n")
     v1 = code_version(tmp_path)
     assert v1 == code_version(tmp_path)
-    (tmp_path / "plant_sim" / "cli.py").write_text("Y = 2\n")  # the CLI does not decide numbers
+    (tmp_path / "plant_sim" / "feeder_plot.py").write_text("Y = 2\n")  # plotting does not decide numbers
     assert code_version(tmp_path) == v1
     (tmp_path / "plant_sim" / "reproduce").mkdir()
     (tmp_path / "plant_sim" / "reproduce" / "report.py").write_text("Z = 1\n")  # nor does the report
@@ -258,8 +263,8 @@ def test_power_flow_only_load_correlation_equals_the_closed_loop():
     """The no-DR schedule does not depend on PV: one power flow per penetration gives the loop's count."""
     for pen in (0.5, 0.8):
         kw = {"mode": "no_dr", "penetration": pen, "p_min_kw": -155.0, "guard": False}
-        fast = run_task(make_task("load_correlation", JUNE_20, **kw))
-        loop = run_task(make_task("loop", JUNE_20, **kw))
+        fast = run_task(make_task("load_correlation", JUNE_20, **kw), direct_client)
+        loop = run_task(make_task("loop", JUNE_20, **kw), direct_client)
         assert fast["violation_minutes"] == loop["violation_minutes"]
         assert fast["violation_node_minutes"] == loop["violation_node_minutes"]
         assert fast["max_voltage_rise_pu"] == pytest.approx(loop["max_voltage_rise_pu"], abs=1e-9)
@@ -278,15 +283,15 @@ def test_local_cluster_with_two_workers_equals_serial():
         make_task("loop", JUNE_20, mode="perfect", penetration=0.6, p_min_kw=-155.0, c_sw_eur=0.1),
         make_task("load_correlation", JUNE_20, mode="no_dr", penetration=0.5, guard=False, p_min_kw=-155.0),
     ]
-    serial = SerialEngine().map(run_task, tasks)
+    serial = SerialEngine().map(_run, tasks)
     with DaskEngine(n_workers=2) as eng:
         assert eng.n_workers == 2
         seen = []
-        dask = eng.map(run_task, tasks, lambda t, r: seen.append(t))
+        dask = eng.map(_run, tasks, lambda t, r: seen.append(t))
         # the --dask-scheduler path: the same tasks sent to the running cluster by its address
         with DaskEngine(scheduler_address=eng.address) as remote:
             assert remote.n_workers == 2 and remote.cluster is None
-            via_address = remote.map(run_task, tasks[:1])
+            via_address = remote.map(_run, tasks[:1])
     assert sorted(map(repr, seen)) == sorted(map(repr, tasks))
     drop = {"wall_seconds", "solve_seconds", "http_seconds", "powerflow_seconds"}
 
@@ -358,7 +363,7 @@ def test_same_numbers_catches_a_moved_number():
 def test_smoke_reproduction_writes_every_key_and_figure(tmp_path):
     from plant_sim.reproduce.report import reproduce_to
 
-    paths = reproduce_to(tmp_path, "smoke", engine="serial")
+    paths = reproduce_to(tmp_path, "smoke", engine="serial", client_factory=direct_client)
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["variant"] == "smoke"
     keys = {"dachcz", "load_correlation", "dr", "dr_voltage_only", "dr_without_curtailment"}
@@ -405,7 +410,7 @@ def test_smoke_reproduction_writes_every_key_and_figure(tmp_path):
     _assert_same_numbers(results, _golden_smoke(results))
 
     # A second run takes everything from the cache.
-    again = reproduce_to(tmp_path, "smoke", engine="serial")
+    again = reproduce_to(tmp_path, "smoke", engine="serial", client_factory=direct_client)
     second = json.loads(again["results"].read_text())
     assert second["run"]["tasks_run"] == 0 and second["run"]["tasks_cached"] > 0
     assert second["hosting_capacity_pct"] == results["hosting_capacity_pct"]
