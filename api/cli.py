@@ -5,7 +5,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -15,7 +15,7 @@ OPENAPI_PATH = Path(__file__).with_name("openapi.json")
 def _settings(database_url: str | None, **extra: object):  # type: ignore[no-untyped-def]
     from api.settings import Settings
 
-    kw = {k: v for k, v in extra.items() if v is not None}
+    kw: dict[str, Any] = {k: v for k, v in extra.items() if v is not None}  # validated by Settings
     if database_url is not None:
         kw["database_url"] = database_url
     return Settings(**kw)

@@ -286,7 +286,8 @@ class ControllerClient(FeederUpsert):
     def healthy(self) -> bool:
         """``True`` when ``/healthz`` answers 200 (no retries, no exception)."""
         try:
-            kwargs = {"timeout": self.timeout_s} if self.timeout_s is not None else {}
-            return self._http.get("/healthz", **kwargs).status_code == 200
+            if self.timeout_s is None:
+                return self._http.get("/healthz").status_code == 200
+            return self._http.get("/healthz", timeout=self.timeout_s).status_code == 200
         except httpx.HTTPError:
             return False

@@ -46,7 +46,8 @@ def _app(settings: dict[str, object]):  # type: ignore[no-untyped-def]
     from api.main import create_app
     from api.settings import Settings
 
-    return create_app(Settings(**{**_BASE_SETTINGS, **settings}))
+    kw: dict[str, Any] = {**_BASE_SETTINGS, **settings}  # validated by Settings
+    return create_app(Settings(**kw))
 
 
 @contextmanager

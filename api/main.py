@@ -158,7 +158,11 @@ def _install_error_handlers(app: FastAPI, logger: logging.Logger) -> None:
         except ValueError:
             title = "Error"
         return problem_response(
-            exc.status_code, title, str(exc.detail), instance=request.url.path, headers=exc.headers
+            exc.status_code,
+            title,
+            str(exc.detail),
+            instance=request.url.path,
+            headers=dict(exc.headers) if exc.headers is not None else None,
         )
 
     @app.exception_handler(ServiceError)

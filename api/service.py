@@ -13,10 +13,11 @@ import json
 import threading
 import uuid
 from dataclasses import dataclass, field
+from typing import cast
 from zoneinfo import ZoneInfo
 
 import numpy as np
-from sqlalchemy import func, insert, select
+from sqlalchemy import Table, func, insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import sessionmaker
 
@@ -69,9 +70,9 @@ def _command_steps(commands: s.CommandSet) -> list[tuple[str, str, int, object, 
     out: list[tuple[str, str, int, object, object, object]] = []
     for c in commands.ewh:
         out.extend(("ewh", c.group_id, k, v, None, None) for k, v in enumerate(c.on))
-    for c in commands.pv:
-        for k, (sp, off) in enumerate(zip(c.setpoint_kw, c.off, strict=True)):
-            out.append(("pv", c.group_id, k, None, sp, off))
+    for pc in commands.pv:
+        for k, (sp, off) in enumerate(zip(pc.setpoint_kw, pc.off, strict=True)):
+            out.append(("pv", pc.group_id, k, None, sp, off))
     return out
 
 
@@ -584,11 +585,11 @@ class Service:
                 )
             )
             ewh_cmds.append(s.EwhCommand(group_id=g.group_id, on=on[j, :h].tolist()))
-        for j, g in enumerate(cfg.pv_groups):
+        for j, pg in enumerate(cfg.pv_groups):
             fc = np.asarray(problem.pv_groups[j].p_forecast_kw, dtype=float)
             sh = np.clip(shed[j], 0.0, fc)
             curtailed = sh > _SHED_EPS_KW
-            if g.control == "ramp":
+            if pg.control == "ramp":
                 left = _rl(fc - sh)
                 setpoint = [x if c else None for x, c in zip(left, curtailed.tolist(), strict=True)]
                 off = [False] * n
@@ -596,10 +597,10 @@ class Service:
                 setpoint = [0.0 if c else None for c in curtailed.tolist()]
                 off = curtailed.tolist()
             pv_plans.append(
-                s.PvPlan(group_id=g.group_id, control=g.control, shed_kw=_rl(sh), setpoint_kw=setpoint)
+                s.PvPlan(group_id=pg.group_id, control=pg.control, shed_kw=_rl(sh), setpoint_kw=setpoint)
             )
             pv_cmds.append(
-                s.PvCommand(group_id=g.group_id, control=g.control, setpoint_kw=setpoint[:h], off=off[:h])
+                s.PvCommand(group_id=pg.group_id, control=pg.control, setpoint_kw=setpoint[:h], off=off[:h])
             )
         start = prep.body.interval_start
         rid = uuid.uuid4().hex
@@ -666,7 +667,7 @@ class Service:
                     for kind, gid, k, ewh_on, sp, off in cmds
                 ]
                 if rows:  # Core executemany: the ORM's bulk path costs several times more per row
-                    session.execute(insert(CommandRow.__table__), rows)
+                    session.execute(insert(cast(Table, CommandRow.__table__)), rows)
                 session.commit()
             except IntegrityError:
                 session.rollback()

@@ -224,7 +224,8 @@ def solve_colgen(
         extra_on = np.zeros((g, n))
         extra_on[:, km] -= pp.p_ewh_kw[:, None] * y[r_min0:r_max0][None, :]
         extra_on[:, kx] -= pp.p_ewh_kw[:, None] * y[r_max0:r_cut0][None, :]
-        np.subtract.at(extra_on, (slice(None), cut_steps), (cut_coef * y[r_cut0:])[None, :])
+        # numpy's stubs reject a (slice, array) index for ufunc.at, which numpy accepts
+        np.subtract.at(extra_on, (slice(None), cut_steps), (cut_coef * y[r_cut0:])[None, :])  # type: ignore[arg-type]
         extra = np.stack([np.zeros((g, n)), extra_on], axis=2)
         on_new, c_red = dp.solve_groups(pp, extra)
         rc = c_red - mu
@@ -260,13 +261,13 @@ def solve_colgen(
         return ColgenOutcome(None, None, np.inf, lower, rounds, last_l, last_extra)
     x = np.asarray(h.getSolution().col_value)
     on = np.zeros((g, n), dtype=bool)
-    for c, (gg, b) in enumerate(plans):
-        if x[n_aux + c] > 0.5:
-            on[gg] = b
+    for i_plan, (ig, b) in enumerate(plans):
+        if x[n_aux + i_plan] > 0.5:
+            on[ig] = b
     shed = np.zeros((pp.s, n))
-    for c, k in ramp_cols:
-        frac = x[c] / ramp_tot[k] if ramp_tot[k] > 0 else 0.0
-        shed[ramp, k] = pp.pv_kw[ramp, k] * min(max(frac, 0.0), 1.0)
-    for c, s_, k in z_index:
-        shed[s_, k] = pp.pv_kw[s_, k] * float(np.rint(x[c]))
+    for col, step in ramp_cols:
+        frac = x[col] / ramp_tot[step] if ramp_tot[step] > 0 else 0.0
+        shed[ramp, step] = pp.pv_kw[ramp, step] * min(max(frac, 0.0), 1.0)
+    for col, s_, step in z_index:
+        shed[s_, step] = pp.pv_kw[s_, step] * float(np.rint(x[col]))
     return ColgenOutcome(on, shed, float(info.objective_function_value), lower, rounds, last_l, last_extra)

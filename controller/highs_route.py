@@ -279,10 +279,10 @@ def build(
         m = steps_tr.size
         rr = r0 + np.arange(m)
         pos = {int(k): i for i, k in enumerate(steps_tr)}
-        for gg in range(g):
+        for ig in range(g):
             rows_i.append(rr)
-            cols_i.append(lay_b + gg * n + steps_tr)
-            vals.append(np.full(m, pp.p_ewh_kw[gg]))
+            cols_i.append(lay_b + ig * n + steps_tr)
+            vals.append(np.full(m, pp.p_ewh_kw[ig]))
         rmin = np.array([pos[int(k)] for k in steps_min], dtype=np.int64) + r0
         rmax = np.array([pos[int(k)] for k in steps_max], dtype=np.int64) + r0
         for j in range(n_ramp_cols):

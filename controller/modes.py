@@ -187,6 +187,7 @@ def run_day(
     options : base solver options.
     solver : the solve function (default :func:`controller.solve.solve`).
     """
+    solver_fn: Callable[[ControlProblem, SolverOptions], SolveResult]
     if solver is None:
         from controller.solve import solve as solver_fn
     else:

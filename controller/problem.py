@@ -134,8 +134,8 @@ def _check_arrays(issues: list[ValidationIssue], fields: list[tuple[str, object,
     except (TypeError, ValueError):  # ragged or not numeric: field by field below
         stack = None
     if stack is not None and stack.shape == (len(fields), n) and np.isfinite(stack).all():
-        nonneg = np.array([nn for _, _, nn in fields], dtype=bool)
-        if not (stack[nonneg] < 0).any():
+        nonneg_rows = np.array([nn for _, _, nn in fields], dtype=bool)
+        if not (stack[nonneg_rows] < 0).any():
             return
     for name, a, nonneg in fields:
         _check_array(issues, name, a, n, nonneg)
@@ -196,11 +196,11 @@ def validate_problem(p: ControlProblem) -> list[ValidationIssue]:
             issues.append(
                 ValidationIssue(f"{f}.soc_kwh", f"{g.soc_kwh:g} exceeds soc_max_kwh {g.soc_max_kwh:g}")
             )
-    for s, g in enumerate(p.pv_groups):
+    for s, pv in enumerate(p.pv_groups):
         f = f"pv_groups[{s}]"
-        _check_scalar(issues, f"{f}.p_rated_kw", g.p_rated_kw)
-        arrays.append((f"{f}.p_forecast_kw", g.p_forecast_kw, True))
-        if not isinstance(g.control, PvControl):
+        _check_scalar(issues, f"{f}.p_rated_kw", pv.p_rated_kw)
+        arrays.append((f"{f}.p_forecast_kw", pv.p_forecast_kw, True))
+        if not isinstance(pv.control, PvControl):
             issues.append(ValidationIssue(f"{f}.control", f"must be one of {[c.value for c in PvControl]}"))
     _check_arrays(issues, arrays, n)
     return issues

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from fastapi import APIRouter, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from sqlalchemy import text
@@ -28,10 +30,10 @@ def readyz(_: ReadPrincipal, service: ServiceDep, runner: RunnerDep, response: R
     try:
         with service.factory() as session:
             session.execute(text("SELECT 1"))
-        db = "ok"
+        db: Literal["ok", "error"] = "ok"
     except Exception:  # noqa: BLE001 - readiness reports any database failure
         db = "error"
-    pool = "ok" if runner.healthy() else "error"
+    pool: Literal["ok", "error"] = "ok" if runner.healthy() else "error"
     ready = db == "ok" and pool == "ok"
     if not ready:
         response.status_code = 503
