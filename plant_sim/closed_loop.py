@@ -25,6 +25,7 @@ import datetime as dt
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -314,7 +315,7 @@ class ClosedLoop:
         group_kwp = np.array([self.config.kwp_per_bus[m].sum() for m in self.pv_groups])
         # each group's actual PV: its members' own minute series times their kWp, (1440, S) [kW]
         kwp_by_group = self.config.pv_group_matrix().T * self.config.kwp_per_bus[:, None]
-        actual = np.asarray(year.pv_bus_p_kw_per_kwp[sl]) @ kwp_by_group
+        actual = np.asarray(cast(np.ndarray, year.pv_bus_p_kw_per_kwp)[sl]) @ kwp_by_group
         if sc.mode == "perfect":
             fc = pv_perfect_forecast(actual, step, sc.forecast)
         elif sc.mode in ("mpc", "day_ahead"):
@@ -441,8 +442,8 @@ class ClosedLoop:
                     soc,
                     year.p_load_kw[src],
                     year.q_load_kvar[src],
-                    year.pv_bus_p_kw_per_kwp[src],
-                    year.pv_bus_q_kvar_per_kwp[src],
+                    cast(np.ndarray, year.pv_bus_p_kw_per_kwp)[src],
+                    cast(np.ndarray, year.pv_bus_q_kvar_per_kwp)[src],
                     self.draw_day_kwh[hour * 60 : end * 60],
                     on_g,
                     limit,

@@ -32,6 +32,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pandas as pd
@@ -180,7 +181,10 @@ def _read_series(
         if c not in df.columns:
             issues.append(DataIssue(file, c, "missing column"))
     for pat in patterns:
-        cols += sorted((c for c in df.columns if pat.match(c)), key=lambda c: int(pat.match(c).group(1)))
+        cols += sorted(
+            (c for c in df.columns if pat.match(c)),
+            key=lambda c: int(cast(re.Match[str], pat.match(c)).group(1)),
+        )
     cols += [c for c in optional if c in df.columns]
     values = {c: _numeric(df, c, file, issues) for c in cols}
     for c in cols:
@@ -268,8 +272,8 @@ def read_user_year(
         if not p_cols:
             issues.append(DataIssue(str(load_path), "bus_<n>_p_kw", "missing column (no bus load columns)"))
         if q_cols:
-            p_ids = sorted(int(BUS_P_RE.match(c).group(1)) for c in p_cols)
-            q_ids = sorted(int(BUS_Q_RE.match(c).group(1)) for c in q_cols)
+            p_ids = sorted(int(cast(re.Match[str], BUS_P_RE.match(c)).group(1)) for c in p_cols)
+            q_ids = sorted(int(cast(re.Match[str], BUS_Q_RE.match(c)).group(1)) for c in q_cols)
             if p_ids != q_ids:
                 issues.append(
                     DataIssue(

@@ -42,8 +42,8 @@ def bus_positions_m(feeder: Feeder) -> dict[int, np.ndarray]:
     children: dict[int, list[tuple[int, int]]] = {int(b): [] for b in feeder.bus["id"]}
     for b, (p, k) in parent.items():
         children[p].append((k, b))
-    for c in children.values():
-        c.sort()  # line order
+    for kids in children.values():
+        kids.sort()  # line order
     pos = {feeder.slack_bus: np.zeros(2)}
     direction: dict[int, float] = {}  # angle of the line that feeds each bus [rad]
     heads = children[feeder.slack_bus]

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime, timedelta, timezone
+from typing import Any, cast
 
 import numpy as np
 
@@ -79,7 +80,7 @@ class FeederReport:
     p_min_quantile: float
     pv_minute_model: str
     p_min_kw_by_pv_minute_model: dict[str, float]
-    dropped_days: list[dict[str, object]]
+    dropped_days: list[dict[str, Any]]
     filled_minutes: dict[str, int]
     data_start: str
     n_days: int
@@ -177,8 +178,8 @@ def build_feeder_report(
         engine,
         year.p_load_kw + ewh_kw,
         year.q_load_kvar,
-        year.pv_bus_p_kw_per_kwp,
-        year.pv_bus_q_kvar_per_kwp,
+        cast(np.ndarray, year.pv_bus_p_kw_per_kwp),
+        cast(np.ndarray, year.pv_bus_q_kvar_per_kwp),
         kwp,
         rise_limit_pu,
         quantile=p_min_quantile,
@@ -192,8 +193,8 @@ def build_feeder_report(
             engine,
             other.p_load_kw + ewh_kw,
             other.q_load_kvar,
-            other.pv_bus_p_kw_per_kwp,
-            other.pv_bus_q_kvar_per_kwp,
+            cast(np.ndarray, other.pv_bus_p_kw_per_kwp),
+            cast(np.ndarray, other.pv_bus_q_kvar_per_kwp),
             kwp,
             rise_limit_pu,
             quantile=p_min_quantile,

@@ -218,7 +218,7 @@ class PowerFlowEngine:
             raise ValueError("p_kw and q_kvar must be finite")
         n_t = p.shape[0]
         v_slack = float(self.feeder.v_slack_pu)
-        v_out = np.empty((n_t, n_load), dtype=v_dtype) if keep_v else None
+        v_out: np.ndarray | None = np.empty((n_t, n_load), dtype=v_dtype) if keep_v else None
         v_max = np.empty(n_t)
         v_min = np.empty(n_t)
         p_slack = np.empty(n_t)

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -565,7 +566,7 @@ def select_days(year: ReferenceYear, start_day: int, n_days: int) -> ReferenceYe
         gap_report=year.gap_report,
         source=year.source,
         params=year.params,
-        pv_bus_p_kw_per_kwp=year.pv_bus_p_kw_per_kwp[m],
-        pv_bus_q_kvar_per_kwp=year.pv_bus_q_kvar_per_kwp[m],
+        pv_bus_p_kw_per_kwp=cast(np.ndarray, year.pv_bus_p_kw_per_kwp)[m],
+        pv_bus_q_kvar_per_kwp=cast(np.ndarray, year.pv_bus_q_kvar_per_kwp)[m],
         pv_minute_model=year.pv_minute_model,
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any, cast
 
 import typer
 
@@ -92,9 +92,9 @@ def feeder_report(
             if not all(own):
                 raise _fail("--load, --pv and --prices go together (your own data replaces all three)")
             year = load_user_year(
-                load,
-                pv,
-                prices,
+                cast(Path, load),
+                cast(Path, pv),
+                cast(Path, prices),
                 hot_water_path=hot_water,
                 pv_minute_model=pv_minute_model,
                 site_positions_m=sites,
@@ -172,7 +172,7 @@ _SUMMARY_ROWS = (
 )
 
 
-def _print_summary(summary: dict[str, object]) -> None:
+def _print_summary(summary: dict[str, Any]) -> None:
     typer.echo(
         f"\npvdr simulate: {summary['mode']}, {summary['penetration_pct']:.0f} % penetration "
         f"({summary['kwp_per_household']:.3f} kWp per household), {summary['days']} days\n"

@@ -13,6 +13,7 @@ import os
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from plant_sim.reproduce.scenarios import Task, task_key
 
@@ -37,7 +38,7 @@ class ResultCache:
         k = self.key(task)
         return self.directory / k[:2] / f"{k}.json"
 
-    def get(self, task: Task) -> dict[str, object] | None:
+    def get(self, task: Task) -> dict[str, Any] | None:
         """The stored result of ``task``, or ``None`` (missing or unreadable entries count as missing)."""
         p = self.path(task)
         try:
@@ -48,7 +49,7 @@ class ResultCache:
             return None
         return entry["result"]
 
-    def put(self, task: Task, result: dict[str, object]) -> Path:
+    def put(self, task: Task, result: dict[str, Any]) -> Path:
         """Store ``result`` for ``task`` atomically; returns the entry's path."""
         p = self.path(task)
         p.parent.mkdir(parents=True, exist_ok=True)
@@ -111,14 +112,14 @@ class CachedRunner:
         self,
         engine,
         cache: ResultCache | None,
-        fn: Callable[[Task], dict[str, object]],
-        on_done: Callable[[Task, dict[str, object], bool], None] | None = None,
+        fn: Callable[[Task], dict[str, Any]],
+        on_done: Callable[[Task, dict[str, Any], bool], None] | None = None,
     ):
         self.engine, self.cache, self.fn, self.on_done = engine, cache, fn, on_done
         self.n_run = 0
         self.n_cached = 0
 
-    def lookup(self, task: Task) -> dict[str, object] | None:
+    def lookup(self, task: Task) -> dict[str, Any] | None:
         """The cached result of ``task`` (counted and reported as cached), or ``None``."""
         hit = self.cache.get(task) if self.cache is not None else None
         if hit is not None:
@@ -127,7 +128,7 @@ class CachedRunner:
                 self.on_done(task, hit, True)
         return hit
 
-    def record(self, task: Task, result: dict[str, object]) -> None:
+    def record(self, task: Task, result: dict[str, Any]) -> None:
         """Store a freshly computed result (counted and reported as run)."""
         if self.cache is not None:
             self.cache.put(task, result)
@@ -135,9 +136,9 @@ class CachedRunner:
         if self.on_done is not None:
             self.on_done(task, result, False)
 
-    def run(self, tasks: Sequence[Task]) -> list[dict[str, object]]:
+    def run(self, tasks: Sequence[Task]) -> list[dict[str, Any]]:
         """Results of ``tasks`` in order; duplicates run once, cached ones not at all."""
-        results: dict[Task, dict[str, object]] = {}
+        results: dict[Task, dict[str, Any]] = {}
         missing: list[Task] = []
         for t in tasks:
             if t in results or t in missing:

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -63,7 +64,7 @@ class SearchResult:
         """Passing penetrations above the lowest failing one [-] (empty for a monotone outcome)."""
         return passes_above_failure(self.history)
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         above = self.passes_above_failure
         return {
             "method": "k_section",
@@ -169,7 +170,7 @@ class CriterionBracket:
         """``hi - value`` [-] (``inf`` when capped)."""
         return self.hi - self.value
 
-    def to_dict(self, floor: float = 0.0) -> dict[str, object]:
+    def to_dict(self, floor: float = 0.0) -> dict[str, Any]:
         return {
             "value_pct": 100.0 * self.value,
             "lo_pct": 100.0 * self.value,
@@ -238,7 +239,7 @@ class ScanResult:
         """The hosting capacity of ``criterion`` [-]."""
         return self.criteria[criterion].value
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "method": "scan_refine",
             "start_pct": 100.0 * self.start,
@@ -356,7 +357,7 @@ def scan_refine(
         failed = [x.hi for x in b.values() if not x.capped]
         reach = max(failed) + margin_steps * step + _EPS if failed else math.inf
         lead = b[names[0]].hi + margin_steps * step + _EPS  # inf while the first criterion passes
-        batch = []
+        batch: list[float] = []
         p = last
         while len(batch) < k and p < top - _EPS:
             nxt = next(g for g in grid if g > p + _EPS)
@@ -394,7 +395,7 @@ def scan_refine(
     return ScanResult(brackets(), history, rounds, scan_rounds, start, step, res, floor)
 
 
-def drive(gen: Generator, evaluate: Callable[[list[float]], Sequence[object]]):
+def drive(gen: Generator[list[float], Any, Any], evaluate: Callable[[list[float]], Sequence[Any]]) -> Any:
     """Run a search generator with ``evaluate(penetrations) -> outcomes`` (one call per round).
 
     Returns the generator's result (:class:`SearchResult` or :class:`ScanResult`).

@@ -23,8 +23,9 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -152,7 +153,7 @@ class Configuration:
             return dachcz
         return math.ceil(dachcz / self.scan_step - 1e-9) * self.scan_step
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["ewh_demand_kwh_per_household_day"] = self.demand_kwh_per_household_day()
         for key in ("scan_step", "lc_resolution"):
@@ -222,7 +223,7 @@ def configurations(st: Settings, v: Variant, households_with_ewh: int) -> list[C
     return out
 
 
-def controller_answers(results: list[dict[str, object]]) -> dict[str, object]:
+def controller_answers(results: list[dict[str, Any]]) -> dict[str, Any]:
     """How the controller answered over all closed-loop runs: counts per decision source.
 
     ``optimal`` = proven optimal; ``incumbent`` = best plan at the solver's time limit (depends on the
@@ -246,7 +247,7 @@ def controller_answers(results: list[dict[str, object]]) -> dict[str, object]:
     }
 
 
-def p_min_entry(result: dict[str, object] | None, override_kw: float | None) -> dict[str, object]:
+def p_min_entry(result: dict[str, Any] | None, override_kw: float | None) -> dict[str, Any]:
     """The backflow limit of a configuration: derived (a ``backflow_limit`` result) or the user's."""
     if override_kw is not None:
         return {"p_min_kw": float(override_kw), "derived": False, "quantile": None}
@@ -260,14 +261,14 @@ def p_min_entry(result: dict[str, object] | None, override_kw: float | None) -> 
     }
 
 
-def _row_at(rows: list[dict[str, object]], pen: float) -> dict[str, object] | None:
+def _row_at(rows: list[dict[str, Any]], pen: float) -> dict[str, Any] | None:
     for row in rows:
         if abs(float(row["penetration_pct"]) - 100.0 * pen) < 1e-6:
             return row
     return None
 
 
-def dr_points(scan: ScanResult, rows: list[dict[str, object]]) -> dict[str, dict[str, object]]:
+def dr_points(scan: ScanResult, rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per DR criterion: the evaluated run at its hosting capacity and at its first failure above it.
 
     ``at`` is ``None`` when the capacity is the search's floor (zero PV: nothing runs, nothing is shed);
@@ -288,13 +289,13 @@ def table1_entry(
     dachcz_pct: float,
     dachcz_kwp_hh: float,
     lc: SearchResult,
-    lc_rows: list[dict[str, object]],
+    lc_rows: list[dict[str, Any]],
     dr: ScanResult,
-    dr_rows: list[dict[str, object]],
-    p_min: dict[str, object],
+    dr_rows: list[dict[str, Any]],
+    p_min: dict[str, Any],
     capacity_factor: float,
     consumption_kwh_per_household_year: float,
-) -> dict[str, object]:
+) -> dict[str, Any]:
     """Table I of one configuration and its searches, as in ``results.json`` (pure)."""
     hc = {"dachcz": dachcz_pct, "load_correlation": 100.0 * lc.value}
     hc.update({c: 100.0 * dr.value(c) for c in sweeps.DR_CRITERIA})
@@ -339,17 +340,15 @@ class _ConfigRun:
     """Book-keeping of one configuration while its tasks run."""
 
     cfg: Configuration
-    base: dict[str, object]
+    base: dict[str, Any]
     consumption: float
     dachcz_pct: float
     priority: int
-    p_min: dict[str, object] | None = None
-    searches: dict[str, object] = field(default_factory=dict)
-    rows: dict[str, list[dict[str, object]]] = field(
-        default_factory=lambda: {"load_correlation": [], "dr": []}
-    )
+    p_min: dict[str, Any] | None = None
+    searches: dict[str, Generator[list[float], Any, Any]] = field(default_factory=dict)
+    rows: dict[str, list[dict[str, Any]]] = field(default_factory=lambda: {"load_correlation": [], "dr": []})
     rounds: dict[str, int] = field(default_factory=lambda: {"load_correlation": 0, "dr": 0})
-    found: dict[str, object] = field(default_factory=dict)
+    found: dict[str, Any] = field(default_factory=dict)
 
 
 def reproduce(
@@ -357,7 +356,7 @@ def reproduce(
     runner: CachedRunner,
     settings: Settings | None = None,
     say: Callable[[str], None] | None = None,
-) -> dict[str, object]:
+) -> dict[str, Any]:
     """Run the reproduction and return the content of ``results.json`` (figures are drawn by report).
 
     Parameters
@@ -387,7 +386,7 @@ def reproduce(
 
     runs: dict[str, _ConfigRun] = {}
     for cfg in configurations(st, v, households_with_ewh):
-        base: dict[str, object] = {
+        base: dict[str, Any] = {
             "p_max_kw": st.p_max_kw,
             "seed": 0,
             "data_seed": st.data_seed,
@@ -406,26 +405,26 @@ def reproduce(
         )
     head = next(c for c in runs.values() if c.cfg.headline)
 
-    got: dict[str, list[dict[str, object]]] = {}
-    every: list[dict[str, object]] = []
+    got: dict[str, list[dict[str, Any]]] = {}
+    every: list[dict[str, Any]] = []
     queue = TaskQueue(runner)
     make = {
         "load_correlation": lambda c, p: sweeps.load_correlation_task(v.search_blocks, c.base, p),
         "dr": lambda c, p: sweeps.dr_task(v.search_blocks, c.base, p),
     }
 
-    def outcome(name: str, r: dict[str, object]) -> object:
+    def outcome(name: str, r: dict[str, Any]) -> object:
         return (
             sweeps.load_correlation_passes(r) if name == "load_correlation" else sweeps.dr_criteria(r, limit)
         )
 
-    def row(name: str, p: float, r: dict[str, object]) -> dict[str, object]:
+    def row(name: str, p: float, r: dict[str, Any]) -> dict[str, Any]:
         if name == "load_correlation":
             return sweeps.load_correlation_run_row(p, r)
         return sweeps.dr_run_row(p, r, limit)
 
-    def collect(key: str) -> Callable[[list[dict[str, object]]], None]:
-        def done(out: list[dict[str, object]]) -> None:
+    def collect(key: str) -> Callable[[list[dict[str, Any]]], None]:
+        def done(out: list[dict[str, Any]]) -> None:
             got[key] = out
             every.extend(out)
 
@@ -441,7 +440,7 @@ def reproduce(
             lambda outs: search_answered(c, name, points, outs),
         )
 
-    def search_answered(c: _ConfigRun, name: str, points: list[float], outs: list[dict[str, object]]) -> None:
+    def search_answered(c: _ConfigRun, name: str, points: list[float], outs: list[dict[str, Any]]) -> None:
         every.extend(outs)
         c.rows[name].extend(row(name, p, r) for p, r in zip(points, outs, strict=True))
         try:
@@ -452,7 +451,7 @@ def reproduce(
             return
         search_round(c, name, nxt)
 
-    def search_done(c: _ConfigRun, name: str, res: object) -> None:
+    def search_done(c: _ConfigRun, name: str, res: Any) -> None:  # SearchResult or ScanResult
         if name == "load_correlation":
             say(f"[{c.cfg.name}] load correlation search done: {100 * res.value:.2f} %")
             return
@@ -465,7 +464,7 @@ def reproduce(
             say(f"Table II at the DR hosting capacity ({100 * p_dr:.2f} %): {len(tasks)} tasks")
             queue.add(tasks, PRIORITY_AFTER_SEARCH, collect("fc_dr"))
 
-    def start(c: _ConfigRun, bf: dict[str, object] | None) -> None:
+    def start(c: _ConfigRun, bf: dict[str, Any] | None) -> None:
         c.p_min = p_min_entry(bf, st.p_min_kw)
         c.base["p_min_kw"] = c.p_min["p_min_kw"]
         how = "given" if st.p_min_kw is not None else f"derived, quantile {c.p_min['quantile']:g}"
@@ -505,7 +504,11 @@ def reproduce(
             continue
         task = sweeps.backflow_limit_task(v.backflow_blocks, c.base, st.p_min_quantile)
         say(f"[{c.cfg.name}] backflow limit: deriving p_min")
-        queue.add([task], c.priority, lambda outs, c=c: start(c, outs[0]))
+
+        def backflow_done(outs: list[dict[str, Any]], c: _ConfigRun = c) -> None:
+            start(c, outs[0])
+
+        queue.add([task], c.priority, backflow_done)
     queue.run()
 
     # ------------------------------------------------------------------------------ numbers
@@ -541,7 +544,7 @@ def reproduce(
     zero = [r for r in loss_rows if r["penetration_pct"] == 0.0]
     no_dr = sw_r[-1]
 
-    def table2(mode: str) -> dict[str, object]:
+    def table2(mode: str) -> dict[str, Any]:
         return {
             "energy_shed_increase_pct": fc70[mode]["energy_shed_increase_pct"],
             "total_cost_increase_pct": fc70[mode]["total_cost_increase_pct"],

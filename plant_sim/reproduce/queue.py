@@ -16,11 +16,12 @@ import heapq
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from plant_sim.reproduce.cache import CachedRunner, cost_rank
 from plant_sim.reproduce.scenarios import Task
 
-Done = Callable[[list[dict[str, object]]], None]
+Done = Callable[[list[dict[str, Any]]], None]
 
 
 @dataclass
@@ -44,7 +45,7 @@ class TaskQueue:
         self.in_flight = max(1, in_flight or int(getattr(runner.engine, "n_workers", 1)))
         self._heap: list[tuple[int, float, int, Task]] = []
         self._seq = itertools.count()
-        self._results: dict[Task, dict[str, object]] = {}
+        self._results: dict[Task, dict[str, Any]] = {}
         self._queued: dict[Task, int] = {}  # waiting or running tasks -> their most urgent priority
         self._started: set[Task] = set()
         self._waiting: dict[Task, list[_Group]] = {}

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -42,7 +42,7 @@ FIGURES = {
 }
 
 
-def _fmt(x: object, spec: str = ".2f", none: str = "n/a") -> str:
+def _fmt(x: Any, spec: str = ".2f", none: str = "n/a") -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return none
     return format(float(x), spec)

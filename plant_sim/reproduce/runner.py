@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Any
 
 import numpy as np
 
@@ -78,21 +79,21 @@ def _year(data_seed: int, pv_minute_model: str):
     return load_reference_year(seed=data_seed, pv_minute_model=pv_minute_model)
 
 
-def _ewh_params(params: dict[str, object]):
+def _ewh_params(params: dict[str, Any]):
     from plant_sim.ewh import EwhParams
 
     demand = params.get("ewh_demand_kwh_per_household_day")
     return EwhParams() if demand is None else EwhParams(demand_kwh_per_household_day=float(demand))
 
 
-def _scenario_kwargs(params: dict[str, object]) -> dict[str, object]:
+def _scenario_kwargs(params: dict[str, Any]) -> dict[str, Any]:
     """Task scenario fields -> :class:`~plant_sim.closed_loop.Scenario` keyword arguments."""
     out = {k: v for k, v in params.items() if k not in ("ewh_demand_kwh_per_household_day", "p_min_quantile")}
     out["ewh"] = _ewh_params(params)
     return out
 
 
-def combine_summaries(parts: list[dict[str, object]]) -> dict[str, object]:
+def combine_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
     """Combine per-block summaries into one (sums, day-weighted means, extremes).
 
     Parameters
@@ -107,7 +108,7 @@ def combine_summaries(parts: list[dict[str, object]]) -> dict[str, object]:
     """
     if not parts:
         raise ValueError("no summaries to combine")
-    out: dict[str, object] = dict(parts[0])
+    out: dict[str, Any] = dict(parts[0])
     days = sum(int(p["days"]) for p in parts)
     out["days"] = days
     for k in _EXTENSIVE:
@@ -141,7 +142,7 @@ def combine_summaries(parts: list[dict[str, object]]) -> dict[str, object]:
     return out
 
 
-def _loop_results(task: Task, client_factory: ClientFactory, **override: object):
+def _loop_results(task: Task, client_factory: ClientFactory, **override: Any):
     """Yield the :class:`~plant_sim.closed_loop.LoopResult` of every block of ``task``."""
     from plant_sim.closed_loop import ClosedLoop, Scenario
 
@@ -153,7 +154,7 @@ def _loop_results(task: Task, client_factory: ClientFactory, **override: object)
             yield ClosedLoop(year, feeder, sc, client).run()
 
 
-def run_loop(task: Task, client_factory: ClientFactory) -> dict[str, object]:
+def run_loop(task: Task, client_factory: ClientFactory) -> dict[str, Any]:
     """Closed loop over every block of ``task`` against a controller of ``client_factory``; the combined
     summary."""
     from plant_sim.summary import summarise
@@ -204,18 +205,18 @@ SCHEDULE_PV_MINUTE_MODEL = "interpolated"
 def _schedule_task(task: Task) -> Task:
     """The no-DR schedule task of a load-correlation or backflow-limit task (PV and limits ignored)."""
     params = task.params
-    base = {k: params[k] for k in ("seed", "ewh_demand_kwh_per_household_day") if k in params}
+    base: dict[str, Any] = {k: params[k] for k in ("seed", "ewh_demand_kwh_per_household_day") if k in params}
     base.update(mode="no_dr", guard=False)
     return Task("loop", tuple(sorted(base.items())), task.blocks, task.data_seed, SCHEDULE_PV_MINUTE_MODEL)
 
 
-def _consumption_kwh_per_household(year, params: dict[str, object]) -> float:
+def _consumption_kwh_per_household(year, params: dict[str, Any]) -> float:
     return year.passive_kwh_per_household_year + 365.0 * _ewh_params(params).demand_kwh_per_household_day
 
 
 def run_load_correlation(
     task: Task, client_factory: ClientFactory, v_rise_limit_pu: float = 0.03
-) -> dict[str, object]:
+) -> dict[str, Any]:
     """Voltage-rise violations with actual load and PV, EWHs on the no-DR schedule, no guard.
 
     Returns
@@ -265,7 +266,7 @@ BACKFLOW_LIMIT_PENETRATIONS: tuple[float, ...] = (0.4, 0.6, 0.8, 1.0)
 
 def run_backflow_limit(
     task: Task, client_factory: ClientFactory, v_rise_limit_pu: float = 0.03
-) -> dict[str, object]:
+) -> dict[str, Any]:
     """The backflow limit for the task's PV minute model and heaters (no-DR schedule, task's days).
 
     Returns
@@ -308,7 +309,7 @@ def run_backflow_limit(
     }
 
 
-def run_task(task: Task, client_factory: ClientFactory) -> dict[str, object]:
+def run_task(task: Task, client_factory: ClientFactory) -> dict[str, Any]:
     """Run ``task`` against controllers opened by ``client_factory`` (e.g.
     :func:`api.inprocess.direct_client`, chosen by the caller) and return its summary; every value is a
     JSON number, string, list or dict."""

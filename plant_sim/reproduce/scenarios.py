@@ -22,6 +22,7 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -101,11 +102,11 @@ class Task:
             raise ValueError(f"blocks must be non-empty (start_day >= 0, n_days >= 1), got {self.blocks}")
 
     @property
-    def params(self) -> dict[str, object]:
+    def params(self) -> dict[str, Any]:
         """The scenario fields as a dict."""
         return dict(self.scenario)
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "kind": self.kind,
             "scenario": self.params,
@@ -131,7 +132,7 @@ def make_task(
     blocks: tuple[tuple[int, int], ...],
     data_seed: int = 0,
     pv_minute_model: str = "wvm",
-    **scenario: object,
+    **scenario: Any,
 ) -> Task:
     """Build a :class:`Task`; penetrations are rounded to 1e-6 so that searches hit the cache exactly."""
     if "penetration" in scenario:
@@ -139,7 +140,11 @@ def make_task(
     if "c_sw_eur" in scenario:
         scenario["c_sw_eur"] = float(scenario["c_sw_eur"])
     return Task(
-        kind, tuple(sorted(scenario.items())), tuple(tuple(b) for b in blocks), data_seed, pv_minute_model
+        kind,
+        tuple(sorted(scenario.items())),
+        cast("tuple[tuple[int, int], ...]", tuple(tuple(b) for b in blocks)),
+        data_seed,
+        pv_minute_model,
     )
 
 
@@ -235,7 +240,7 @@ class Variant:
     forecast_seeds_at_dr: tuple[int, ...] = (0,)
     notes: tuple[str, ...] = field(default_factory=tuple)
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         for key in ("blocks", "search_blocks", "forecast_blocks", "backflow_blocks"):
             d[key] = [list(b) for b in getattr(self, key)]

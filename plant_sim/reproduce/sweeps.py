@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from plant_sim.reproduce.scenarios import STUDY_PENETRATION, Task, make_task
 
 Blocks = tuple[tuple[int, int], ...]
-Result = dict[str, object]
+Result = dict[str, Any]
 
 #: Individual control: one group per unit (20 EWHs, 20 PV units on the reference feeder) [-].
 INDIVIDUAL_GROUPS = 20
@@ -49,7 +50,7 @@ SCENARIO_DEFAULTS = {
 }
 
 
-def loop(blocks: Blocks, base: dict[str, object], **kw: object) -> Task:
+def loop(blocks: Blocks, base: dict[str, Any], **kw: Any) -> Task:
     """A closed-loop task on ``blocks`` with ``base`` settings overridden by ``kw`` (defaults left out)."""
     fields = {**base, **kw}
     for key, default in SCENARIO_DEFAULTS.items():
@@ -63,7 +64,7 @@ def loop(blocks: Blocks, base: dict[str, object], **kw: object) -> Task:
 
 
 # ------------------------------------------------------------------------------------------- hosting
-def load_correlation_task(blocks: Blocks, base: dict[str, object], penetration: float) -> Task:
+def load_correlation_task(blocks: Blocks, base: dict[str, Any], penetration: float) -> Task:
     """Load correlation at ``penetration``: no-DR EWH schedule, guard off (violations counted)."""
     kw = {k: v for k, v in base.items() if k != "mode"}
     return make_task(
@@ -71,7 +72,7 @@ def load_correlation_task(blocks: Blocks, base: dict[str, object], penetration: 
     )
 
 
-def dr_task(blocks: Blocks, base: dict[str, object], penetration: float) -> Task:
+def dr_task(blocks: Blocks, base: dict[str, Any], penetration: float) -> Task:
     """With DR at ``penetration``: closed loop, perfect forecast, guard on."""
     return loop(blocks, base, mode="perfect", guard=True, penetration=penetration)
 
@@ -80,7 +81,7 @@ def dr_task(blocks: Blocks, base: dict[str, object], penetration: float) -> Task
 _BACKFLOW_FIELDS = ("pv_minute_model", "data_seed", "seed", "ewh_demand_kwh_per_household_day")
 
 
-def backflow_limit_task(blocks: Blocks, base: dict[str, object], p_min_quantile: float = 0.0) -> Task:
+def backflow_limit_task(blocks: Blocks, base: dict[str, Any], p_min_quantile: float = 0.0) -> Task:
     """The backflow limit ``p_min_kw`` of a configuration, derived with the no-DR heater schedule.
 
     ``p_min_quantile`` is the share of violating minutes allowed above the limit [-] (0: every minute
@@ -149,7 +150,7 @@ def guard_split(result: Result) -> dict[str, float]:
     }
 
 
-def dr_run_row(penetration: float, result: Result, curtailment_limit_pct: float) -> dict[str, object]:
+def dr_run_row(penetration: float, result: Result, curtailment_limit_pct: float) -> dict[str, Any]:
     """One evaluated point of a DR search: its outcome for every criterion and what made it."""
     return {
         "penetration_pct": 100.0 * float(penetration),
@@ -165,7 +166,7 @@ def dr_run_row(penetration: float, result: Result, curtailment_limit_pct: float)
     }
 
 
-def load_correlation_run_row(penetration: float, result: Result) -> dict[str, object]:
+def load_correlation_run_row(penetration: float, result: Result) -> dict[str, Any]:
     """One evaluated point of a load-correlation search."""
     return {
         "penetration_pct": 100.0 * float(penetration),
@@ -176,12 +177,12 @@ def load_correlation_run_row(penetration: float, result: Result) -> dict[str, ob
 
 
 # -------------------------------------------------------------------------------------------- losses
-def losses_tasks(blocks: Blocks, base: dict[str, object], penetrations_pct: Sequence[float]) -> list[Task]:
+def losses_tasks(blocks: Blocks, base: dict[str, Any], penetrations_pct: Sequence[float]) -> list[Task]:
     """Closed loop with DR at every penetration of the losses figure (the DR search's task: shared runs)."""
     return [dr_task(blocks, base, p / 100.0) for p in penetrations_pct]
 
 
-def losses_rows(penetrations_pct: Sequence[float], results: Sequence[Result]) -> list[dict[str, object]]:
+def losses_rows(penetrations_pct: Sequence[float], results: Sequence[Result]) -> list[dict[str, Any]]:
     return [
         {
             "penetration_pct": float(p),
@@ -196,7 +197,7 @@ def losses_rows(penetrations_pct: Sequence[float], results: Sequence[Result]) ->
     ]
 
 
-def min_loss_penetration_pct(rows: Sequence[dict[str, object]]) -> float:
+def min_loss_penetration_pct(rows: Sequence[dict[str, Any]]) -> float:
     """Penetration of minimum losses [%]: vertex of the parabola through the lowest point and its neighbours.
 
     Falls back to the lowest point itself at the ends of the grid or when the three points are not convex.
@@ -214,7 +215,7 @@ def min_loss_penetration_pct(rows: Sequence[dict[str, object]]) -> float:
 
 
 # ------------------------------------------------------------------------------------------ grouping
-def grouping_tasks(blocks: Blocks, base: dict[str, object], n_groups: Sequence[int]) -> list[Task]:
+def grouping_tasks(blocks: Blocks, base: dict[str, Any], n_groups: Sequence[int]) -> list[Task]:
     """At 70 %: EWH groups varied (PV individual), then PV groups varied (EWH individual)."""
     ewh = [
         loop(blocks, base, mode="perfect", penetration=STUDY_PENETRATION, n_ewh_groups=g) for g in n_groups
@@ -223,12 +224,12 @@ def grouping_tasks(blocks: Blocks, base: dict[str, object], n_groups: Sequence[i
     return ewh + pv + [reference_task(blocks, base)]
 
 
-def reference_task(blocks: Blocks, base: dict[str, object]) -> Task:
+def reference_task(blocks: Blocks, base: dict[str, Any]) -> Task:
     """Individual control, no switching penalty, perfect forecast, 70 % (the sweeps' reference)."""
     return loop(blocks, base, mode="perfect", penetration=STUDY_PENETRATION)
 
 
-def grouping_rows(n_groups: Sequence[int], results: Sequence[Result]) -> list[dict[str, object]]:
+def grouping_rows(n_groups: Sequence[int], results: Sequence[Result]) -> list[dict[str, Any]]:
     n = len(n_groups)
     ref = results[2 * n]
     rows = []
@@ -251,13 +252,13 @@ def grouping_rows(n_groups: Sequence[int], results: Sequence[Result]) -> list[di
 
 
 # ---------------------------------------------------------------------------------- switching penalty
-def switching_tasks(blocks: Blocks, base: dict[str, object], c_sw_eur: Sequence[float]) -> list[Task]:
+def switching_tasks(blocks: Blocks, base: dict[str, Any], c_sw_eur: Sequence[float]) -> list[Task]:
     """At 70 %: every switching penalty, then the no-DR (spot-only) schedule without penalty."""
     sweep = [loop(blocks, base, mode="perfect", penetration=STUDY_PENETRATION, c_sw_eur=c) for c in c_sw_eur]
     return [*sweep, loop(blocks, base, mode="no_dr", penetration=STUDY_PENETRATION, c_sw_eur=0.0)]
 
 
-def switching_rows(c_sw_eur: Sequence[float], results: Sequence[Result]) -> list[dict[str, object]]:
+def switching_rows(c_sw_eur: Sequence[float], results: Sequence[Result]) -> list[dict[str, Any]]:
     ref = results[int(np.argmin(c_sw_eur))]
     return [
         {
@@ -276,7 +277,7 @@ def switching_rows(c_sw_eur: Sequence[float], results: Sequence[Result]) -> list
 
 # ------------------------------------------------------------------------------------------ Table II
 def forecast_tasks(
-    blocks: Blocks, base: dict[str, object], penetration: float, seeds: Sequence[int]
+    blocks: Blocks, base: dict[str, Any], penetration: float, seeds: Sequence[int]
 ) -> list[Task]:
     """Perfect, MPC and day-ahead at ``penetration`` for every seed (the same seed sets the initial SoC)."""
     return [
@@ -299,14 +300,14 @@ def _spread(values: Sequence[float | None]) -> dict[str, float | None]:
     }
 
 
-def forecast_rows(penetration: float, seeds: Sequence[int], results: Sequence[Result]) -> dict[str, object]:
+def forecast_rows(penetration: float, seeds: Sequence[int], results: Sequence[Result]) -> dict[str, Any]:
     """Per seed and aggregated: increase of MPC and day-ahead over perfect in energy shed and total cost.
 
     ``perfect``, ``mpc`` and ``day_ahead`` also hold the seed means of the shed, its split (planned,
     guard) and the guard's heater energy [kWh].
     """
-    out: dict[str, object] = {"penetration_pct": 100.0 * penetration}
-    split_keys = ("energy_shed_kwh", "energy_shed_planned_kwh", "energy_shed_realtime_kwh")
+    out: dict[str, Any] = {"penetration_pct": 100.0 * penetration}
+    split_keys: tuple[str, ...] = ("energy_shed_kwh", "energy_shed_planned_kwh", "energy_shed_realtime_kwh")
     split_keys += ("guard_heater_energy_kwh",)
 
     def means(j: int) -> dict[str, float]:
