@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo feeder-report test lint bench clean data
+.PHONY: demo feeder-report test test-fast typecheck lint bench clean data
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,11 +20,20 @@ demo: $(STAMP)
 feeder-report: $(STAMP)
 	$(BIN)/pvdr feeder-report
 
-## The whole test suite (ruff first).
+## The whole test suite (ruff and mypy first).
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/mypy
 	$(BIN)/pytest -q
+
+## The tests not marked slow (no end-to-end reproduction, no multi-process runs), for quick edits.
+test-fast: $(STAMP)
+	$(BIN)/pytest -q -m "not slow"
+
+## Static types of the packages (pyproject.toml [tool.mypy]).
+typecheck: $(STAMP)
+	$(BIN)/mypy
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
