@@ -305,14 +305,6 @@ def simulate(
             )
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @app.command("demo")
 def demo(
     out: Annotated[Path, typer.Option(help="Directory for the results and plots.")] = Path("out/demo"),
@@ -322,37 +314,26 @@ def demo(
     mode: Annotated[str, typer.Option(help="perfect, day_ahead, mpc or no_dr.")] = "mpc",
 ) -> None:
     """The closed-loop demo: start `pvdr serve`, run the plant against it over HTTP, stop the service."""
-    import subprocess
     import tempfile
-    import time
-
-    import httpx
 
     from api.auth import ALL_FEEDERS, provision_key
+    from api.launch import free_port, launch_service, stop_service, wait_healthy
 
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="pvdr-demo-") as tmp:
         url_db = f"sqlite:///{Path(tmp) / 'controller.sqlite'}"
         _, token = provision_key(url_db, "admin", [ALL_FEEDERS], "demo")
-        port = _free_port()
+        port = free_port()
         url = f"http://127.0.0.1:{port}"
         typer.echo(f"... starting the controller service: pvdr serve --port {port}", err=True)
-        cmd = [sys.executable, "-m", "pvdr", "serve", "--port", str(port), "--database-url", url_db]
-        service = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        log_path = Path(tmp) / "controller.log"
+        service = launch_service(port, log_path, ["--database-url", url_db])
         try:
-            deadline = time.monotonic() + 60.0
-            while True:
-                if service.poll() is not None:
-                    err = service.stderr.read().decode(errors="replace") if service.stderr else ""
-                    raise _fail(f"the controller service exited at start-up:\n{err}")
-                try:
-                    if httpx.get(f"{url}/healthz", timeout=1.0).status_code == 200:
-                        break
-                except httpx.HTTPError:
-                    pass
-                if time.monotonic() > deadline:
-                    raise _fail("the controller service did not become healthy within 60 s")
-                time.sleep(0.2)
+            try:
+                wait_healthy(url, service, timeout_s=60.0, poll_s=0.2)
+            except RuntimeError as exc:
+                log = log_path.read_text(errors="replace")[-4000:]
+                raise _fail(f"the controller service did not start: {exc}\n{log}") from None
             typer.echo(f"... plant simulator -> {url}: {mode}, {days} days from {start}", err=True)
             simulate(
                 mode=mode,
@@ -377,11 +358,7 @@ def demo(
                 pv_minute_model=DEFAULT_PV_MINUTE_MODEL,
             )
         finally:
-            service.terminate()
-            try:
-                service.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                service.kill()
+            stop_service(service)
             typer.echo("... controller service stopped", err=True)
 
 

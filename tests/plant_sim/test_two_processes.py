@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -31,6 +30,7 @@ import pytest
 
 from api.client import ControllerClient
 from api.inprocess import in_process_client
+from api.launch import kill_service, launch_service, wait_healthy
 from plant_sim.closed_loop import ClosedLoop, LoopResult, Scenario
 from plant_sim.feeder_io import load_reference_feeder
 from plant_sim.reference_data import load_reference_year
@@ -75,32 +75,17 @@ class Service:
 
     def start(self, timeout_s: float = 60.0) -> float:
         """Start the process and wait for ``/healthz``; return the start-up time [s]."""
-        t0 = time.monotonic()
-        cmd = [PVDR, "serve", "--host", "127.0.0.1", "--port", str(self.port)]
-        cmd += ["--solver-executor", "thread", "--solver-workers", "1"]
-        with self.log.open("ab") as log:
-            self.proc = subprocess.Popen(
-                cmd, env=self.env(), stdout=log, stderr=subprocess.STDOUT, start_new_session=True
-            )
-        with httpx.Client(base_url=self.url, timeout=2.0) as http:
-            while True:
-                try:
-                    if http.get("/healthz").status_code == 200:
-                        return time.monotonic() - t0
-                except httpx.HTTPError:
-                    pass
-                if self.proc.poll() is not None:
-                    code = self.proc.returncode
-                    raise RuntimeError(f"pvdr serve exited with {code}: {self.log.read_text()}")
-                if time.monotonic() - t0 > timeout_s:
-                    raise RuntimeError("pvdr serve did not become healthy")
-                time.sleep(0.05)
+        args = ["--solver-executor", "thread", "--solver-workers", "1"]
+        self.proc = launch_service(self.port, self.log, args, self.env())
+        try:
+            return wait_healthy(self.url, self.proc, timeout_s, poll_s=0.05)
+        except RuntimeError as exc:
+            raise RuntimeError(f"{exc}: {self.log.read_text()}") from None
 
     def kill(self) -> None:
         """SIGKILL the process (and its process group) and wait for it."""
-        if self.proc is not None and self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait(10.0)
+        if self.proc is not None:
+            kill_service(self.proc)
 
 
 @pytest.fixture
