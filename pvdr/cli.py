@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, cast
 
@@ -217,6 +218,66 @@ def simulate(
     ] = DEFAULT_PV_MINUTE_MODEL,
 ) -> None:
     """Run the plant against the controller in closed loop (over HTTP, or in-process)."""
+    run_simulation(
+        SimulateOptions(
+            mode=mode,
+            penetration=penetration,
+            start=start,
+            days=days,
+            out=out,
+            json_out=json_out,
+            controller_url=controller_url,
+            token=token,
+            feeder_id=feeder_id,
+            seed=seed,
+            c_sw=c_sw,
+            p_min_kw=p_min_kw,
+            p_max_kw=p_max_kw,
+            ewh_groups=ewh_groups,
+            pv_groups=pv_groups,
+            pv_control=pv_control,
+            deadline_s=deadline_s,
+            guard=guard,
+            feeder_file=feeder_file,
+            pv_minute_model=pv_minute_model,
+        )
+    )
+
+
+@dataclass(frozen=True)
+class SimulateOptions:
+    """The options of ``pvdr simulate`` (units as its help texts state); the defaults are the command's."""
+
+    mode: str = "mpc"
+    penetration: float = 0.7
+    start: str | None = None
+    days: int | None = None
+    out: Path | None = None
+    json_out: bool = False
+    controller_url: str | None = None
+    token: str | None = None
+    feeder_id: str | None = None
+    seed: int = 0
+    c_sw: float = 0.0
+    p_min_kw: float | None = None
+    p_max_kw: float = 220.0
+    ewh_groups: int = 20
+    pv_groups: int = 20
+    pv_control: str = "auto"
+    deadline_s: float | None = None
+    guard: bool = True
+    feeder_file: Path | None = None
+    pv_minute_model: str = DEFAULT_PV_MINUTE_MODEL
+
+
+def run_simulation(o: SimulateOptions) -> None:
+    """``pvdr simulate``: the closed loop with options ``o``, its summary printed and written to ``o.out``.
+
+    Raises
+    ------
+    typer.Exit
+        With code 2 and a message naming the option on bad input or a controller error.
+    """
     import contextlib
     import secrets
 
@@ -234,47 +295,46 @@ def simulate(
     from plant_sim.summary import summarise
 
     try:
-        feeder = read_feeder(feeder_file) if feeder_file else load_reference_feeder()
+        feeder = read_feeder(o.feeder_file) if o.feeder_file else load_reference_feeder()
         year = load_reference_year(
-            seed=seed, pv_minute_model=pv_minute_model, site_positions_m=rooftop_positions_m(feeder)
+            seed=o.seed, pv_minute_model=o.pv_minute_model, site_positions_m=rooftop_positions_m(feeder)
         )
-        if p_min_kw is None:
-            p_min_kw = REFERENCE_P_MIN_KW[pv_minute_model]
+        p_min_kw = REFERENCE_P_MIN_KW[o.pv_minute_model] if o.p_min_kw is None else o.p_min_kw
         start_day = 0
-        if start is not None:
+        if o.start is not None:
             try:
-                day = np.datetime64(start, "D")
+                day = np.datetime64(o.start, "D")
             except ValueError:
-                raise _fail(f"--start: not a date (YYYY-MM-DD): {start!r}") from None
+                raise _fail(f"--start: not a date (YYYY-MM-DD): {o.start!r}") from None
             hit = np.flatnonzero(year.day_start.astype("datetime64[D]") == day)
             if hit.size == 0:
-                raise _fail(f"--start: {start} is not among the data's kept days (see pvdr feeder-report)")
+                raise _fail(f"--start: {o.start} is not among the data's kept days (see pvdr feeder-report)")
             start_day = int(hit[0])
         scenario = Scenario(
-            mode=mode,
-            penetration=penetration,
+            mode=o.mode,
+            penetration=o.penetration,
             p_min_kw=p_min_kw,
-            p_max_kw=p_max_kw,
+            p_max_kw=o.p_max_kw,
             start_day=start_day,
-            n_days=days,
-            n_ewh_groups=ewh_groups,
-            n_pv_groups=pv_groups,
-            pv_control=pv_control,
-            c_sw_eur=c_sw,
-            seed=seed,
-            guard=guard,
-            deadline_s=deadline_s,
-            feeder_id=feeder_id or f"sim-{mode.replace('_', '-')}-{secrets.token_hex(3)}",
+            n_days=o.days,
+            n_ewh_groups=o.ewh_groups,
+            n_pv_groups=o.pv_groups,
+            pv_control=o.pv_control,
+            c_sw_eur=o.c_sw,
+            seed=o.seed,
+            guard=o.guard,
+            deadline_s=o.deadline_s,
+            feeder_id=o.feeder_id or f"sim-{o.mode.replace('_', '-')}-{secrets.token_hex(3)}",
         )
     except (PlantSimError, ValueError, OSError) as exc:
         raise _fail(str(exc)) from None
 
     with contextlib.ExitStack() as stack:
-        if controller_url:
-            if not token:
+        if o.controller_url:
+            if not o.token:
                 raise _fail("--controller-url needs --token (or PVDR_TOKEN): an admin key of that service")
-            http = stack.enter_context(httpx.Client(base_url=controller_url, timeout=120.0))
-            client = ControllerClient(http, token, retries=8, backoff_s=0.5)
+            http = stack.enter_context(httpx.Client(base_url=o.controller_url, timeout=120.0))
+            client = ControllerClient(http, o.token, retries=8, backoff_s=0.5)
         else:
             from api.inprocess import in_process_client
 
@@ -283,7 +343,7 @@ def simulate(
             loop = ClosedLoop(year, feeder, scenario, client)
             n_hours = len(loop.days()) * 24
             bar = stack.enter_context(
-                tqdm(total=n_hours, unit="h", desc=f"simulate {mode}", disable=None, leave=False)
+                tqdm(total=n_hours, unit="h", desc=f"simulate {o.mode}", disable=None, leave=False)
             )
             result = loop.run(progress=lambda done, total: bar.update(done - bar.n))
         except ControllerClientError as exc:
@@ -291,16 +351,16 @@ def simulate(
         except ValueError as exc:
             raise _fail(str(exc)) from None
     summary = summarise(result, feeder.has_ewh)
-    summary["controller"] = controller_url or "in-process"
-    if out is not None:
-        write_results(result, summary, out)
-    if json_out:
+    summary["controller"] = o.controller_url or "in-process"
+    if o.out is not None:
+        write_results(result, summary, o.out)
+    if o.json_out:
         typer.echo(json.dumps(summary, indent=2))
     else:
         _print_summary(summary)
-        if out is not None:
+        if o.out is not None:
             typer.echo(
-                f"\nresults in {out}/: minutes.parquet, summary.json, "
+                f"\nresults in {o.out}/: minutes.parquet, summary.json, "
                 "summer_day.png, ewh_soc.png, pv_forecast_h08.png"
             )
 
@@ -335,27 +395,17 @@ def demo(
                 log = log_path.read_text(errors="replace")[-4000:]
                 raise _fail(f"the controller service did not start: {exc}\n{log}") from None
             typer.echo(f"... plant simulator -> {url}: {mode}, {days} days from {start}", err=True)
-            simulate(
-                mode=mode,
-                penetration=penetration,
-                start=start,
-                days=days,
-                out=out,
-                json_out=False,
-                controller_url=url,
-                token=token,
-                feeder_id="demo",
-                seed=0,
-                c_sw=0.0,
-                p_min_kw=None,
-                p_max_kw=220.0,
-                ewh_groups=20,
-                pv_groups=20,
-                pv_control="auto",
-                deadline_s=None,
-                guard=True,
-                feeder_file=None,
-                pv_minute_model=DEFAULT_PV_MINUTE_MODEL,
+            run_simulation(
+                SimulateOptions(
+                    mode=mode,
+                    penetration=penetration,
+                    start=start,
+                    days=days,
+                    out=out,
+                    controller_url=url,
+                    token=token,
+                    feeder_id="demo",
+                )
             )
         finally:
             stop_service(service)
