@@ -49,6 +49,7 @@ from plant_sim.guard import GuardParams
 from plant_sim.plant import PlantConfig, run_block
 from plant_sim.powerflow import PowerFlowEngine
 from plant_sim.reference_data import ReferenceYear
+from plant_sim.timebase import MINUTES_PER_DAY, STEP_MIN, STEPS_PER_DAY, STEPS_PER_HOUR, local_datetime
 
 MODES = ("perfect", "day_ahead", "mpc", "no_dr")
 #: Fields of :class:`~plant_sim.plant.BlockResult` recorded minute by minute into :class:`LoopResult`
@@ -69,10 +70,6 @@ _RECORDED = (
     "v_rise_max_pu",
     "n_nodes_over_limit",
 )
-MINUTES_PER_DAY = 1440
-DT_MIN = 10
-STEPS_PER_DAY = MINUTES_PER_DAY // DT_MIN
-STEPS_PER_HOUR = 60 // DT_MIN
 HOURS_PER_YEAR = 8760.0
 
 
@@ -205,16 +202,6 @@ class LoopResult:
     decision_sources: dict[str, int]
 
 
-def _tz(utc_offset_min: int) -> dt.timezone:
-    return dt.timezone(dt.timedelta(minutes=utc_offset_min))
-
-
-def _as_datetime(t: np.datetime64, utc_offset_min: int) -> dt.datetime:
-    seconds = int(t.astype("datetime64[s]").astype(np.int64))
-    naive = dt.datetime(1970, 1, 1) + dt.timedelta(seconds=seconds)
-    return naive.replace(tzinfo=_tz(utc_offset_min))
-
-
 class ClosedLoop:
     """Drives one controller through ``client`` (any :class:`api.client.ControllerApi`) with the plant of
     ``feeder`` and ``year``."""
@@ -258,7 +245,7 @@ class ClosedLoop:
         self.engine = PowerFlowEngine(feeder)
         self.soc0 = initial_soc_kwh(cap, sc.seed, sc.ewh.soc_init_low_frac, sc.ewh.soc_init_high_frac)
         self.draw_day_kwh = draw_kwh_1min(year.hot_water_profile, self.demand_kwh_day)  # (1440, n)
-        self.draw_step_kwh = draw_kwh_per_step(year.hot_water_profile, self.demand_kwh_day, DT_MIN)
+        self.draw_step_kwh = draw_kwh_per_step(year.hot_water_profile, self.demand_kwh_day, STEP_MIN)
         self._plan_cache: tuple | None = None
 
     # ----------------------------------------------------------------------------------------- feeder
@@ -324,7 +311,7 @@ class ClosedLoop:
             fc = pv_perfect_forecast(actual, step, sc.forecast)
         fc = np.asarray(fc).reshape(STEPS_PER_DAY - step, -1)
         load_fc = load_forecast(year.p_load_kw[sl].sum(axis=1), step, sc.seed, d, sc.forecast)
-        start = _as_datetime(year.day_start[d], year.utc_offset_min) + dt.timedelta(hours=hour)
+        start = local_datetime(year.day_start[d], year.utc_offset_min) + dt.timedelta(hours=hour)
         draws = [
             DrawForecast(
                 group_id=f"ewh-{g + 1}", draw_kwh=[float(x) for x in self.draw_step_kwh[step:, m].sum(1)]
@@ -375,7 +362,7 @@ class ClosedLoop:
             return np.zeros((60, g_n), dtype=bool), np.full((60, s_n), np.inf), False
         on, limit = self._plan_steps(plan)
         steps = slice(i0, i0 + STEPS_PER_HOUR)
-        return np.repeat(on[steps], DT_MIN, axis=0), np.repeat(limit[steps], DT_MIN, axis=0), True
+        return np.repeat(on[steps], STEP_MIN, axis=0), np.repeat(limit[steps], STEP_MIN, axis=0), True
 
     def run(self, progress: Callable[[int, int], None] | None = None) -> LoopResult:
         """Run every day of the scenario; ``progress(done_hours, total_hours)`` is called each hour."""

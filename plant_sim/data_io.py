@@ -41,8 +41,8 @@ from plant_sim.errors import DataIssue, DataValidationError
 from plant_sim.gaps import apply_gap_rule
 from plant_sim.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY, normalise_profile
 from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL
+from plant_sim.timebase import MINUTES_PER_DAY
 
-MINUTES_PER_DAY = 1440
 TIME_COLUMN = "timestamp"
 BUS_P_RE = re.compile(r"^bus_(\d+)_p_kw$")
 BUS_Q_RE = re.compile(r"^bus_(\d+)_q_kvar$")

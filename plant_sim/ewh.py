@@ -31,8 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plant_sim.timebase import MINUTES_PER_DAY
+
 #: Minutes in a (standard-time) day.
-MINUTES_PER_DAY = 1440
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from datetime import UTC, datetime, timedelta, timezone
 from typing import Any, cast
 
 import numpy as np
@@ -19,6 +18,7 @@ from plant_sim.ewh import EwhParams
 from plant_sim.feeder import Feeder
 from plant_sim.powerflow import PowerFlowEngine
 from plant_sim.reference_data import ReferenceYear
+from plant_sim.timebase import MINUTES_PER_DAY, local_datetime
 
 #: Penetrations simulated to derive the backflow limit (docs/decisions.md #5) [-].
 DEFAULT_P_MIN_PENETRATIONS: tuple[float, ...] = (0.4, 0.6, 0.8, 1.0)
@@ -91,10 +91,8 @@ class FeederReport:
 
 
 def _rfc3339(t: np.datetime64, utc_offset_min: int) -> str:
-    ts = t.astype("datetime64[s]").astype(int)
-    tz = timezone(timedelta(minutes=utc_offset_min))
     # The stored times are local standard time; interpret them in that fixed offset.
-    return datetime.fromtimestamp(int(ts), tz=UTC).replace(tzinfo=tz).isoformat()
+    return local_datetime(t, utc_offset_min).isoformat()
 
 
 def build_feeder_report(
@@ -150,7 +148,7 @@ def build_feeder_report(
     p_total = year.p_load_kw.sum(axis=1)
     i_peak = int(np.argmax(p_total))
     peak_kw = float(p_total[i_peak])
-    minute_times = year.day_start[:, None] + np.arange(1440).astype("timedelta64[m]")[None, :]
+    minute_times = year.day_start[:, None] + np.arange(MINUTES_PER_DAY).astype("timedelta64[m]")[None, :]
     peak_time = _rfc3339(minute_times.ravel()[i_peak], year.utc_offset_min)
 
     say("power flow: year without PV")

@@ -40,8 +40,9 @@ from typing import Literal
 
 import numpy as np
 
+from plant_sim.timebase import MINUTES_PER_DAY
+
 #: Minutes in a (standard-time) day.
-MINUTES_PER_DAY = 1440
 
 BiasSign = Literal["random", "over", "under", "none"]
 

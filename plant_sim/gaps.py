@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-MINUTES_PER_DAY = 1440
+from plant_sim.timebase import MINUTES_PER_DAY
+
 MAX_GAP_MIN = 15
 
 

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-MINUTES_PER_DAY = 1440
+from plant_sim.timebase import MINUTES_PER_DAY
+
 HOT_WATER_KWH_PER_HOUSEHOLD_DAY = 1.03
 
 

@@ -9,8 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from plant_sim.closed_loop import LoopResult
-
-MINUTES_PER_DAY = 1440
+from plant_sim.timebase import MINUTES_PER_DAY
 
 
 def minute_table(res: LoopResult):  # -> pandas.DataFrame

@@ -52,13 +52,13 @@ from plant_sim.disaggregation import (
     disaggregate,
     mean_preserving_base,
 )
+from plant_sim.timebase import MINUTES_PER_DAY
 
 PV_MINUTE_MODELS = ("wvm", "point_sensor", "interpolated")
 """Names of the minute models, see the module docstring."""
 DEFAULT_PV_MINUTE_MODEL = "wvm"
 """The model used unless another is asked for."""
 
-MINUTES_PER_DAY = 1440
 BLOCKS_PER_DAY = MINUTES_PER_DAY // BLOCK_MIN
 DT_S = 60.0
 """Time step of the minute series [s]."""

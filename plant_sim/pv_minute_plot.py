@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-MINUTES_PER_DAY = 1440
+from plant_sim.timebase import MINUTES_PER_DAY
 
 
 def plot_pv_minute_models(

@@ -26,8 +26,8 @@ from plant_sim.disaggregation import disaggregate_group_sums
 from plant_sim.gaps import GapReport, apply_gap_rule
 from plant_sim.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY
 from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL
+from plant_sim.timebase import MINUTES_PER_DAY
 
-MINUTES_PER_DAY = 1440
 DATA_DIR = Path(__file__).resolve().parent / "data"
 REFERENCE_FILE = "reference_year_2015.npz"
 #: stored value of a missing load sample (profiles are stored as uint16 watts)

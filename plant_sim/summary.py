@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from plant_sim.closed_loop import LoopResult
+from plant_sim.timebase import MINUTES_PER_DAY, MINUTES_PER_HOUR
 
-MIN_PER_H = 60.0
+MIN_PER_H = float(MINUTES_PER_HOUR)
 
 
 def switches_per_ewh_per_day(ewh_cmd: np.ndarray, has_ewh: np.ndarray, n_days: int) -> float:
@@ -71,7 +72,7 @@ def summarise(res: LoopResult, has_ewh: np.ndarray, v_rise_limit_pu: float = 0.0
     (``switches_commanded_per_ewh_per_day``).
     """
     sc = res.scenario
-    n_days = res.p_transformer_kw.shape[0] // 1440
+    n_days = res.p_transformer_kw.shape[0] // MINUTES_PER_DAY
     price_eur_per_kwh = res.price_eur_per_mwh / 1000.0
     consumed_kw = res.p_load_kw.sum(axis=1) + res.ewh_p_kw.sum(axis=1)
     spot = float((price_eur_per_kwh * consumed_kw).sum() / MIN_PER_H)
