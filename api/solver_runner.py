@@ -14,6 +14,7 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Literal
 
 from controller.problem import ControlProblem, SolverOptions
 from controller.result import SolveResult
@@ -63,11 +64,15 @@ def run_in_worker(
     return result, budget_s, time.time() - start
 
 
+#: How a solve in the pool ended: answered, out of time, not started (no time left), failed.
+RunStatus = Literal["ok", "timeout", "skipped", "error"]
+
+
 @dataclass(frozen=True)
 class RunOutcome:
     """What came back: ``status`` is ``ok``, ``timeout``, ``skipped`` (no time left) or ``error``."""
 
-    status: str
+    status: RunStatus
     result: SolveResult | None
     time_limit_s: float
     elapsed_s: float
