@@ -42,6 +42,7 @@ from plant_sim.gaps import apply_gap_rule
 from plant_sim.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY, normalise_profile
 from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL
 from plant_sim.timebase import MINUTES_PER_DAY
+from plant_sim.year import ReferenceYear, embedded_hot_water_profile, q_from_cos_phi
 
 TIME_COLUMN = "timestamp"
 BUS_P_RE = re.compile(r"^bus_(\d+)_p_kw$")
@@ -254,7 +255,6 @@ def read_user_year(
 ):
     """Read, validate and gap-fill user files; see :func:`plant_sim.reference_data.load_user_year`."""
     from plant_sim import pv_minute
-    from plant_sim.reference_data import ReferenceYear, embedded_hot_water_profile, q_from_cos_phi
 
     issues: list[DataIssue] = []
     t_load, v_load = _read_series(

@@ -7,201 +7,34 @@ The embedded year (``plant_sim/data/reference_year_2015.npz``, built by
 ``scripts/build_reference_data.py``, provenance and calibration in ``docs/data.md``) stores 15-minute
 household profiles, 15-minute PV per kWp and hourly prices; :func:`load_reference_year` applies the
 missing-data rule (:mod:`plant_sim.gaps`) and disaggregates to minutes (:mod:`plant_sim.disaggregation`)
-at load time, seeded. :func:`load_user_year` reads bring-your-own files (:mod:`plant_sim.data_io`).
+at load time, seeded. :func:`load_user_year` reads bring-your-own files (:mod:`plant_sim.data_io`). Both
+return a :class:`plant_sim.year.ReferenceYear`.
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import cast
 
 import numpy as np
 
-from plant_sim import pv_minute
+from plant_sim import data_io, pv_minute
 from plant_sim.disaggregation import disaggregate_group_sums
-from plant_sim.gaps import GapReport, apply_gap_rule
+from plant_sim.gaps import apply_gap_rule
 from plant_sim.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY
 from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL
-from plant_sim.timebase import MINUTES_PER_DAY
+from plant_sim.year import DATA_DIR, REFERENCE_FILE, ReferenceYear, q_from_cos_phi
 
-DATA_DIR = Path(__file__).resolve().parent / "data"
-REFERENCE_FILE = "reference_year_2015.npz"
 #: stored value of a missing load sample (profiles are stored as uint16 watts)
 LOAD_MISSING = 65535
-
-
-@dataclass(frozen=True)
-class ReferenceYear:
-    """Minute data of one simulated year (days with unrecoverable gaps removed).
-
-    Attributes
-    ----------
-    day_start : numpy.ndarray
-        Local-standard-time midnight of each kept day, shape (D,) [datetime64[m]].
-    utc_offset_min : int
-        Offset of local standard time from UTC [min] (60: UTC+01:00).
-    p_load_kw : numpy.ndarray
-        Passive load per bus (sum of its households), shape (D*1440, n_bus) [kW].
-    q_load_kvar : numpy.ndarray
-        Reactive passive load per bus, load convention (positive = consumed, inductive),
-        shape (D*1440, n_bus) [kvar].
-    pv_p_kw_per_kwp : numpy.ndarray
-        PV AC active power per kWp installed, mean over the load buses, shape (D*1440,) [kW/kWp].
-    pv_q_kvar_per_kwp : numpy.ndarray
-        PV reactive power per kWp, generator convention (positive = injected), mean over the load buses,
-        shape (D*1440,) [kvar/kWp].
-    price_eur_per_mwh : numpy.ndarray
-        Hourly day-ahead price, shape (D*24,) [EUR/MWh].
-    hot_water_profile : numpy.ndarray
-        Fraction of the daily hot-water draw per minute of the day, shape (1440,), sums to 1 [-].
-    hot_water_kwh_per_household_day : float
-        Daily hot-water demand per household [kWh].
-    households_per_bus : int
-        Households per load bus [-].
-    gap_report : GapReport
-        What the missing-data rule interpolated and dropped.
-    source : str
-        Where the data came from (``"embedded"`` or the user's file names).
-    params : dict
-        Parameters used to build the year (seed, power factors, disaggregation parameters, ...).
-    pv_bus_p_kw_per_kwp : numpy.ndarray
-        PV AC active power per kWp at each load bus, shape (D*1440, n_bus) [kW/kWp]; default (``None``):
-        ``pv_p_kw_per_kwp`` at every bus (a read-only broadcast view).
-    pv_bus_q_kvar_per_kwp : numpy.ndarray
-        PV reactive power per kWp at each load bus, generator convention, shape (D*1440, n_bus)
-        [kvar/kWp]; default: ``pv_q_kvar_per_kwp`` at every bus.
-    pv_minute_model : str
-        How the PV minutes and buses were made (:data:`plant_sim.pv_minute.PV_MINUTE_MODELS`, or
-        ``"measured"`` for a user's one-minute series used as is).
-    """
-
-    day_start: np.ndarray
-    utc_offset_min: int
-    p_load_kw: np.ndarray
-    q_load_kvar: np.ndarray
-    pv_p_kw_per_kwp: np.ndarray
-    pv_q_kvar_per_kwp: np.ndarray
-    price_eur_per_mwh: np.ndarray
-    hot_water_profile: np.ndarray
-    hot_water_kwh_per_household_day: float
-    households_per_bus: int
-    gap_report: GapReport
-    source: str = "embedded"
-    params: dict = field(default_factory=dict, compare=False)
-    pv_bus_p_kw_per_kwp: np.ndarray | None = None
-    pv_bus_q_kvar_per_kwp: np.ndarray | None = None
-    pv_minute_model: str = DEFAULT_PV_MINUTE_MODEL
-
-    def __post_init__(self) -> None:
-        shape = self.p_load_kw.shape
-        for name, mean in (
-            ("pv_bus_p_kw_per_kwp", self.pv_p_kw_per_kwp),
-            ("pv_bus_q_kvar_per_kwp", self.pv_q_kvar_per_kwp),
-        ):
-            value = getattr(self, name)
-            if value is None:
-                object.__setattr__(self, name, np.broadcast_to(np.asarray(mean)[:, None], shape))
-            elif value.shape != shape:
-                raise ValueError(f"{name} must have shape {shape}, got {value.shape}")
-
-    @property
-    def n_days(self) -> int:
-        """Number of kept days D [-]."""
-        return int(self.day_start.shape[0])
-
-    @property
-    def n_bus(self) -> int:
-        """Number of load buses [-]."""
-        return int(self.p_load_kw.shape[1])
-
-    @property
-    def n_minutes(self) -> int:
-        """Number of minutes D*1440 [-]."""
-        return int(self.p_load_kw.shape[0])
-
-    @property
-    def n_households(self) -> int:
-        """Households in the feeder [-]."""
-        return self.n_bus * self.households_per_bus
-
-    @property
-    def minute_times(self) -> np.ndarray:
-        """Local-standard-time start of every minute, shape (D*1440,) [datetime64[m]]."""
-        offs = np.arange(MINUTES_PER_DAY).astype("timedelta64[m]")
-        return (self.day_start.astype("datetime64[m]")[:, None] + offs[None, :]).ravel()
-
-    @property
-    def hour_times(self) -> np.ndarray:
-        """Local-standard-time start of every price hour, shape (D*24,) [datetime64[m]]."""
-        offs = (np.arange(24) * 60).astype("timedelta64[m]")
-        return (self.day_start.astype("datetime64[m]")[:, None] + offs[None, :]).ravel()
-
-    @property
-    def dates(self) -> np.ndarray:
-        """Kept dates, shape (D,) [datetime64[D]]."""
-        return self.day_start.astype("datetime64[D]")
-
-    @property
-    def p_load_total_kw(self) -> np.ndarray:
-        """Passive load of the whole feeder, shape (D*1440,) [kW]."""
-        return self.p_load_kw.sum(axis=1)
-
-    @property
-    def hot_water_kwh_per_bus_day(self) -> float:
-        """Daily hot-water demand of one bus [kWh]."""
-        return self.hot_water_kwh_per_household_day * self.households_per_bus
-
-    @property
-    def hot_water_draw_kwh_per_bus_minute(self) -> np.ndarray:
-        """Hot-water energy drawn per minute of the day at one bus, shape (1440,) [kWh]."""
-        return self.hot_water_profile * self.hot_water_kwh_per_bus_day
-
-    @property
-    def capacity_factor(self) -> float:
-        """PV capacity factor over the kept days: mean of ``pv_p_kw_per_kwp`` [-]."""
-        return float(self.pv_p_kw_per_kwp.mean())
-
-    @property
-    def passive_kwh_per_household_year(self) -> float:
-        """Passive consumption per household, mean over the kept days scaled to 365 days [kWh]."""
-        e_kwh_per_day = self.p_load_kw.sum() / 60.0 / self.n_days
-        return float(e_kwh_per_day * 365.0 / self.n_households)
-
-    @property
-    def data_start_rfc3339(self) -> str:
-        """First kept minute as an RFC 3339 timestamp with its offset, e.g. ``2015-01-01T00:00:00+01:00``."""
-        h, m = divmod(abs(self.utc_offset_min), 60)
-        sign = "+" if self.utc_offset_min >= 0 else "-"
-        return f"{self.day_start[0].astype('datetime64[s]')}{sign}{h:02d}:{m:02d}"
 
 
 def _freeze(*arrays: np.ndarray) -> None:
     for a in arrays:
         a.setflags(write=False)
-
-
-def q_from_cos_phi(p: np.ndarray, cos_phi: float) -> np.ndarray:
-    """Reactive power at a constant power factor: ``q = p * tan(arccos(cos_phi))`` (same sign as p).
-
-    Parameters
-    ----------
-    p : numpy.ndarray
-        Active power [kW].
-    cos_phi : float
-        Power factor, ``0 < cos_phi <= 1`` [-].
-
-    Returns
-    -------
-    numpy.ndarray
-        Reactive power, same shape [kvar].
-    """
-    if not 0.0 < cos_phi <= 1.0:
-        raise ValueError(f"cos_phi must be in (0, 1], got {cos_phi}")
-    return p * np.tan(np.arccos(cos_phi))
 
 
 def household_day_index(n_days: int, shift_days: np.ndarray) -> np.ndarray:
@@ -506,8 +339,6 @@ def load_user_year(
     plant_sim.errors.DataValidationError
         Once, with every problem found in the files.
     """
-    from plant_sim import data_io
-
     return data_io.read_user_year(
         load_path,
         pv_path,
@@ -523,13 +354,6 @@ def load_user_year(
         cloud_speed_m_per_s=cloud_speed_m_per_s,
         seed=seed,
     )
-
-
-def embedded_hot_water_profile(data_dir: Path | None = None) -> np.ndarray:
-    """The embedded daily hot-water draw shape, shape (1440,), sums to 1 [-]."""
-    path = (Path(data_dir) if data_dir is not None else DATA_DIR) / REFERENCE_FILE
-    with np.load(path, allow_pickle=False) as z:
-        return z["hot_water_profile"].astype(np.float64)
 
 
 def select_days(year: ReferenceYear, start_day: int, n_days: int) -> ReferenceYear:

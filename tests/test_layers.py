@@ -75,3 +75,56 @@ def test_the_scan_sees_imports_inside_functions(tmp_path):
     assert _imports("core", tmp_path) == {"core/m.py": {"api", "plant_sim"}}
     (pkg / "n.py").write_text("from api import inprocess\nfrom api.client import X\nimport api.errors\n")
     assert _api_modules("core", tmp_path)["core/n.py"] == {"api.inprocess", "api.client", "api.errors"}
+
+
+def _module_graph(package: str, root: Path = ROOT) -> dict[str, set[str]]:
+    """``{module: modules of the same package it imports}`` (dotted names, lazy imports included)."""
+    graph: dict[str, set[str]] = {}
+    for path in sorted((root / package).rglob("*.py")):
+        parts = path.relative_to(root).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        deps: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                deps.add(node.module)
+                deps.update(f"{node.module}.{a.name}" for a in node.names)
+            elif isinstance(node, ast.Import):
+                deps.update(a.name for a in node.names)
+        graph[name] = deps
+    return {m: {d for d in deps if d in graph and d != m} for m, deps in graph.items()}
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import cycle of ``graph`` (its modules in order), or ``None``."""
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+    path: list[str] = []
+
+    def visit(m: str) -> list[str] | None:
+        state[m] = 1
+        path.append(m)
+        for d in sorted(graph[m]):
+            if state.get(d) == 1:
+                return [*path[path.index(d) :], d]
+            if d not in state and (found := visit(d)):
+                return found
+        path.pop()
+        state[m] = 2
+        return None
+
+    for m in sorted(graph):
+        if m not in state and (found := visit(m)):
+            return found
+    return None
+
+
+@pytest.mark.parametrize("package", ["controller", "api", "plant_sim", "pvdr"])
+def test_no_import_cycle_inside_a_package(package):
+    assert _cycle(_module_graph(package)) is None
+
+
+def test_the_cycle_check_finds_a_lazy_cycle(tmp_path):
+    pkg = tmp_path / "p"
+    pkg.mkdir()
+    (pkg / "a.py").write_text("from p.b import f\n")
+    (pkg / "b.py").write_text("def f():\n    from p import a\n")
+    assert _cycle(_module_graph("p", tmp_path)) == ["p.a", "p.b", "p.a"]
