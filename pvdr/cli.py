@@ -467,7 +467,7 @@ def reproduce_cmd(
 
     from api.inprocess import direct_client
     from plant_sim.reproduce.pipeline import Settings
-    from plant_sim.reproduce.report import reproduce_to
+    from plant_sim.reproduce.run import reproduce_to
 
     if quick and smoke:
         raise _fail("--quick and --smoke exclude each other")

@@ -15,9 +15,9 @@ import pytest
 from api.inprocess import direct_client
 from plant_sim.reproduce.cache import CachedRunner, ResultCache
 from plant_sim.reproduce.engine import SerialEngine
+from plant_sim.reproduce.figures import FIGURES
 from plant_sim.reproduce.hosting import k_section, search
 from plant_sim.reproduce.queue import TaskQueue
-from plant_sim.reproduce.report import FIGURES
 from plant_sim.reproduce.runner import combine_summaries, run_task
 from plant_sim.reproduce.scenarios import code_version, make_task, season_weeks, task_key
 
@@ -361,7 +361,7 @@ def test_same_numbers_catches_a_moved_number():
 
 @pytest.mark.slow
 def test_smoke_reproduction_writes_every_key_and_figure(tmp_path):
-    from plant_sim.reproduce.report import reproduce_to
+    from plant_sim.reproduce.run import reproduce_to
 
     paths = reproduce_to(tmp_path, "smoke", engine="serial", client_factory=direct_client)
     results = json.loads((tmp_path / "results.json").read_text())
@@ -477,7 +477,7 @@ class _CountingSerial(SerialEngine):
 
 def test_pipeline_on_fabricated_runs_gives_every_key_and_runs_each_task_once(tmp_path):
     from plant_sim.reproduce.pipeline import Settings, reproduce
-    from plant_sim.reproduce.report import write_all
+    from plant_sim.reproduce.run import write_all
 
     eng = _CountingSerial()
     runner = CachedRunner(eng, ResultCache(tmp_path / "cache", "v1"), fn=_fabricated_run)

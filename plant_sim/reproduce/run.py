@@ -1,0 +1,96 @@
+"""Run the reproduction end to end: tasks through the engine and the cache, then ``results.json``, the
+figures and ``report.md`` into one directory."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from plant_sim.reproduce.figures import draw_figures
+from plant_sim.reproduce.report import write_report
+
+if TYPE_CHECKING:
+    from api.client import ClientFactory
+
+
+def _json_safe(obj: object) -> object:
+    if isinstance(obj, dict):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+# -------------------------------------------------------------------------------------------- figures
+
+
+def write_all(results: dict, out: Path) -> dict[str, Path]:
+    """``results.json``, every figure and ``report.md`` into ``out``; returns their paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    figures = draw_figures(results, out)
+    (out / "results.json").write_text(json.dumps(_json_safe(results), indent=2))
+    report = write_report(results, out, figures)
+    return {"results": out / "results.json", "report": report, **{p.stem: p for p in figures}}
+
+
+def reproduce_to(
+    out: Path,
+    variant: str = "full",
+    *,
+    engine: str = "dask",
+    workers: int | None = None,
+    scheduler_address: str | None = None,
+    cache_dir: Path | None = None,
+    settings=None,
+    on_task=None,
+    say=None,
+    client_factory: ClientFactory,
+) -> dict[str, Path]:
+    """Run the reproduction ``variant`` on an engine through the cache and write everything into ``out``.
+
+    Parameters
+    ----------
+    out : output directory (``results.json``, ``report.md``, the PNGs; the cache in ``out/cache``).
+    variant : ``full``, ``quick`` or ``smoke``.
+    engine, workers, scheduler_address : see :func:`plant_sim.reproduce.engine.make_engine`.
+    cache_dir : the result cache (default ``out/cache``).
+    settings : :class:`plant_sim.reproduce.pipeline.Settings`.
+    on_task : ``on_task(task, result, cached)`` after every task (progress).
+    say : ``say(message)`` at every round (progress).
+    client_factory : opens the controller of every closed loop (:data:`api.client.ClientFactory`, a
+        top-level function so that it pickles to worker processes; ``pvdr reproduce`` passes
+        :func:`api.inprocess.direct_client`).
+    """
+    import functools
+    import time
+
+    from plant_sim.reproduce.cache import CachedRunner, ResultCache
+    from plant_sim.reproduce.engine import make_engine
+    from plant_sim.reproduce.pipeline import reproduce
+    from plant_sim.reproduce.runner import run_task
+    from plant_sim.reproduce.scenarios import code_version
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    version = code_version()
+    cache = ResultCache(cache_dir if cache_dir is not None else out / "cache", version)
+    t0 = time.perf_counter()
+    with make_engine(engine, workers, scheduler_address) as eng:
+        fn = functools.partial(run_task, client_factory=client_factory)
+        runner = CachedRunner(eng, cache, fn=fn, on_done=on_task)
+        results = reproduce(variant, runner, settings, say)
+        results["run"].update(
+            engine=eng.name if scheduler_address is None else f"dask @ {scheduler_address}",
+            workers=eng.n_workers,
+            code_version=version,
+        )
+    results["run"]["wall_seconds"] = time.perf_counter() - t0
+    return write_all(results, out)
