@@ -1,6 +1,7 @@
 """Where tasks run: in this process, in a local process pool, or on a Dask cluster (local or remote).
 
-Every engine has ``map(fn, tasks, on_done) -> results`` (results in task order; ``on_done(task, result)``
+Every engine is one :class:`Engine` over a :class:`concurrent.futures.Executor` and has
+``map(fn, tasks, on_done) -> results`` (results in task order; ``on_done(task, result)``
 is called in this process as each task finishes, so the cache is written while the batch runs),
 ``submit(fn, task) -> future`` with ``wait_first(futures) -> done futures`` (for
 :class:`plant_sim.reproduce.queue.TaskQueue`, which decides what runs next) and is a context manager that
@@ -9,9 +10,10 @@ so a remote cluster (``--dask-scheduler tcp://HOST:PORT``) runs exactly what the
 workers need this package installed (``pip install -e .``) and the same data.
 
 ========== ============================================================================================
-serial     one task after the other in this process (tests, debugging)
+serial     :class:`InlineExecutor`: one task after the other in this process (tests, debugging)
 pool       :class:`concurrent.futures.ProcessPoolExecutor` with ``spawn`` workers
-dask       :class:`distributed.LocalCluster` (processes, one thread each) or a running scheduler
+dask       Dask's executor on a :class:`distributed.LocalCluster` (processes, one thread each) or a
+           running scheduler
 ========== ============================================================================================
 """
 
@@ -20,7 +22,8 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, as_completed, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, as_completed, wait
+from typing import Any
 
 ENGINES = ("dask", "pool", "serial")
 
@@ -33,36 +36,68 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-class SerialEngine:
-    """Run tasks one after the other in this process."""
+class InlineExecutor(Executor):
+    """A :class:`concurrent.futures.Executor` that runs each call at once, in this process."""
 
-    name = "serial"
-    n_workers = 1
-
-    def map(self, fn: Callable, tasks: Sequence, on_done: Callable | None = None) -> list:
-        out = []
-        for t in tasks:
-            r = fn(t)
-            if on_done is not None:
-                on_done(t, r)
-            out.append(r)
-        return out
-
-    def submit(self, fn: Callable, task: object) -> Future:
-        """Run ``fn(task)`` now; a finished future."""
+    def submit(self, fn: Callable, /, *args: Any, **kwargs: Any) -> Future:
+        """Run ``fn(*args, **kwargs)`` now; a finished future (holding its result or its exception)."""
         f: Future = Future()
         try:
-            f.set_result(fn(task))
+            f.set_result(fn(*args, **kwargs))
         except Exception as exc:  # noqa: BLE001 - handed to the caller through the future
             f.set_exception(exc)
         return f
+
+
+class Engine:
+    """Tasks on a :class:`concurrent.futures.Executor`: ``map``, ``submit``, ``wait_first``, ``close``.
+
+    Parameters
+    ----------
+    executor : any executor whose futures are :class:`concurrent.futures.Future` (the inline one, a
+        process pool, Dask's ``Client.get_executor()``).
+    n_workers : tasks it runs at once [-] (the queue keeps that many running).
+    name : shown in results.json (``serial``, ``pool``, ``dask``).
+    """
+
+    name = "engine"
+
+    def __init__(self, executor: Executor, n_workers: int, name: str | None = None):
+        self.executor, self.n_workers = executor, n_workers
+        if name is not None:
+            self.name = name
+
+    def map(self, fn: Callable, tasks: Sequence, on_done: Callable | None = None) -> list:
+        """``fn(task)`` of every task, in task order; ``on_done(task, result)`` as each one finishes."""
+        out: list = [None] * len(tasks)
+
+        def finish(f: Future, i: int) -> None:
+            out[i] = f.result()
+            if on_done is not None:
+                on_done(tasks[i], out[i])
+
+        pending: dict[Future, int] = {}
+        for i, t in enumerate(tasks):
+            f = self.submit(fn, t)
+            if f.done():  # the inline executor: handled before the next task runs
+                finish(f, i)
+            else:
+                pending[f] = i
+        for f in as_completed(pending):
+            finish(f, pending[f])
+        return out
+
+    def submit(self, fn: Callable, task: object) -> Future:
+        """Start ``fn(task)``; its future."""
+        return self.executor.submit(fn, task)
 
     def wait_first(self, futures: Sequence) -> list:
         """The futures of ``futures`` that are done (blocks until at least one is)."""
         return list(wait(futures, return_when=FIRST_COMPLETED).done)
 
     def close(self) -> None:
-        pass
+        """Wait for what runs, then release the workers."""
+        self.executor.shutdown(wait=True)
 
     def __enter__(self):
         return self
@@ -71,34 +106,31 @@ class SerialEngine:
         self.close()
 
 
-class PoolEngine(SerialEngine):
-    """A local process pool of ``n_workers`` spawned processes."""
+class SerialEngine(Engine):
+    """Run tasks one after the other in this process (:class:`InlineExecutor`)."""
+
+    name = "serial"
+
+    def __init__(self) -> None:
+        super().__init__(InlineExecutor(), 1)
+
+
+class PoolEngine(Engine):
+    """A :class:`concurrent.futures.ProcessPoolExecutor` of ``n_workers`` spawned processes."""
 
     name = "pool"
 
     def __init__(self, n_workers: int | None = None):
-        self.n_workers = n_workers or default_workers()
-        self._pool = ProcessPoolExecutor(self.n_workers, mp_context=multiprocessing.get_context("spawn"))
-
-    def map(self, fn: Callable, tasks: Sequence, on_done: Callable | None = None) -> list:
-        futures = {self._pool.submit(fn, t): i for i, t in enumerate(tasks)}
-        out: list = [None] * len(tasks)
-        for f in as_completed(futures):
-            i = futures[f]
-            out[i] = f.result()
-            if on_done is not None:
-                on_done(tasks[i], out[i])
-        return out
-
-    def submit(self, fn: Callable, task: object) -> Future:
-        return self._pool.submit(fn, task)
+        n = n_workers or default_workers()
+        super().__init__(ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn")), n)
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        self.executor.shutdown(wait=True, cancel_futures=True)
 
 
-class DaskEngine(SerialEngine):
-    """Tasks as Dask futures: on a new :class:`distributed.LocalCluster` or on ``scheduler_address``.
+class DaskEngine(Engine):
+    """Dask's executor (``Client.get_executor(pure=False)``) on a new :class:`distributed.LocalCluster` or
+    on ``scheduler_address``.
 
     Parameters
     ----------
@@ -113,9 +145,9 @@ class DaskEngine(SerialEngine):
 
         self.cluster = None
         if scheduler_address is None:
-            self.n_workers = n_workers or default_workers()
+            n = n_workers or default_workers()
             self.cluster = LocalCluster(
-                n_workers=self.n_workers,
+                n_workers=n,
                 threads_per_worker=1,
                 processes=True,
                 dashboard_address=":0",  # any free port: never clash with another cluster
@@ -124,33 +156,12 @@ class DaskEngine(SerialEngine):
             self.client = Client(self.cluster)
         else:
             self.client = Client(scheduler_address)
-            self.n_workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+            n = max(1, len(self.client.scheduler_info().get("workers", {})))
         self.address = self.client.scheduler.address
-
-    def map(self, fn: Callable, tasks: Sequence, on_done: Callable | None = None) -> list:
-        from distributed import as_completed as dask_as_completed
-
-        if not tasks:
-            return []
-        futures = self.client.map(fn, list(tasks), pure=False)
-        index = {f.key: i for i, f in enumerate(futures)}
-        out: list = [None] * len(tasks)
-        for f in dask_as_completed(futures):
-            i = index[f.key]
-            out[i] = f.result()
-            if on_done is not None:
-                on_done(tasks[i], out[i])
-        return out
-
-    def submit(self, fn: Callable, task: object):  # type: ignore[no-untyped-def]
-        return self.client.submit(fn, task, pure=False)
-
-    def wait_first(self, futures: Sequence) -> list:
-        from distributed import wait as dask_wait
-
-        return list(dask_wait(list(futures), return_when="FIRST_COMPLETED").done)
+        super().__init__(self.client.get_executor(pure=False), n)
 
     def close(self) -> None:
+        super().close()
         self.client.close()
         if self.cluster is not None:
             self.cluster.close()

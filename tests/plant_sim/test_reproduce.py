@@ -135,6 +135,7 @@ def _fake(task):
 
 class CountingEngine(SerialEngine):
     def __init__(self):
+        super().__init__()
         self.ran = []
 
     def map(self, fn, tasks, on_done=None):
@@ -468,6 +469,7 @@ def _fabricated_run(task):
 
 class _CountingSerial(SerialEngine):
     def __init__(self):
+        super().__init__()
         self.seen = []
 
     def submit(self, fn, task):
@@ -581,3 +583,18 @@ def test_configurations_map_the_flexible_energy_to_the_heater_demand():
     assert [c.name for c in head360] == ["wvm", "point_sensor", "interpolated"]
     with pytest.raises(ValueError, match="pv_minute_model"):
         Settings(pv_minute_model="fog")
+
+
+def test_every_engine_is_an_executor_with_the_same_answers():
+    from plant_sim.reproduce.engine import InlineExecutor, PoolEngine
+
+    tasks = [-3, 1, -2]
+    seen = []
+    with PoolEngine(2) as pool:
+        assert pool.map(abs, tasks, lambda t, r: seen.append((t, r))) == [3, 1, 2]
+        done = pool.wait_first([pool.submit(abs, -5)])
+        assert [f.result() for f in done] == [5]
+    assert sorted(seen) == [(-3, 3), (-2, 2), (1, 1)]
+    assert SerialEngine().map(abs, tasks) == [3, 1, 2]
+    failed = InlineExecutor().submit(int, "not a number")
+    assert failed.done() and isinstance(failed.exception(), ValueError)
