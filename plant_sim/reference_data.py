@@ -21,7 +21,7 @@ from typing import cast
 
 import numpy as np
 
-from plant_sim import data_io, pv_minute
+from plant_sim import pv_minute
 from plant_sim.disaggregation import disaggregate_group_sums
 from plant_sim.gaps import apply_gap_rule
 from plant_sim.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY
@@ -339,6 +339,8 @@ def load_user_year(
     plant_sim.errors.DataValidationError
         Once, with every problem found in the files.
     """
+    from plant_sim import data_io  # imports pandas: only for user files
+
     return data_io.read_user_year(
         load_path,
         pv_path,

@@ -96,7 +96,7 @@ class Engine:
         return list(wait(futures, return_when=FIRST_COMPLETED).done)
 
     def close(self) -> None:
-        """Wait for what runs, then release the workers."""
+        """Release the workers (the inline executor has nothing running)."""
         self.executor.shutdown(wait=True)
 
     def __enter__(self):
@@ -125,6 +125,7 @@ class PoolEngine(Engine):
         super().__init__(ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn")), n)
 
     def close(self) -> None:
+        """Cancel the queued tasks, wait for the running ones, release the processes."""
         self.executor.shutdown(wait=True, cancel_futures=True)
 
 
@@ -161,10 +162,13 @@ class DaskEngine(Engine):
         super().__init__(self.client.get_executor(pure=False), n)
 
     def close(self) -> None:
-        super().close()
-        self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+        """Cancel what has not finished (a failed or interrupted run stops at once), release the cluster."""
+        try:
+            self.executor.shutdown(wait=False)
+        finally:
+            self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
 
 
 def make_engine(name: str = "dask", n_workers: int | None = None, scheduler_address: str | None = None):

@@ -357,7 +357,8 @@ def reproduce(
     settings: Settings | None = None,
     say: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Run the reproduction and return the content of ``results.json`` (figures are drawn by report).
+    """Run the reproduction and return the content of ``results.json`` (the figures and the report are
+    written by :mod:`plant_sim.reproduce.run`).
 
     Parameters
     ----------

@@ -598,3 +598,19 @@ def test_every_engine_is_an_executor_with_the_same_answers():
     assert SerialEngine().map(abs, tasks) == [3, 1, 2]
     failed = InlineExecutor().submit(int, "not a number")
     assert failed.done() and isinstance(failed.exception(), ValueError)
+
+
+@pytest.mark.slow
+def test_dask_engine_close_cancels_what_has_not_run():
+    """A failed or interrupted run must not wait for the rest of the queue (one worker, four tasks)."""
+    import time
+
+    from plant_sim.reproduce.engine import DaskEngine
+
+    eng = DaskEngine(n_workers=1)
+    futures = [eng.submit(time.sleep, t) for t in (-1.0, 2.0, 2.0, 2.0)]  # sleep(-1) raises at once
+    eng.wait_first(futures[:1])
+    eng.close()
+    completed = [f.done() and not f.cancelled() and f.exception() is None for f in futures[1:]]
+    assert isinstance(futures[0].exception(), ValueError)
+    assert not all(completed)

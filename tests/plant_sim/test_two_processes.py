@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -30,7 +29,7 @@ import pytest
 
 from api.client import ControllerClient
 from api.inprocess import in_process_client
-from api.launch import kill_service, launch_service, wait_healthy
+from api.launch import free_port, kill_service, launch_service, wait_healthy
 from plant_sim.closed_loop import ClosedLoop, LoopResult, Scenario
 from plant_sim.feeder_io import load_reference_feeder
 from plant_sim.reference_data import load_reference_year
@@ -43,12 +42,6 @@ DEADLINE_S = 30.0
 NOT_COMPARED = ("solve_seconds", "http_seconds", "powerflow_seconds", "wall_seconds", "controller")
 
 pytestmark = pytest.mark.slow
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @dataclass
@@ -98,7 +91,7 @@ def service(tmp_path: Path) -> Iterator[Service]:
         text=True,
         timeout=120,
     )
-    svc = Service(db_url=db_url, port=_free_port(), token=created.stdout.strip(), log=tmp_path / "serve.log")
+    svc = Service(db_url=db_url, port=free_port(), token=created.stdout.strip(), log=tmp_path / "serve.log")
     try:
         svc.start()
         yield svc
