@@ -56,6 +56,7 @@ _CODE_EXCLUDE = (
     "plant_sim/feeder_plot.py",
     "plant_sim/forecast_plot.py",
     "plant_sim/loop_io.py",
+    "plant_sim/pv_minute_plot.py",
 )
 #: Of the reproduction package only the runner decides a task's numbers (a task's content is hashed itself).
 _REPRODUCE_DIR = "plant_sim/reproduce/"
