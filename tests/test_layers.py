@@ -7,6 +7,7 @@ lazy import inside a function counts as much as one at the top of a module.
 from __future__ import annotations
 
 import ast
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -14,18 +15,32 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+#: One import statement: ``(module, names)``; ``module`` is ``None`` for ``import a.b, c`` (names
+#: ``["a.b", "c"]``) and the module of ``from module import names`` (absolute imports only).
+Statement = tuple[str | None, list[str]]
+
+
+def _statements(package: str, root: Path = ROOT) -> Iterator[tuple[Path, list[Statement]]]:
+    """Every ``.py`` under ``package`` (path relative to ``root``) with its import statements, lazy
+    ones inside functions included."""
+    for path in sorted((root / package).rglob("*.py")):
+        stmts: list[Statement] = []
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+            if isinstance(node, ast.Import):
+                stmts.append((None, [a.name for a in node.names]))
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                stmts.append((node.module, [a.name for a in node.names]))
+        yield path.relative_to(root), stmts
+
+
 def _imports(package: str, root: Path = ROOT) -> dict[str, set[str]]:
     """``{module path: top-level packages it imports}`` for every ``.py`` under ``package``."""
     out: dict[str, set[str]] = {}
-    for path in sorted((root / package).rglob("*.py")):
-        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    for rel, stmts in _statements(package, root):
         names: set[str] = set()
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Import):
-                names.update(alias.name.split(".")[0] for alias in node.names)
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names.add(node.module.split(".")[0])
-        out[path.relative_to(root).as_posix()] = names
+        for module, aliases in stmts:
+            names.update(n.split(".")[0] for n in (aliases if module is None else [module]))
+        out[rel.as_posix()] = names
     return out
 
 
@@ -45,19 +60,17 @@ def test_package_does_not_import(package, forbidden):
 def _api_modules(package: str, root: Path = ROOT) -> dict[str, set[str]]:
     """``{module path: api modules it imports}`` (dotted names under ``api``) for ``package``."""
     out: dict[str, set[str]] = {}
-    for path in sorted((root / package).rglob("*.py")):
-        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    for rel, stmts in _statements(package, root):
         names: set[str] = set()
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Import):
-                names.update(a.name for a in node.names if a.name.split(".")[0] == "api")
-            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                if node.module == "api":
-                    names.update(f"api.{a.name}" for a in node.names)
-                elif node.module.startswith("api."):
-                    names.add(node.module)
+        for module, aliases in stmts:
+            if module is None:
+                names.update(n for n in aliases if n.split(".")[0] == "api")
+            elif module == "api":
+                names.update(f"api.{n}" for n in aliases)
+            elif module.startswith("api."):
+                names.add(module)
         if names:
-            out[path.relative_to(root).as_posix()] = names
+            out[rel.as_posix()] = names
     return out
 
 
@@ -80,17 +93,12 @@ def test_the_scan_sees_imports_inside_functions(tmp_path):
 def _module_graph(package: str, root: Path = ROOT) -> dict[str, set[str]]:
     """``{module: modules of the same package it imports}`` (dotted names, lazy imports included)."""
     graph: dict[str, set[str]] = {}
-    for path in sorted((root / package).rglob("*.py")):
-        parts = path.relative_to(root).with_suffix("").parts
-        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+    for rel, stmts in _statements(package, root):
+        parts = rel.with_suffix("").parts
         deps: set[str] = set()
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                deps.add(node.module)
-                deps.update(f"{node.module}.{a.name}" for a in node.names)
-            elif isinstance(node, ast.Import):
-                deps.update(a.name for a in node.names)
-        graph[name] = deps
+        for module, aliases in stmts:
+            deps.update(aliases if module is None else [module, *(f"{module}.{n}" for n in aliases)])
+        graph[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = deps
     return {m: {d for d in deps if d in graph and d != m} for m, deps in graph.items()}
 
 
