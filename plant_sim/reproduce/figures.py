@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 FIGURES = {
@@ -122,16 +123,21 @@ def plot_dr_shed_and_violations(results: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _plot_increases(ax: Axes, x: list, rows: list[dict]) -> None:
+    """The energy-shed and total-cost increases of ``rows`` against ``x`` (an undefined one as a gap)."""
+    for key, label, style in (
+        ("energy_shed_increase_pct", "energy shed", "o-"),
+        ("total_cost_increase_pct", "total cost", "s--"),
+    ):
+        ax.plot(x, [np.nan if r[key] is None else r[key] for r in rows], style, label=label)
+
+
 def plot_grouping(results: dict, kind: str, path: Path) -> Path:
     rows = [r for r in results["grouping"] if r["grouped"] == kind]
     g = [r["n_groups"] for r in rows]
     fig = Figure(figsize=(7.0, 4.2), layout="constrained")
     ax = fig.add_subplot()
-    for key, label, style in (
-        ("energy_shed_increase_pct", "energy shed", "o-"),
-        ("total_cost_increase_pct", "total cost", "s--"),
-    ):
-        ax.plot(g, [np.nan if r[key] is None else r[key] for r in rows], style, label=label)
+    _plot_increases(ax, g, rows)
     ax.set_xscale("log")
     ax.set_xticks(g, [str(x) for x in g])
     ax.invert_xaxis()
@@ -159,11 +165,7 @@ def plot_switching(results: dict, path_sw: Path, path_cost: Path) -> tuple[Path,
     _save(fig, path_sw)
     fig = Figure(figsize=(7.0, 4.2), layout="constrained")
     ax = fig.add_subplot()
-    for key, label, style in (
-        ("energy_shed_increase_pct", "energy shed", "o-"),
-        ("total_cost_increase_pct", "total cost", "s--"),
-    ):
-        ax.plot(x, [np.nan if r[key] is None else r[key] for r in rows], style, label=label)
+    _plot_increases(ax, x, rows)
     ax.set_xscale("log")
     ax.set_xlabel("switching penalty c_sw [EUR per action] (0 drawn at 0.001)")
     ax.set_ylabel("increase over c_sw = 0 [%]")
