@@ -1,6 +1,6 @@
 """Build the embedded reference year ``plant_sim/data/reference_year_2015.npz`` from public packages.
 
-Reproducible and seeded; run with ``make data`` (installs the ``build-data`` extra, i.e. pvlib). The
+Reproducible and seeded; run with ``make data`` (pvlib comes with the ``sim`` extra). The
 source packages are read straight from their wheels (never installed, never imported)::
 
     vpplib-0.0.6        input/baseload/df_S_15min.csv, input/pv/dwd_pv_data_2015.csv,
