@@ -1,4 +1,5 @@
-# Two processes, two containers: the controller service and the plant simulator (docs/closed_loop.md).
+# Two processes, two containers: the controller service and the plant simulator (docs/closed_loop.md),
+# each from its own target of the Dockerfile (the controller image holds no simulator dependency).
 #
 #   docker compose build
 #   docker compose run --rm controller pvdr api-key create --admin   # prints an admin token once
@@ -11,8 +12,10 @@ name: pvdr
 
 services:
   controller:
-    build: .
-    image: pvdr:latest
+    build:
+      context: .
+      target: controller
+    image: pvdr-controller:latest
     command: ["pvdr", "serve", "--host", "0.0.0.0", "--port", "8000"]
     environment:
       PVDR_DATABASE_URL: "sqlite:////data/pvdr.sqlite"
@@ -24,20 +27,14 @@ services:
       - controller-data:/data
     ports:
       - "127.0.0.1:8000:8000"
-    healthcheck:
-      test:
-        - "CMD"
-        - "python"
-        - "-c"
-        - "import sys, urllib.request; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/healthz', timeout=3).status == 200 else 1)"
-      interval: 5s
-      timeout: 5s
-      retries: 12
-      start_period: 10s
+    # the image's HEALTHCHECK (Dockerfile) asks /healthz; depends_on below waits for it
     restart: unless-stopped
 
   simulator:
-    image: pvdr:latest
+    build:
+      context: .
+      target: simulator
+    image: pvdr-simulator:latest
     command:
       - "pvdr"
       - "simulate"

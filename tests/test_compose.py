@@ -6,6 +6,7 @@ own click command, so a renamed or removed option, a wrong subcommand or a value
 
 from __future__ import annotations
 
+import json
 import re
 import shlex
 import subprocess
@@ -120,14 +121,32 @@ def test_controller_settings_and_volume(compose):
     assert mounts[mount] in compose["volumes"], "the database is on a named volume"
 
 
+def _stages(text: str) -> dict[str, str]:
+    """Dockerfile text of each named stage (``FROM ... AS name`` up to the next ``FROM``)."""
+    parts = re.split(r"^(?=FROM )", text, flags=re.M)
+    out = {}
+    for part in parts:
+        m = re.match(r"FROM \S+ AS (\S+)", part)
+        if m:
+            out[m.group(1)] = part
+    return out
+
+
+def _healthcheck(stage: str) -> list[str]:
+    """The exec-form ``HEALTHCHECK ... CMD [...]`` of a stage, as its argument list."""
+    joined = stage.replace("\\\n", " ")
+    m = re.search(r"^HEALTHCHECK .*?CMD (\[.*\])\s*$", joined, re.M)
+    assert m, "no HEALTHCHECK in exec form"
+    return json.loads(m.group(1))
+
+
 def test_healthcheck(compose):
-    hc = compose["services"]["controller"]["healthcheck"]
-    test = hc["test"]
-    assert test[:3] == ["CMD", "python", "-c"]
-    code = test[3]
+    """The controller image asks /healthz on the port the compose service serves on."""
+    test = _healthcheck(_stages(DOCKERFILE.read_text())["controller"])
+    assert test[:2] == ["python", "-c"]
+    code = test[2]
     port = _option(_commands(compose)["controller"], "--port")
     assert f"127.0.0.1:{port}/healthz" in code
-    assert int(hc["retries"]) >= 1 and hc["interval"].endswith("s")
     compile(code, "<healthcheck>", "exec")
 
 
@@ -146,7 +165,7 @@ class _Health(BaseHTTPRequestHandler):
 @pytest.mark.parametrize("status, exit_code", [(200, 0), (503, 1)])
 def test_healthcheck_command_runs(compose, status, exit_code):
     """The healthcheck one-liner exits 0 on a 200 from /healthz, non-zero otherwise (local stub server)."""
-    code = compose["services"]["controller"]["healthcheck"]["test"][3]
+    code = _healthcheck(_stages(DOCKERFILE.read_text())["controller"])[2]
     handler = type("Handler", (_Health,), {"status": status})
     server = HTTPServer(("127.0.0.1", 0), handler)
     thread = threading.Thread(target=server.serve_forever, daemon=True)
@@ -162,10 +181,21 @@ def test_healthcheck_command_runs(compose, status, exit_code):
         thread.join(5.0)
 
 
-def test_dockerfile():
-    text = DOCKERFILE.read_text()
-    assert re.search(r"^FROM python:3\.11-slim\b", text, re.M)
-    assert re.search(r"^RUN pip install \.", text, re.M)
-    for package in ("controller", "api", "plant_sim"):  # what [tool.setuptools.packages.find] includes
-        assert re.search(rf"^COPY {package} ", text, re.M), package
-    assert "pyproject.toml" in text
+def test_dockerfile_targets(compose):
+    """Two runtime targets, each installed from its hashed lock file, each with a health check."""
+    stages = _stages(DOCKERFILE.read_text())
+    assert {"controller", "simulator"} <= set(stages)
+    for name in ("controller", "simulator"):
+        assert compose["services"][name]["build"]["target"] == name
+        _healthcheck(stages[name])
+        builder = stages[f"build-{name}"]
+        lock = f"requirements/{name}.lock"
+        assert re.search(rf"^COPY {lock} ", builder, re.M), name
+        assert f"--require-hashes -r /tmp/{name}.lock" in builder, name
+        assert re.search(r"pip install --no-deps /src", builder), name
+        assert f"--from=build-{name} " in stages[name], name
+    for package in ("controller", "api", "pvdr"):  # what [tool.setuptools.packages.find] includes
+        assert re.search(rf"^COPY {package} ", stages["build-controller"], re.M), package
+    # the simulator's code stays out of the controller image, the service's CMD is `pvdr serve`
+    assert "rm -rf /opt/venv/lib/python3.11/site-packages/plant_sim" in stages["build-controller"]
+    assert re.search(r'^CMD \["pvdr", "serve"', stages["controller"], re.M)
