@@ -1,18 +1,17 @@
-"""``pvdr`` command line: the edge where files, terminals and processes meet the numerical core."""
+"""The ``pvdr`` command line: the controller service's commands (:mod:`api.cli`) and, where the simulator
+is installed, the simulator's (:mod:`pvdr.simulator_commands`).
+
+The controller installs without the simulator (``pip install pvdr``, the controller image); the
+simulator's commands then answer with what to install instead of a stack trace.
+"""
 
 from __future__ import annotations
 
-import json
-import sys
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Annotated, Any, cast
+from typing import Annotated
 
 import typer
 
-from plant_sim.backflow_limit import REFERENCE_P_MIN_KW
-from plant_sim.errors import PlantSimError
-from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL
+from api.cli import register as register_service_commands
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -21,499 +20,51 @@ app = typer.Typer(
     rich_markup_mode=None,  # help texts carry units in brackets ([kW]), not rich markup
 )
 
+SIMULATOR_COMMANDS = ("feeder-report", "simulate", "demo", "reproduce")
+# Top-level modules that only the simulator needs: plant_sim itself and the `sim` extra's packages.
+SIMULATOR_MODULES = frozenset(
+    {"plant_sim", "pandas", "pyarrow", "power_grid_model", "matplotlib", "tqdm", "pvlib"}
+)
+
 
 @app.callback()
 def main() -> None:
     """pvdr: PV hosting capacity in LV feeders with electric-water-heater demand response."""
 
 
-def _fail(message: str, code: int = 2) -> typer.Exit:
-    typer.secho(f"error: {message}", fg=typer.colors.RED, err=True)
-    return typer.Exit(code)
+def _register_missing_simulator(missing: str) -> None:
+    """Simulator commands that exit 2 naming what is missing and the extra that brings it."""
+
+    def absent(
+        ctx: typer.Context, args: Annotated[list[str] | None, typer.Argument(hidden=True)] = None
+    ) -> None:
+        typer.secho(
+            f"error: `pvdr {ctx.info_name}` needs the simulator, which is not installed here (no module "
+            f"{missing!r}): pip install 'pvdr[sim]'",
+            fg=typer.colors.RED,
+            err=True,
+        )
+        raise typer.Exit(2)
+
+    for name in SIMULATOR_COMMANDS:
+        app.command(
+            name,
+            help="Not installed here: needs pip install 'pvdr[sim]'.",
+            context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
+            add_help_option=False,
+        )(absent)
 
 
-def _say(message: str) -> None:
-    typer.echo(f"... {message}", err=True)
-
-
-_PAPER = {
-    "pv_capacity_factor": ("9.83 %", lambda v: f"{100 * v:.2f} %"),
-    "consumption_kwh_per_household_year": ("~2,607 kWh", lambda v: f"{v:,.0f} kWh"),
-    "hot_water_kwh_per_household_day": ("1.03 kWh", lambda v: f"{v:.2f} kWh"),
-    "peak_load_kw": ("220 kVA", lambda v: f"{v:.1f} kW"),
-    "peak_load_with_ewh_kw": ("220 kVA", lambda v: f"{v:.1f} kW"),
-    "design_peak_kw": ("220 kVA", lambda v: f"{v:.1f} kW"),
-    "min_voltage_pu_at_peak": (">= 0.96 p.u.", lambda v: f"{v:.4f} p.u."),
-    "min_voltage_pu_at_p_max": (">= 0.96 p.u.", lambda v: f"{v:.4f} p.u."),
-    "min_voltage_pu_year_no_pv": (">= 0.96 p.u.", lambda v: f"{v:.4f} p.u."),
-    "dachcz_hosting_capacity_pct": ("28.57 %", lambda v: f"{v:.2f} %"),
-    "dachcz_kwp_per_household": ("0.865 kWp", lambda v: f"{v:.3f} kWp"),
-    "losses_pct_at_zero_pv": ("1.81 %", lambda v: f"{v:.2f} %"),
-    "p_min_kw": ("(not given)", lambda v: f"{v:.0f} kW"),
-}
-
-
-@app.command("feeder-report")
-def feeder_report(
-    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
-    out: Annotated[Path, typer.Option(help="Directory for the topology plot (PNG).")] = Path("out"),
-    feeder_file: Annotated[
-        Path | None, typer.Option("--feeder", help="Feeder file (JSON, docs/feeder.md); default: reference.")
-    ] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the minute disaggregation and initial EWH SoC.")] = 0,
-    load: Annotated[Path | None, typer.Option(help="Own passive-load file (docs/data.md).")] = None,
-    pv: Annotated[Path | None, typer.Option(help="Own PV-per-kWp file (CSV/Parquet).")] = None,
-    prices: Annotated[Path | None, typer.Option(help="Own hourly spot-price file (CSV/Parquet).")] = None,
-    hot_water: Annotated[Path | None, typer.Option(help="Own daily hot-water draw profile (CSV).")] = None,
-    pv_minute_model: Annotated[
-        str,
-        typer.Option(help="PV at one minute and per bus: wvm, point_sensor or interpolated (docs/data.md)."),
-    ] = DEFAULT_PV_MINUTE_MODEL,
-    p_min_quantile: Annotated[
-        float,
-        typer.Option(help="Share of the violating minutes allowed above p_min_kw [-] (0: the safe limit)."),
-    ] = 0.0,
-) -> None:
-    """Calibration of the reference data and feeder, the DACHCZ hosting capacity and the backflow limit."""
-    from api.inprocess import direct_client
-    from plant_sim.feeder_geometry import rooftop_positions_m
-    from plant_sim.feeder_io import load_reference_feeder, read_feeder
-    from plant_sim.feeder_report import build_feeder_report
-    from plant_sim.no_dr_schedule import no_dr_schedule
-    from plant_sim.pv_minute import PV_MINUTE_MODELS
-    from plant_sim.reference_data import load_reference_year, load_user_year
-
-    say = (lambda _m: None) if json_out else _say
+def _register_simulator() -> None:
     try:
-        feeder = read_feeder(feeder_file) if feeder_file else load_reference_feeder()
-        sites = rooftop_positions_m(feeder)
-        own = [load, pv, prices]
-        others = {}
-        if any(own):
-            if not all(own):
-                raise _fail("--load, --pv and --prices go together (your own data replaces all three)")
-            year = load_user_year(
-                cast(Path, load),
-                cast(Path, pv),
-                cast(Path, prices),
-                hot_water_path=hot_water,
-                pv_minute_model=pv_minute_model,
-                site_positions_m=sites,
-            )
-        else:
-            year = load_reference_year(seed=seed, pv_minute_model=pv_minute_model, site_positions_m=sites)
-            others = {
-                m: load_reference_year(seed=seed, pv_minute_model=m, site_positions_m=sites)
-                for m in PV_MINUTE_MODELS
-                if m != pv_minute_model
-            }
-        say("heaters on the no-DR schedule: the controller's spot-price plan, closed loop without PV")
-        with direct_client() as client:
-            schedule = no_dr_schedule(year, feeder, client, seed=seed)
-        report = build_feeder_report(
-            year,
-            feeder,
-            schedule.ewh_p_kw,
-            p_min_quantile=p_min_quantile,
-            other_years=others,
-            progress=say,
-        )
-    except PlantSimError as exc:
-        raise _fail(str(exc)) from None
-    except (OSError, ValueError) as exc:
-        raise _fail(str(exc)) from None
-
-    if json_out:
-        typer.echo(json.dumps(report.to_dict(), indent=2))
-        return
-    out.mkdir(parents=True, exist_ok=True)
-    png = out / "feeder_topology.png"
-    from plant_sim.feeder_plot import plot_feeder
-
-    plot_feeder(feeder, png)
-    d = report.to_dict()
-    width = max(len(k) for k in _PAPER)
-    typer.echo(f"\npvdr feeder report ({report.n_days} days from {report.data_start})\n")
-    typer.echo(f"{'quantity':<{width}}  {'pvdr':>14}  {'paper / target':>14}")
-    typer.echo("-" * (width + 34))
-    for key, (paper, fmt) in _PAPER.items():
-        typer.echo(f"{key:<{width}}  {fmt(d[key]):>14}  {paper:>14}")
-    typer.echo(f"\npeak at {report.peak_load_time}; DACHCZ {report.dachcz_kwp_per_bus:.2f} kWp per bus")
-    typer.echo(
-        f"p_min_kw from {report.p_min_violating_minutes} minutes over the 3 % rise at "
-        f"{', '.join(f'{p:.0f}' for p in report.p_min_penetrations_pct)} % penetration "
-        f"(PV minute model {report.pv_minute_model}, quantile {report.p_min_quantile:g})"
-    )
-    for model, value in report.p_min_kw_by_pv_minute_model.items():
-        typer.echo(f"  p_min_kw with the {model} PV minute model: {value:.0f} kW")
-    typer.echo(f"dropped days (missing-data rule): {len(report.dropped_days) or 'none'}")
-    for day in report.dropped_days:
-        typer.echo(f"  {day['date']}: {'; '.join(day['reasons'])}")
-    typer.echo(f"topology plot: {png}")
-    sys.stdout.flush()
-
-
-_SUMMARY_ROWS = (
-    ("pv_energy_kwh", "PV energy available", "{:,.0f} kWh"),
-    ("energy_shed_planned_kwh", "PV shed, planned", "{:,.1f} kWh"),
-    ("energy_shed_realtime_kwh", "PV shed, real-time guard", "{:,.1f} kWh"),
-    ("spot_cost_eur", "spot cost", "{:,.2f} EUR"),
-    ("shed_cost_eur", "shedding cost", "{:,.2f} EUR"),
-    ("total_cost_eur", "total cost", "{:,.2f} EUR"),
-    ("switches_per_ewh_per_day", "switches per EWH per day", "{:.2f}"),
-    ("max_voltage_rise_pu", "max voltage rise", "{:.4f} p.u."),
-    ("violation_minutes", "minutes over the 3 % rise", "{:d}"),
-    ("losses_pct", "losses", "{:.2f} %"),
-    ("unmet_hot_water_kwh", "unmet hot water", "{:.3f} kWh"),
-    ("forced_on_minutes", "heater-minutes forced on", "{:d}"),
-    ("full_tank_stop_minutes", "heater-minutes stopped full", "{:d}"),
-    ("missed_control_hours", "missed control hours", "{:d}"),
-    ("fallback_hours", "fallback hours", "{:d}"),
-    ("wall_seconds", "wall time", "{:.1f} s"),
-)
-
-
-def _print_summary(summary: dict[str, Any]) -> None:
-    typer.echo(
-        f"\npvdr simulate: {summary['mode']}, {summary['penetration_pct']:.0f} % penetration "
-        f"({summary['kwp_per_household']:.3f} kWp per household), {summary['days']} days\n"
-    )
-    for key, label, fmt in _SUMMARY_ROWS:
-        typer.echo(f"  {label:<28} {fmt.format(summary[key]):>16}")
-
-
-@app.command("simulate")
-def simulate(
-    mode: Annotated[str, typer.Option(help="perfect, day_ahead, mpc or no_dr.")] = "mpc",
-    penetration: Annotated[float, typer.Option(help="PV penetration, yearly PV / consumption [-].")] = 0.7,
-    start: Annotated[str | None, typer.Option(help="First day, YYYY-MM-DD (default: first day).")] = None,
-    days: Annotated[int | None, typer.Option(help="Number of days (default: to the end).")] = None,
-    out: Annotated[
-        Path | None, typer.Option(help="Directory for minutes.parquet, summary.json, plots.")
-    ] = None,
-    json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
-    controller_url: Annotated[
-        str | None, typer.Option(help="URL of a running `pvdr serve`; default: the app in-process.")
-    ] = None,
-    token: Annotated[
-        str | None, typer.Option(envvar="PVDR_TOKEN", help="Admin bearer token for --controller-url.")
-    ] = None,
-    feeder_id: Annotated[str | None, typer.Option(help="Feeder id to register (default: unique).")] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the data, initial SoC and forecast errors.")] = 0,
-    c_sw: Annotated[float, typer.Option("--c-sw", help="Switching penalty per action [EUR].")] = 0.0,
-    p_min_kw: Annotated[
-        float | None,
-        typer.Option(help="Backflow limit [kW] (default: the one derived for the PV minute model)."),
-    ] = None,
-    p_max_kw: Annotated[float, typer.Option(help="Peak limit [kW].")] = 220.0,
-    ewh_groups: Annotated[int, typer.Option(help="Number of EWH groups.")] = 20,
-    pv_groups: Annotated[int, typer.Option(help="Number of PV groups.")] = 20,
-    pv_control: Annotated[str, typer.Option(help="auto, ramp or on_off.")] = "auto",
-    deadline_s: Annotated[float | None, typer.Option(help="Answer deadline asked for [s].")] = None,
-    guard: Annotated[bool, typer.Option(help="Real-time backflow guard at the plant.")] = True,
-    feeder_file: Annotated[Path | None, typer.Option("--feeder", help="Feeder file (JSON).")] = None,
-    pv_minute_model: Annotated[
-        str,
-        typer.Option(help="PV at one minute and per bus: wvm, point_sensor or interpolated (docs/data.md)."),
-    ] = DEFAULT_PV_MINUTE_MODEL,
-) -> None:
-    """Run the plant against the controller in closed loop (over HTTP, or in-process)."""
-    run_simulation(
-        SimulateOptions(
-            mode=mode,
-            penetration=penetration,
-            start=start,
-            days=days,
-            out=out,
-            json_out=json_out,
-            controller_url=controller_url,
-            token=token,
-            feeder_id=feeder_id,
-            seed=seed,
-            c_sw=c_sw,
-            p_min_kw=p_min_kw,
-            p_max_kw=p_max_kw,
-            ewh_groups=ewh_groups,
-            pv_groups=pv_groups,
-            pv_control=pv_control,
-            deadline_s=deadline_s,
-            guard=guard,
-            feeder_file=feeder_file,
-            pv_minute_model=pv_minute_model,
-        )
-    )
-
-
-@dataclass(frozen=True)
-class SimulateOptions:
-    """The options of ``pvdr simulate`` (units as its help texts state); the defaults are the command's."""
-
-    mode: str = "mpc"
-    penetration: float = 0.7
-    start: str | None = None
-    days: int | None = None
-    out: Path | None = None
-    json_out: bool = False
-    controller_url: str | None = None
-    token: str | None = None
-    feeder_id: str | None = None
-    seed: int = 0
-    c_sw: float = 0.0
-    p_min_kw: float | None = None
-    p_max_kw: float = 220.0
-    ewh_groups: int = 20
-    pv_groups: int = 20
-    pv_control: str = "auto"
-    deadline_s: float | None = None
-    guard: bool = True
-    feeder_file: Path | None = None
-    pv_minute_model: str = DEFAULT_PV_MINUTE_MODEL
-
-
-def run_simulation(o: SimulateOptions) -> None:
-    """``pvdr simulate``: the closed loop with options ``o``, its summary printed and written to ``o.out``.
-
-    Raises
-    ------
-    typer.Exit
-        With code 2 and a message naming the option on bad input or a controller error.
-    """
-    import contextlib
-    import secrets
-
-    import httpx
-    import numpy as np
-    from tqdm import tqdm
-
-    from api.client import ControllerClient
-    from api.errors import ControllerClientError
-    from plant_sim.closed_loop import ClosedLoop, Scenario
-    from plant_sim.feeder_geometry import rooftop_positions_m
-    from plant_sim.feeder_io import load_reference_feeder, read_feeder
-    from plant_sim.loop_io import write_results
-    from plant_sim.reference_data import load_reference_year
-    from plant_sim.summary import summarise
-
-    try:
-        feeder = read_feeder(o.feeder_file) if o.feeder_file else load_reference_feeder()
-        year = load_reference_year(
-            seed=o.seed, pv_minute_model=o.pv_minute_model, site_positions_m=rooftop_positions_m(feeder)
-        )
-        p_min_kw = REFERENCE_P_MIN_KW[o.pv_minute_model] if o.p_min_kw is None else o.p_min_kw
-        start_day = 0
-        if o.start is not None:
-            try:
-                day = np.datetime64(o.start, "D")
-            except ValueError:
-                raise _fail(f"--start: not a date (YYYY-MM-DD): {o.start!r}") from None
-            hit = np.flatnonzero(year.day_start.astype("datetime64[D]") == day)
-            if hit.size == 0:
-                raise _fail(f"--start: {o.start} is not among the data's kept days (see pvdr feeder-report)")
-            start_day = int(hit[0])
-        scenario = Scenario(
-            mode=o.mode,
-            penetration=o.penetration,
-            p_min_kw=p_min_kw,
-            p_max_kw=o.p_max_kw,
-            start_day=start_day,
-            n_days=o.days,
-            n_ewh_groups=o.ewh_groups,
-            n_pv_groups=o.pv_groups,
-            pv_control=o.pv_control,
-            c_sw_eur=o.c_sw,
-            seed=o.seed,
-            guard=o.guard,
-            deadline_s=o.deadline_s,
-            feeder_id=o.feeder_id or f"sim-{o.mode.replace('_', '-')}-{secrets.token_hex(3)}",
-        )
-    except (PlantSimError, ValueError, OSError) as exc:
-        raise _fail(str(exc)) from None
-
-    with contextlib.ExitStack() as stack:
-        if o.controller_url:
-            if not o.token:
-                raise _fail("--controller-url needs --token (or PVDR_TOKEN): an admin key of that service")
-            http = stack.enter_context(httpx.Client(base_url=o.controller_url, timeout=120.0))
-            client = ControllerClient(http, o.token, retries=8, backoff_s=0.5)
-        else:
-            from api.inprocess import in_process_client
-
-            client = stack.enter_context(in_process_client())
-        try:
-            loop = ClosedLoop(year, feeder, scenario, client)
-            n_hours = len(loop.days()) * 24
-            bar = stack.enter_context(
-                tqdm(total=n_hours, unit="h", desc=f"simulate {o.mode}", disable=None, leave=False)
-            )
-            result = loop.run(progress=lambda done, total: bar.update(done - bar.n))
-        except ControllerClientError as exc:
-            raise _fail(f"controller: {exc}") from None
-        except ValueError as exc:
-            raise _fail(str(exc)) from None
-    summary = summarise(result, feeder.has_ewh)
-    summary["controller"] = o.controller_url or "in-process"
-    if o.out is not None:
-        write_results(result, summary, o.out)
-    if o.json_out:
-        typer.echo(json.dumps(summary, indent=2))
+        from pvdr import simulator_commands
+    except ModuleNotFoundError as exc:
+        if (exc.name or "").split(".")[0] not in SIMULATOR_MODULES:
+            raise
+        _register_missing_simulator(exc.name or "plant_sim")
     else:
-        _print_summary(summary)
-        if o.out is not None:
-            typer.echo(
-                f"\nresults in {o.out}/: minutes.parquet, summary.json, "
-                "summer_day.png, ewh_soc.png, pv_forecast_h08.png"
-            )
+        simulator_commands.register(app)
 
 
-@app.command("demo")
-def demo(
-    out: Annotated[Path, typer.Option(help="Directory for the results and plots.")] = Path("out/demo"),
-    start: Annotated[str, typer.Option(help="First day of the week, YYYY-MM-DD.")] = "2015-06-15",
-    days: Annotated[int, typer.Option(help="Number of days.")] = 7,
-    penetration: Annotated[float, typer.Option(help="PV penetration [-].")] = 0.7,
-    mode: Annotated[str, typer.Option(help="perfect, day_ahead, mpc or no_dr.")] = "mpc",
-) -> None:
-    """The closed-loop demo: start `pvdr serve`, run the plant against it over HTTP, stop the service."""
-    import tempfile
-
-    from api.auth import ALL_FEEDERS, provision_key
-    from api.launch import free_port, launch_service, stop_service, wait_healthy
-
-    out.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="pvdr-demo-") as tmp:
-        url_db = f"sqlite:///{Path(tmp) / 'controller.sqlite'}"
-        _, token = provision_key(url_db, "admin", [ALL_FEEDERS], "demo")
-        port = free_port()
-        url = f"http://127.0.0.1:{port}"
-        typer.echo(f"... starting the controller service: pvdr serve --port {port}", err=True)
-        log_path = Path(tmp) / "controller.log"
-        service = launch_service(port, log_path, ["--database-url", url_db])
-        try:
-            try:
-                wait_healthy(url, service, timeout_s=60.0, poll_s=0.2)
-            except RuntimeError as exc:
-                log = log_path.read_text(errors="replace")[-4000:]
-                raise _fail(f"the controller service did not start: {exc}\n{log}") from None
-            typer.echo(f"... plant simulator -> {url}: {mode}, {days} days from {start}", err=True)
-            run_simulation(
-                SimulateOptions(
-                    mode=mode,
-                    penetration=penetration,
-                    start=start,
-                    days=days,
-                    out=out,
-                    controller_url=url,
-                    token=token,
-                    feeder_id="demo",
-                )
-            )
-        finally:
-            stop_service(service)
-            typer.echo("... controller service stopped", err=True)
-
-
-@app.command("reproduce")
-def reproduce_cmd(
-    out: Annotated[Path, typer.Option(help="Directory for results.json, report.md, the figures.")] = Path(
-        "out/reproduce"
-    ),
-    quick: Annotated[bool, typer.Option("--quick", help="Representative subset (<= 10 min).")] = False,
-    smoke: Annotated[bool, typer.Option("--smoke", help="Tiny CI variant (< 1 min).")] = False,
-    dask_scheduler: Annotated[
-        str | None, typer.Option(help="tcp://HOST:PORT of a running Dask scheduler.")
-    ] = None,
-    workers: Annotated[int | None, typer.Option(help="Local workers (default: the cores).")] = None,
-    engine: Annotated[str, typer.Option(help="dask (LocalCluster), pool or serial.")] = "dask",
-    cache: Annotated[Path | None, typer.Option(help="Result cache directory (default OUT/cache).")] = None,
-    p_min_kw: Annotated[
-        float | None,
-        typer.Option(help="Backflow limit [kW] for every configuration (default: derived per PV model)."),
-    ] = None,
-    p_min_quantile: Annotated[
-        float, typer.Option(help="Share of violating minutes allowed above a derived p_min [-] (0: safe).")
-    ] = 0.0,
-    curtailment_limit_pct: Annotated[
-        float,
-        typer.Option(
-            help="PV shed allowed at the DR hosting capacity [% of the available PV] (EnWG §11 (2))."
-        ),
-    ] = 3.0,
-    pv_minute_model: Annotated[
-        str, typer.Option(help="Headline PV minute model: wvm, point_sensor or interpolated.")
-    ] = "wvm",
-    flexible_energy_kwh_per_day: Annotated[
-        float | None,
-        typer.Option(
-            help="Heaters' daily hot-water energy, feeder total [kWh/day] (default: the data's, 206)."
-        ),
-    ] = None,
-    flex_sensitivity_kwh_per_day: Annotated[
-        list[float] | None,
-        typer.Option(help="Further flexible energies for Table I as sensitivities [kWh/day] (repeatable)."),
-    ] = None,
-    sensitivity: Annotated[
-        bool,
-        typer.Option(
-            "--sensitivity/--no-sensitivity", help="Table I under the other PV models and flexible energies."
-        ),
-    ] = True,
-    deadline_s: Annotated[
-        float,
-        typer.Option(help="Answer deadline of every controller request [s] (the solver gets part of it)."),
-    ] = 10.0,
-) -> None:
-    """Reproduce the paper: Tables I and II, the sweeps and every figure (docs/reproduction.md)."""
-    from tqdm import tqdm
-
-    from api.inprocess import direct_client
-    from plant_sim.reproduce.pipeline import Settings
-    from plant_sim.reproduce.run import reproduce_to
-
-    if quick and smoke:
-        raise _fail("--quick and --smoke exclude each other")
-    variant = "smoke" if smoke else "quick" if quick else "full"
-    try:
-        settings = Settings(
-            p_min_kw=p_min_kw,
-            p_min_quantile=p_min_quantile,
-            curtailment_limit_pct=curtailment_limit_pct,
-            pv_minute_model=pv_minute_model,
-            flexible_energy_kwh_per_day=flexible_energy_kwh_per_day,
-            sensitivity_flexible_energy_kwh_per_day=tuple(flex_sensitivity_kwh_per_day or (360.0,)),
-            sensitivity=sensitivity,
-            deadline_s=deadline_s,
-        )
-    except ValueError as exc:
-        raise _fail(str(exc)) from None
-    with tqdm(unit="task", desc=f"reproduce {variant}", disable=None, leave=False) as bar:
-
-        def on_task(task, result, cached) -> None:
-            bar.update(1)
-            bar.set_postfix_str(("cached " if cached else "") + task.label(), refresh=False)
-
-        try:
-            paths = reproduce_to(
-                out,
-                variant,
-                client_factory=direct_client,
-                engine=engine,
-                workers=workers,
-                scheduler_address=dask_scheduler,
-                cache_dir=cache,
-                settings=settings,
-                on_task=on_task,
-                say=lambda m: bar.write(f"... {m}", file=sys.stderr),
-            )
-        except (PlantSimError, ValueError, OSError) as exc:
-            raise _fail(str(exc)) from None
-    typer.echo(f"report: {paths['report']}\nresults: {paths['results']}")
-
-
-def _register_service_commands() -> None:
-    # The command line is the edge where the service and the plant meet; the loop never imports the app.
-    from api.cli import register
-
-    register(app)
-
-
-_register_service_commands()
+_register_simulator()
+register_service_commands(app)
