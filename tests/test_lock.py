@@ -24,12 +24,18 @@ def _canonical(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower()
 
 
+# name==version [; marker] --hash=sha256:... (continuation lines joined)
+_PIN = re.compile(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;]+)\s*(?:;\s*(.*?))?\s*((?:--hash=\S+\s*)*)$")
+
+
 def _pins(path: Path) -> dict[str, tuple[str, int, Marker | None]]:
     """Locked packages -> (version, number of hashes, environment marker or None)."""
     text = path.read_text().replace("\\\n", " ")
     out = {}
     for line in text.splitlines():
-        m = re.match(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;]+)\s*(?:;\s*(.*?))?\s*((?:--hash=\S+\s*)*)$", line)
+        m = re.match(
+            r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;]+)\s*(?:;\s*(.*?))?\s*((?:--hash=\S+\s*)*)$", line
+        )
         if m:
             marker = Marker(m.group(3)) if m.group(3) else None
             out[_canonical(m.group(1))] = (m.group(2), m.group(4).count("--hash=sha256:"), marker)
@@ -70,7 +76,9 @@ def test_the_locks_agree(pins):
     """A package locked in two files has the same version in both."""
     for lock in ("controller", "simulator"):
         for name, (version, _, _) in pins[lock].items():
-            assert pins["dev"][name][0] == version, f"{name}: {lock}.lock {version}, dev.lock {pins['dev'][name][0]}"
+            assert pins["dev"][name][0] == version, (
+                f"{name}: {lock}.lock {version}, dev.lock {pins['dev'][name][0]}"
+            )
 
 
 def test_the_controller_lock_holds_no_simulator_dependency(project, pins):
