@@ -33,6 +33,11 @@ PosFloat = Annotated[float, Field(gt=0.0)]
 DayProfile = Annotated[list[NonNegFloat], Field(min_length=STEPS_PER_DAY, max_length=STEPS_PER_DAY)]
 HorizonSeries = Annotated[list[NonNegFloat], Field(min_length=1, max_length=STEPS_PER_DAY)]
 
+#: How a PV group is curtailed: ``ramp`` (continuous set-point) or ``on_off`` (switched off whole).
+PvControlKind = Literal["ramp", "on_off"]
+#: The kind of group a logged command is for.
+GroupKind = Literal["ewh", "pv"]
+
 
 class ApiModel(BaseModel):
     """Base of every schema: unknown fields are errors, NaN and infinity are rejected."""
@@ -100,7 +105,7 @@ class PvGroupConfig(ApiModel):
     group_id: Identifier
     members: list[Annotated[int, Field(ge=0)]] = Field(default_factory=list, max_length=10_000)
     p_rated_kw: NonNegFloat = Field(description="Summed rated power of the members [kWp].")
-    control: Literal["ramp", "on_off"] = "ramp"
+    control: PvControlKind = "ramp"
 
 
 class FeederConfig(ApiModel):
@@ -243,7 +248,7 @@ class EwhCommand(ApiModel):
 
 class PvCommand(ApiModel):
     group_id: Identifier
-    control: Literal["ramp", "on_off"]
+    control: PvControlKind
     setpoint_kw: list[float | None] = Field(
         description="Maximum output per step [kW]; null = not curtailed, 0 for a group switched off."
     )
@@ -266,7 +271,7 @@ class EwhPlan(ApiModel):
 
 class PvPlan(ApiModel):
     group_id: Identifier
-    control: Literal["ramp", "on_off"]
+    control: PvControlKind
     shed_kw: list[float]
     setpoint_kw: list[float | None]
 
@@ -293,13 +298,17 @@ class Violation(ApiModel):
     steps: list[int]
 
 
+#: Where the answer's schedule came from: the solver's optimum, its incumbent at the time limit, the
+#: previous plan's remainder or the safe rule.
 DecisionSource = Literal["optimal", "incumbent", "previous_plan", "safe_rule"]
+#: How the solver part of an answer ended: a solve status, ``timeout``, ``error`` or ``not_run``.
+DiagnosticsStatus = Literal["optimal", "feasible", "no_solution", "infeasible", "error", "timeout", "not_run"]
 
 
 class Diagnostics(ApiModel):
     """How the answer was produced."""
 
-    status: Literal["optimal", "feasible", "no_solution", "infeasible", "error", "timeout", "not_run"]
+    status: DiagnosticsStatus
     decision_source: DecisionSource = Field(
         description="optimal / incumbent (solver at its time limit) / previous_plan / safe_rule."
     )
@@ -338,7 +347,7 @@ class CommandRecord(ApiModel):
     control_request_id: str
     issued_at: AwareDatetime
     interval_period: IntervalPeriod
-    group_kind: Literal["ewh", "pv"]
+    group_kind: GroupKind
     group_id: Identifier
     ewh_on: bool | None = None
     pv_setpoint_kw: float | None = None

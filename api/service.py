@@ -24,6 +24,7 @@ from sqlalchemy.orm import sessionmaker
 from api import schemas as s
 from api.db import CommandRow, ControlRequestRow, FeederRow, PriceRow
 from api.problems import Conflict, InvalidInput, NotFound, pointer
+from api.settings import SolverRoute
 from api.solver_runner import RunOutcome
 from controller.fallback import previous_plan_remainder, safe_rule, schedule_costs
 from controller.problem import ControlProblem, EwhGroup, PvControl, PvGroup, SolverOptions, validate_problem
@@ -104,7 +105,7 @@ class Service:
         factory: sessionmaker,
         deadline_default_s: float,
         deadline_max_s: float,
-        route: str,
+        route: SolverRoute,
         command_log: bool = True,
     ):
         self.factory = factory

@@ -7,6 +7,9 @@ from typing import Literal
 from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+#: The controller's solver routes (:data:`controller.solve.ROUTES`).
+SolverRoute = Literal["fast", "highs", "pyomo"]
+
 
 class Settings(BaseSettings):
     """Configuration of the controller service.
@@ -20,7 +23,7 @@ class Settings(BaseSettings):
     deadline_default_s : answer deadline of a control request when the request does not give one [s].
     deadline_max_s : largest deadline a request may ask for [s].
     solver_time_fraction : share of the remaining deadline handed to the solver as its time limit [-].
-    solver_route : :class:`controller.problem.SolverOptions` route.
+    solver_route : :class:`controller.problem.SolverOptions` route (:data:`SolverRoute`).
     solver_executor : ``"process"`` (a spawn process pool: parallel solves) or ``"thread"``.
     solver_workers : size of the solver pool.
     command_log : keep the per-step audit log of issued commands (``GET .../commands``); in-process
@@ -36,7 +39,7 @@ class Settings(BaseSettings):
     deadline_default_s: float = Field(default=5.0, gt=0.0, le=600.0)
     deadline_max_s: float = Field(default=60.0, gt=0.0, le=3600.0)
     solver_time_fraction: float = Field(default=0.7, gt=0.0, le=1.0)
-    solver_route: str = "fast"
+    solver_route: SolverRoute = "fast"
     solver_executor: Literal["process", "thread"] = "process"
     solver_workers: int = Field(default=2, ge=1, le=64)
     command_log: bool = True
