@@ -1,0 +1,323 @@
+"""A control request and its feeder's configuration as the controller's problem and solver options.
+
+Every check of the request against the feeder is collected and raised once as
+:class:`api.problems.InvalidInput` (JSON pointers into the request), so bad input never reaches the solver.
+Pure functions: the caller reads the feeder, the day's prices and the last stored answer.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol, TypeVar
+
+import numpy as np
+
+from api import schemas as s
+from api.clock import STEP, local_standard
+from api.decision import PreviousPlan
+from api.problems import InvalidInput, pointer
+from api.settings import SolverRoute
+from controller.problem import ControlProblem, EwhGroup, PvControl, PvGroup, SolverOptions, validate_problem
+
+#: A stored answer (a :class:`api.schemas.ControlResponse` as parsed JSON).
+StoredAnswer = dict[str, Any]
+
+#: Tolerance of the SoC-above-capacity check [kWh].
+_SOC_TOL_KWH = 1e-9
+
+
+class _GroupEntry(Protocol):
+    @property
+    def group_id(self) -> str: ...
+
+
+_Item = TypeVar("_Item", bound=_GroupEntry)
+
+
+@dataclass(frozen=True)
+class LastAnswer:
+    """The feeder's last stored answer.
+
+    Attributes
+    ----------
+    answer : the stored :class:`api.schemas.ControlResponse` as parsed JSON.
+    config_version : version of the feeder configuration it was made with.
+    """
+
+    answer: StoredAnswer
+    config_version: int
+
+
+@dataclass(frozen=True)
+class RequestSeries:
+    """The request's values per group id, checked against the feeder.
+
+    Attributes
+    ----------
+    soc_kwh : measured SoC per EWH group [kWh].
+    pv_kw : PV forecast per PV group, (N,) [kW].
+    draw_kwh : draw forecast per EWH group given in the request, (N,) [kWh] (others use the profile).
+    """
+
+    soc_kwh: dict[str, float]
+    pv_kw: dict[str, list[float]]
+    draw_kwh: dict[str, list[float]]
+
+
+@dataclass(frozen=True)
+class BuiltProblem:
+    """The problem to solve, how to solve it, the previous plan for the fallback and warnings.
+
+    ``warnings`` not empty means the solver cannot run (no prices stored for the day).
+    """
+
+    problem: ControlProblem
+    options: SolverOptions
+    prev_plan: PreviousPlan | None
+    warnings: tuple[str, ...]
+
+
+def horizon(local: dt.datetime, timezone: str) -> tuple[int, int]:
+    """``(start_step, n_steps)`` [-] of the horizon from ``local`` (feeder standard time) to midnight.
+
+    Raises :class:`api.problems.InvalidInput` if ``local`` is not a full hour of ``timezone``'s standard time.
+    """
+    if local.minute or local.second:
+        detail = f"must be a full hour of the feeder's standard time ({timezone}), got {local.isoformat()}"
+        raise InvalidInput("interval_start is not a full hour", [(pointer(["interval_start"]), detail)])
+    start_step = local.hour * s.STEPS_PER_HOUR
+    return start_step, s.STEPS_PER_DAY - start_step
+
+
+def _known_groups(
+    items: Sequence[_Item],
+    field: str,
+    group_ids: list[str],
+    kind: str,
+    issues: list[tuple[str, str]],
+    repeats: bool = False,
+) -> Iterator[tuple[int, _Item]]:
+    """``(index, item)`` of the entries of the request's list ``field`` that name a group of the feeder.
+
+    Appends an issue to ``issues`` for each unknown group id and, unless ``repeats``, each repeated one
+    (a repeat then counts once, the first); yields lazily, so issues stay in the request's order.
+    """
+    seen: set[str] = set()
+    for i, item in enumerate(items):
+        if item.group_id not in group_ids:
+            issues.append((pointer([field, i, "group_id"]), f"unknown {kind} group {item.group_id!r}"))
+        elif item.group_id in seen and not repeats:
+            issues.append((pointer([field, i, "group_id"]), f"{kind} group {item.group_id!r} repeated"))
+        else:
+            seen.add(item.group_id)
+            yield i, item
+
+
+def check_request(
+    feeder_id: str, body: s.ControlRequestCreate, cfg: s.FeederConfig, local: dt.datetime, n_steps: int
+) -> RequestSeries:
+    """The request's values per group; raises :class:`api.problems.InvalidInput` with every misfit.
+
+    Parameters
+    ----------
+    local : start of the horizon in the feeder's standard time.
+    n_steps : steps from ``local`` to midnight [-]; every series must have exactly this many values.
+    """
+    issues: list[tuple[str, str]] = []
+    midnight = (local.replace(hour=0) + dt.timedelta(days=1)).isoformat()
+
+    def check_len(loc: list[str | int], values: list[float]) -> None:
+        if len(values) > n_steps:
+            issues.append(
+                (
+                    pointer(loc),
+                    f"{len(values)} values from {local.isoformat()} run past midnight ({midnight}): "
+                    f"expected {n_steps} 10-minute steps",
+                )
+            )
+        elif len(values) < n_steps:
+            issues.append(
+                (
+                    pointer(loc),
+                    f"{len(values)} values do not reach midnight ({midnight}) from {local.isoformat()}: "
+                    f"expected {n_steps} 10-minute steps",
+                )
+            )
+
+    check_len(["p_load_forecast_kw"], body.p_load_forecast_kw)
+    ewh_ids = [g.group_id for g in cfg.ewh_groups]
+    pv_ids = [g.group_id for g in cfg.pv_groups]
+    soc: dict[str, float] = {}
+    for i, st in _known_groups(body.ewh_states, "ewh_states", ewh_ids, "EWH", issues):
+        soc[st.group_id] = st.soc_kwh
+        g = cfg.ewh_groups[ewh_ids.index(st.group_id)]
+        if st.soc_kwh > g.soc_max_kwh + _SOC_TOL_KWH:
+            issues.append(
+                (
+                    pointer(["ewh_states", i, "soc_kwh"]),
+                    f"{st.soc_kwh:g} kWh exceeds the group's soc_max_kwh {g.soc_max_kwh:g}",
+                )
+            )
+    missing = [gid for gid in ewh_ids if gid not in soc]
+    if missing:
+        issues.append((pointer(["ewh_states"]), f"missing SoC of EWH groups {missing}"))
+    pv: dict[str, list[float]] = {}
+    for i, fc in _known_groups(body.pv_forecasts, "pv_forecasts", pv_ids, "PV", issues):
+        pv[fc.group_id] = fc.p_kw
+        check_len(["pv_forecasts", i, "p_kw"], fc.p_kw)
+    missing = [gid for gid in pv_ids if gid not in pv]
+    if missing:
+        issues.append((pointer(["pv_forecasts"]), f"missing PV forecasts of groups {missing}"))
+    draws: dict[str, list[float]] = {}
+    draw_forecasts = body.ewh_draw_forecasts or []
+    for i, d in _known_groups(draw_forecasts, "ewh_draw_forecasts", ewh_ids, "EWH", issues, repeats=True):
+        draws[d.group_id] = d.draw_kwh
+        check_len(["ewh_draw_forecasts", i, "draw_kwh"], d.draw_kwh)
+    if issues:
+        raise InvalidInput(f"{len(issues)} field(s) do not fit feeder {feeder_id!r}", issues)
+    return RequestSeries(soc_kwh=soc, pv_kw=pv, draw_kwh=draws)
+
+
+def on_before(last: LastAnswer | None, interval_start_utc: dt.datetime, n_groups: int) -> list[bool]:
+    """Heater states during the step before ``interval_start_utc``, (G,), from the last stored plan.
+
+    All off when there is no stored plan, its group count differs, or it does not cover that step.
+    """
+    if last is None:
+        return [False] * n_groups
+    plan = last.answer["plan"]
+    start = dt.datetime.fromisoformat(plan["interval_period"]["start"])
+    j = round((interval_start_utc - start) / STEP) - 1
+    ewh = plan["ewh"]
+    if len(ewh) != n_groups:
+        return [False] * n_groups
+    if j == -1:
+        return [bool(e["on_before"]) for e in ewh]
+    if 0 <= j < plan["n_steps"]:
+        return [bool(e["on"][j]) for e in ewh]
+    return [False] * n_groups
+
+
+def previous_plan(
+    last: LastAnswer | None, config_version: int, timezone: str, local: dt.datetime
+) -> PreviousPlan | None:
+    """The last stored plan's heater states if it is of configuration ``config_version`` and of the
+    standard-time day of ``local``."""
+    if last is None or last.config_version != config_version:
+        return None
+    plan = last.answer["plan"]
+    prev_start = dt.datetime.fromisoformat(plan["interval_period"]["start"])
+    if local_standard(prev_start, timezone).date() != local.date():
+        return None
+    return np.asarray([e["on"] for e in plan["ewh"]], dtype=bool), plan["start_step"]
+
+
+def mip_start(
+    prev_plan: PreviousPlan | None, start_step: int, n_groups: int, n_steps: int
+) -> np.ndarray | None:
+    """The previous plan's heater states from ``start_step`` on, (G, N) 0/1 float; ``None`` unless they
+    cover the horizon exactly."""
+    if prev_plan is None:
+        return None
+    cand = prev_plan[0][:, start_step - prev_plan[1] :]
+    return cand.astype(float) if cand.shape == (n_groups, n_steps) else None
+
+
+def control_problem(
+    body: s.ControlRequestCreate,
+    cfg: s.FeederConfig,
+    series: RequestSeries,
+    start_step: int,
+    price_eur_per_mwh: np.ndarray,
+    ewh_on_before: list[bool],
+) -> ControlProblem:
+    """The controller problem of a checked request.
+
+    Parameters
+    ----------
+    series : the request's values per group (:func:`check_request`).
+    start_step : the horizon's first step of the day [-].
+    price_eur_per_mwh : spot price per step of the horizon, (N,) [EUR/MWh].
+    ewh_on_before : heater states during the step before the horizon, (G,).
+    """
+    groups = []
+    for j, g in enumerate(cfg.ewh_groups):
+        profile = np.asarray(g.draw_profile_kwh, dtype=float)
+        draw = np.asarray(series.draw_kwh.get(g.group_id, profile[start_step:]), dtype=float)
+        terminal = g.soc_terminal_min_kwh if g.soc_terminal_min_kwh is not None else float(profile[0])
+        groups.append(
+            EwhGroup(
+                p_rated_kw=g.p_rated_kw,
+                soc_kwh=series.soc_kwh[g.group_id],
+                soc_max_kwh=g.soc_max_kwh,
+                draw_kwh=draw,
+                soc_terminal_min_kwh=min(terminal, g.soc_max_kwh),
+                on_before=bool(ewh_on_before[j]),
+                members=tuple(g.members),
+            )
+        )
+    return ControlProblem(
+        start_step=start_step,
+        price_eur_per_mwh=price_eur_per_mwh,
+        p_load_kw=np.asarray(body.p_load_forecast_kw, dtype=float),
+        ewh_groups=tuple(groups),
+        pv_groups=tuple(
+            PvGroup(
+                p_rated_kw=g.p_rated_kw,
+                p_forecast_kw=np.asarray(series.pv_kw[g.group_id], dtype=float),
+                control=PvControl(g.control),
+                members=tuple(g.members),
+            )
+            for g in cfg.pv_groups
+        ),
+        p_min_kw=cfg.p_min_kw,
+        p_max_kw=cfg.p_max_kw,
+        c_shed_eur_per_kwh=cfg.c_shed_eur_per_kwh,
+        c_sw_eur=cfg.c_sw_eur,
+        ignore_grid=body.objective == "no_dr",
+    )
+
+
+def build_problem(
+    body: s.ControlRequestCreate,
+    feeder: s.FeederPublic,
+    price_day_eur_per_mwh: list[float] | None,
+    last: LastAnswer | None,
+    route: SolverRoute,
+    deadline_s: float,
+) -> BuiltProblem:
+    """Check ``body`` against ``feeder`` and convert it; raises :class:`api.problems.InvalidInput`.
+
+    Parameters
+    ----------
+    price_day_eur_per_mwh : the day's 24 hourly spot prices [EUR/MWh]; ``None`` when none are stored
+        (the problem gets zero prices and a warning that the solver was not run).
+    last : the feeder's last stored answer (the heaters' state before the hour, the fallback plan).
+    route : solver route; ``deadline_s`` becomes the solver's time limit [s].
+    """
+    local = local_standard(body.interval_start, feeder.timezone)
+    start_step, n = horizon(local, feeder.timezone)
+    series = check_request(feeder.feeder_id, body, feeder, local, n)
+    ewh_on_before = on_before(last, body.interval_start.astimezone(dt.UTC), len(feeder.ewh_groups))
+    warnings: list[str] = []
+    if price_day_eur_per_mwh is None:
+        warnings.append(f"no prices stored for {local.date().isoformat()}: the solver was not run")
+        price = np.zeros(n)
+    else:
+        price = np.repeat(np.asarray(price_day_eur_per_mwh, dtype=float), s.STEPS_PER_HOUR)[start_step:]
+    problem = control_problem(body, feeder, series, start_step, price, ewh_on_before)
+    core_issues = validate_problem(problem)
+    if core_issues:  # a safety net: the checks above should have caught everything
+        raise InvalidInput(
+            "the request does not make a valid control problem",
+            [(pointer([]), str(i)) for i in core_issues],
+        )
+    prev_plan = previous_plan(last, feeder.config_version, feeder.timezone, local)
+    options = SolverOptions(
+        route=route,
+        time_limit_s=deadline_s,
+        mip_start_ewh_on=mip_start(prev_plan, start_step, len(problem.ewh_groups), n),
+    )
+    return BuiltProblem(problem=problem, options=options, prev_plan=prev_plan, warnings=tuple(warnings))
