@@ -1,0 +1,6 @@
+"""Storage per resource over the SQLAlchemy tables of :mod:`api.db` (never the API models).
+
+Each store works inside the caller's session, so the caller decides what one transaction holds:
+:mod:`api.store.feeders`, :mod:`api.store.prices`, :mod:`api.store.control_requests` (answers, replays,
+plans) and :mod:`api.store.commands` (the audit log of issued commands).
+"""
