@@ -2,6 +2,7 @@
 
 - storage per resource: :mod:`api.store` (the caller's session, so one method is one transaction);
 - request to problem, schedule to answer: :mod:`api.convert`;
+- replay and conflict rules of repeated requests: :mod:`api.idempotency`;
 - which schedule to answer with: :mod:`api.decision`.
 
 Raises :class:`api.problems.ServiceError` subclasses (rendered as problem+json by ``api.main``), never
@@ -12,7 +13,6 @@ the solver nor changes stored state.
 from __future__ import annotations
 
 import datetime as dt
-import hashlib
 import json
 import threading
 import uuid
@@ -27,6 +27,7 @@ from api.convert.problem import LastAnswer, build_problem
 from api.convert.response import control_response, diagnostics
 from api.db import ControlRequestRow
 from api.decision import PreviousPlan, decide
+from api.idempotency import check_hour_reuse, check_key_reuse, check_order, request_sha256
 from api.problems import Conflict, InvalidInput, NotFound, pointer
 from api.settings import SolverRoute
 from api.solver_runner import RunOutcome
@@ -162,10 +163,7 @@ class Service:
         self, feeder_id: str, body: s.ControlRequestCreate, idempotency_key: str | None
     ) -> PreparedControl:
         """Validate against the feeder, decide replay / conflict, and build the controller problem."""
-        # canonical content: the body in field order (pydantic's serialiser) with the start in UTC
-        canon = body.model_dump_json(exclude={"deadline_s", "interval_start"})
-        start_iso = body.interval_start.astimezone(dt.UTC).isoformat()
-        digest = hashlib.sha256(f"{start_iso}|{canon}".encode()).hexdigest()
+        digest = request_sha256(body)
         start_utc = body.interval_start.astimezone(dt.UTC)
         deadline_s = self._deadline_s(body)
         with self.factory() as session:
@@ -185,25 +183,15 @@ class Service:
             answers = ControlRequestStore(session)
             stored = None
             if idempotency_key is not None and (stored := answers.by_key(feeder_id, idempotency_key)):
-                if stored.request_sha256 != digest:
-                    raise Conflict(
-                        f"Idempotency-Key {idempotency_key!r} was used for a different control request"
-                    )
-            elif (stored := answers.by_hour(feeder_id, start_utc)) and stored.request_sha256 != digest:
-                raise Conflict(
-                    f"a different control request for {start_utc.isoformat()} was already answered "
-                    f"(control_request_id {stored.control_request_id})"
-                )
+                check_key_reuse(stored.request_sha256, digest, idempotency_key)
+            elif stored := answers.by_hour(feeder_id, start_utc):
+                check_hour_reuse(stored.request_sha256, digest, start_utc, stored.control_request_id)
             if stored is not None:  # same content, so the same hour
                 prep.replay = s.ControlResponse.model_validate_json(stored.response_json)
                 return prep
             row = answers.latest(feeder_id)
             price_day = PriceStore(session).day_eur_per_mwh(feeder_id, local.date())
-        if row is not None and row.interval_start > start_utc:
-            raise Conflict(
-                f"interval_start {start_utc.isoformat()} is older than the last answered hour "
-                f"{row.interval_start.isoformat()}"
-            )
+        check_order(row.interval_start if row is not None else None, start_utc)
         last = LastAnswer(json.loads(row.response_json), row.config_version) if row is not None else None
         built = build_problem(body, feeder, price_day, last, self.route, deadline_s)
         prep.problem, prep.options, prep.prev_plan = built.problem, built.options, built.prev_plan
