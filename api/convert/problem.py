@@ -101,8 +101,9 @@ def _known_groups(
 ) -> Iterator[tuple[int, _Item]]:
     """``(index, item)`` of the entries of the request's list ``field`` that name a group of the feeder.
 
-    Appends an issue to ``issues`` for each unknown group id and, unless ``repeats``, each repeated one
-    (a repeat then counts once, the first); yields lazily, so issues stay in the request's order.
+    Appends an issue to ``issues`` for each unknown group id and, unless ``repeats``, for each entry of
+    a group already seen (only the first entry of a group is yielded then). Yields lazily, so the
+    caller's own issues of an entry stay in the request's order.
     """
     seen: set[str] = set()
     for i, item in enumerate(items):
