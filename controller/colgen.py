@@ -14,8 +14,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import highspy
 import numpy as np
+import scipy.sparse as sp
 
 from controller import dp
 from controller.formulation import (
@@ -25,9 +25,8 @@ from controller.formulation import (
     Prepared,
     soc_trajectory,
 )
+from controller.highs_adapter import INF, LinearProgram, new_solver
 from controller.rounding_cuts import rounding_cuts
-
-INF = highspy.kHighsInf
 
 
 @dataclass
@@ -113,17 +112,9 @@ def solve_colgen(
     cut_rows = np.arange(r_cut0, n_rows)
     cut_steps = np.concatenate([cuts.step_min, cuts.step_max]).astype(int)
     cut_coef = np.concatenate([cuts.coef_min_kw, cuts.coef_max_kw])
-    h = highspy._core._Highs()
-    h.setOptionValue("output_flag", False)
-    h.setOptionValue("threads", 1)
-    lp = highspy.HighsLp()
-    lp.num_row_ = n_rows
-    lp.num_col_ = 0
-    lp.row_lower_ = row_lo
-    lp.row_upper_ = row_hi
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.start_ = np.zeros(1, dtype=np.int32)
-    h.passModel(lp)
+    h = new_solver(threads=1)
+    empty = np.zeros(0)
+    h.pass_model(LinearProgram(empty, empty, empty, sp.csc_matrix((n_rows, 0)), row_lo, row_hi))
     pos_max = {int(k): r_max0 + i for i, k in enumerate(kx)}
     # shedding (ramp, aggregated), on_off binaries, grid slacks
     aux_cost: list[float] = []
@@ -159,19 +150,14 @@ def solve_colgen(
         aux_cols.append(([r_max0 + j, *cut], [-1.0] * (1 + len(cut))))
 
     def add_cols(costs: list[float], ups: list[float], cols: list[tuple[list[int], list[float]]]) -> None:
-        if not costs:
-            return
-        starts_ = np.zeros(len(cols), dtype=np.int32)
-        idx: list[int] = []
-        val: list[float] = []
-        for c, (r, v) in enumerate(cols):
-            starts_[c] = len(idx)
-            idx += r
-            val += v
-        h.addCols(
-            len(costs), np.asarray(costs, dtype=float), np.zeros(len(costs)), np.asarray(ups, dtype=float),
-            len(idx), starts_, np.asarray(idx, dtype=np.int32), np.asarray(val, dtype=float),
-        )  # fmt: skip
+        """Append columns of (k,) costs [EUR] and upper bounds, each with its (rows, values) entries."""
+        start = np.cumsum([0] + [len(r) for r, _v in cols])
+        idx = [i for r, _v in cols for i in r]
+        val = [x for _r, v in cols for x in v]
+        a = sp.csc_matrix(
+            (np.asarray(val, dtype=float), np.asarray(idx, dtype=np.int32), start), shape=(n_rows, len(cols))
+        )
+        h.add_cols(np.asarray(costs, dtype=float), np.zeros(len(costs)), np.asarray(ups, dtype=float), a)
 
     add_cols(aux_cost, aux_up, aux_cols)
     n_aux = len(aux_cost)
@@ -217,9 +203,9 @@ def solve_colgen(
     lp_obj = np.inf
     while rounds < max_rounds and time.perf_counter() - t0 < 0.7 * time_limit_s:
         rounds += 1
-        h.run()
-        lp_obj = h.getInfo().objective_function_value
-        y = np.asarray(h.getSolution().row_dual)
+        lp_out = h.run()
+        lp_obj = lp_out.objective
+        y = lp_out.row_dual
         mu = y[:g]
         extra_on = np.zeros((g, n))
         extra_on[:, km] -= pp.p_ewh_kw[:, None] * y[r_min0:r_max0][None, :]
@@ -239,27 +225,19 @@ def solve_colgen(
         true_cost = _plan_costs(pp, on_new)[idx]
         if add_plans(idx, on_new[idx], true_cost) == 0:
             break
-    # master MIP over the generated columns
-    n_cols = h.getNumCol()
-    integer = np.arange(n_aux, n_cols, dtype=np.int32)
+    # master MIP over the generated columns, on a fresh instance (highs_adapter rule 6)
+    integer = np.arange(n_aux, h.n_col, dtype=np.int32)
     z_cols = np.array([c for c, _s, _k in z_index], dtype=np.int32)
-    all_int = np.concatenate([integer, z_cols]).astype(np.int32)
-    # a fresh instance for the MIP (re-running the LP instance as a MIP gave stale objectives in highspy 1.16)
-    mlp = h.getLp()
-    kinds = np.zeros(n_cols, dtype=np.int64)
-    kinds[all_int] = 1
-    mlp.integrality_ = [highspy.HighsVarType(int(t)) for t in kinds]
-    h = highspy._core._Highs()
-    h.setOptionValue("output_flag", False)
-    h.setOptionValue("threads", 1)
-    h.setOptionValue("mip_rel_gap", float(mip_rel_gap))
-    h.setOptionValue("time_limit", float(max(time_limit_s - (time.perf_counter() - t0), 0.05)))
-    h.passModel(mlp)
-    h.run()
-    info = h.getInfo()
-    if info.primal_solution_status != 2:
+    mip = h.as_mip(
+        np.concatenate([integer, z_cols]),
+        threads=1,
+        mip_rel_gap=float(mip_rel_gap),
+        time_limit=float(max(time_limit_s - (time.perf_counter() - t0), 0.05)),
+    )
+    out = mip.run()
+    if out.x is None:
         return ColgenOutcome(None, None, np.inf, lower, rounds, last_l, last_extra)
-    x = np.asarray(h.getSolution().col_value)
+    x = out.x
     on = np.zeros((g, n), dtype=bool)
     for i_plan, (ig, b) in enumerate(plans):
         if x[n_aux + i_plan] > 0.5:
@@ -270,4 +248,4 @@ def solve_colgen(
         shed[ramp, step] = pp.pv_kw[ramp, step] * min(max(frac, 0.0), 1.0)
     for col, s_, step in z_index:
         shed[s_, step] = pp.pv_kw[s_, step] * float(np.rint(x[col]))
-    return ColgenOutcome(on, shed, float(info.objective_function_value), lower, rounds, last_l, last_extra)
+    return ColgenOutcome(on, shed, out.objective, lower, rounds, last_l, last_extra)
