@@ -29,7 +29,8 @@ from controller import dp
 from controller.colgen import solve_colgen
 from controller.flow import build_graph, prune
 from controller.formulation import Prepared, binding_steps, build_result
-from controller.highs_route import build, solve_model
+from controller.highs_route import solve_model
+from controller.milp_model import build
 from controller.problem import SolverOptions
 from controller.result import SolveResult, SolveStatus
 from controller.rounding_cuts import rounding_cuts

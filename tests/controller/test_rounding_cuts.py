@@ -12,7 +12,8 @@ from scipy.optimize import linprog
 
 import controller.colgen as colgen
 from controller.formulation import Prepared, binding_steps, prepare
-from controller.highs_route import build, solve_model
+from controller.highs_route import solve_model
+from controller.milp_model import build
 from controller.problem import ControlProblem, EwhGroup, PvControl, PvGroup, SolverOptions
 from controller.rounding_cuts import RoundingCuts, envelope_facets, hull_class, rounding_cuts
 from controller.solve import solve

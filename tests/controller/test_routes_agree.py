@@ -8,7 +8,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from controller.formulation import prepare
-from controller.highs_route import build, solve_model
+from controller.highs_route import solve_model
+from controller.milp_model import build
 from controller.problem import ControlProblem, EwhGroup, PvControl, PvGroup, SolverOptions
 from controller.solve import solve
 from tests.controller.helpers import check_invariants
