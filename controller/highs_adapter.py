@@ -124,7 +124,8 @@ class Outcome:
     termination : HiGHS's wording of its model status, e.g. ``"Time limit reached"``.
     x : (n_col,) primal values, ``None`` without a feasible solution.
     row_dual : (n_row,) row duals [EUR per unit of the row] (meaningful for a solved LP).
-    objective : HiGHS's objective value [EUR] (``inf`` without a solution).
+    objective : HiGHS's objective value, in the unit of the costs ([EUR] in the controller; ``inf`` without
+        a solution).
     mip_gap : proven relative gap [-]: HiGHS's for an optimal or feasible MIP, 0 for an optimum without
         one (an LP), ``inf`` otherwise (rule 4).
     bound : proven lower bound on the objective [EUR], NaN when no branch-and-bound ran (rule 4).

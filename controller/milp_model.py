@@ -65,6 +65,7 @@ class Layout:
     under: int
     short: int
     tshort: int
+    arc: int
     n_cols: int
     ramp_idx: np.ndarray
     onoff_idx: np.ndarray
@@ -73,9 +74,8 @@ class Layout:
     soft_idx: np.ndarray
     tsoft_idx: np.ndarray
     n_ramp_cols: int
-    arc: int = 0
-    rows_min: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
-    rows_max: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    rows_min: np.ndarray
+    rows_max: np.ndarray
 
 
 @dataclass
@@ -114,14 +114,12 @@ def layout(
         gn, n_sw, n_sw, 0 if flow else gn, n_ramp_cols * nb, onoff_idx.size * nb, steps_max.size, nb,
         soft_idx.size * n, tsoft_idx.size, 0 if graph is None else graph.arc_src.size,
     ]  # fmt: skip
-    b, son, soff, x, shed, z, over, under, short, tshort, arc, n_cols = np.concatenate(
-        [[0], np.cumsum(sizes)]
+    b, son, soff, x, shed, z, over, under, short, tshort, arc, n_cols = (
+        int(o) for o in np.cumsum([0, *sizes])
     )
     return Layout(
-        b=int(b), son=int(son), soff=int(soff), x=int(x), shed=int(shed), z=int(z), over=int(over),
-        under=int(under), short=int(short), tshort=int(tshort), n_cols=int(n_cols), ramp_idx=ramp_idx,
-        onoff_idx=onoff_idx, steps_min=steps_min, steps_max=steps_max, soft_idx=soft_idx,
-        tsoft_idx=tsoft_idx, n_ramp_cols=n_ramp_cols, arc=int(arc), rows_min=rows_min, rows_max=rows_max,
+        b, son, soff, x, shed, z, over, under, short, tshort, arc, n_cols, ramp_idx, onoff_idx, steps_min,
+        steps_max, soft_idx, tsoft_idx, n_ramp_cols, rows_min, rows_max,
     )  # fmt: skip
 
 

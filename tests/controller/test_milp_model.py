@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from controller.flow import build_graph
 from controller.formulation import Prepared, binding_steps, prepare
 from controller.highs_adapter import new_solver
 from controller.milp_model import MilpModel, build, start_vector
@@ -107,13 +108,15 @@ def test_the_optimal_plan_as_start_vector_is_feasible_and_costs_the_optimum(name
 
 def test_the_state_graph_form_replaces_switching_and_soc_columns() -> None:
     pp = prepare(CASES["switching"])
-    model = build(pp, flow=True)
-    lay = model.layout
+    graph = build_graph(pp)
+    model = build(pp, flow=True, graph=graph)
+    lay, gn, n = model.layout, pp.g * pp.n, pp.n
     assert lay.son == lay.soff == lay.x == lay.shed  # no S_on, S_off, x
-    assert lay.n_cols - lay.arc > 0 and lay.short == lay.tshort == lay.arc  # arcs, no soft slacks
-    # a flow row per node before the last boundary, a B link per heater and step, eq. (1) per step
-    graph_rows = model.lp.n_row - pp.g * pp.n - pp.n
-    assert graph_rows > 0
+    assert lay.short == lay.tshort == lay.arc  # no soft slacks
+    # B, one column per arc, over and under per step; a flow row per node at the boundaries 0 .. N-1, a B
+    # link per heater and step, eq. (1) per step
+    assert model.lp.n_col == gn + graph.arc_src.size + 2 * n
+    assert model.lp.n_row == int((graph.node_step < n).sum()) + gn + n
     solver = new_solver(threads=1, time_limit=10.0)
     solver.pass_model(model.lp)
     assert solver.run().objective == pytest.approx(0.13, abs=1e-9)  # test_hand_cases: heat in the last hour
