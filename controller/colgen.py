@@ -113,8 +113,7 @@ def solve_colgen(
     cut_steps = np.concatenate([cuts.step_min, cuts.step_max]).astype(int)
     cut_coef = np.concatenate([cuts.coef_min_kw, cuts.coef_max_kw])
     h = new_solver(threads=1)
-    empty = np.zeros(0)
-    h.pass_model(LinearProgram(empty, empty, empty, sp.csc_matrix((n_rows, 0)), row_lo, row_hi))
+    h.pass_model(LinearProgram.of_rows(row_lo, row_hi))
     pos_max = {int(k): r_max0 + i for i, k in enumerate(kx)}
     # shedding (ramp, aggregated), on_off binaries, grid slacks
     aux_cost: list[float] = []

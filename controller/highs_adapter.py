@@ -70,6 +70,12 @@ class LinearProgram:
     row_upper: np.ndarray
     integer: np.ndarray | None = None
 
+    @classmethod
+    def of_rows(cls, row_lower: np.ndarray, row_upper: np.ndarray) -> LinearProgram:
+        """Rows without columns, (n_row,) bounds each; the columns come by :meth:`Solver.add_cols`."""
+        empty = np.zeros(0)
+        return cls(empty, empty, empty, sp.csc_matrix((np.asarray(row_lower).size, 0)), row_lower, row_upper)
+
     @property
     def n_col(self) -> int:
         return int(self.a.shape[1])

@@ -175,10 +175,7 @@ def test_rule_6_a_mip_copy_of_a_solved_lp() -> None:
 def test_columns_added_to_a_model_of_rows() -> None:
     # column generation's start: the rows alone, then the columns in CSC order
     solver = new_solver()
-    empty = np.zeros(0)
-    solver.pass_model(
-        LinearProgram(empty, empty, empty, sp.csc_matrix((1, 0)), np.array([-INF]), np.array([3.0]))
-    )
+    solver.pass_model(LinearProgram.of_rows(np.array([-INF]), np.array([3.0])))
     solver.add_cols(-np.ones(2), np.zeros(2), np.full(2, INF), sp.csc_matrix(np.array([[2.0, 2.0]])))
     assert solver.n_col == 2
     out = solver.run()
