@@ -134,7 +134,7 @@ class _Columns:
 
     @classmethod
     def empty(cls, n_cols: int) -> _Columns:
-        """Continuous columns ``0 <= x < INF`` of cost 0."""
+        """Continuous columns ``x >= 0`` of cost 0."""
         return cls(np.zeros(n_cols), np.zeros(n_cols), np.full(n_cols, INF), np.zeros(n_cols, dtype=bool))
 
 
