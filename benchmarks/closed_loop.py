@@ -1,14 +1,14 @@
 """Closed-loop benchmark (not a test): the plant in this process, the controller as ``pvdr serve`` over HTTP.
 
 Starts ``pvdr serve`` as a subprocess on a free 127.0.0.1 port with a fresh SQLite file and an admin key,
-then runs :class:`plant_sim.closed_loop.ClosedLoop` (the reference year and feeder, ``--mode`` at
+then runs :class:`plant_sim.loop.closed_loop.ClosedLoop` (the reference year and feeder, ``--mode`` at
 ``--penetration``) against it through :class:`api.client.ControllerClient` over an ``httpx.Client``, the
 same code path as ``pvdr simulate --controller-url``. Prints ``wall_seconds`` (the loop, from registering
 the feeder to the last minute), ``solve_seconds`` (solver time reported by the service),
 ``http_seconds`` (time spent waiting for answers, solve included), ``powerflow_seconds`` (the plant's
 minute blocks: EWH physics, guard and AC power flow), ``startup_seconds`` (service start) and the
-summary numbers of :func:`plant_sim.summary.summarise` and ``invariants`` (every check of
-:mod:`plant_sim.invariants` over the whole run, with ``all_hold``).
+summary numbers of :func:`plant_sim.loop.summary.summarise` and ``invariants`` (every check of
+:mod:`plant_sim.loop.invariants` over the whole run, with ``all_hold``).
 
 Usage::
 
@@ -38,13 +38,13 @@ sys.path.insert(0, str(ROOT))
 import _service  # noqa: E402
 
 from api.client import ControllerClient  # noqa: E402
-from plant_sim.backflow_limit import REFERENCE_P_MIN_KW  # noqa: E402
-from plant_sim.closed_loop import ClosedLoop, Scenario  # noqa: E402
-from plant_sim.feeder_io import load_reference_feeder  # noqa: E402
-from plant_sim.invariants import invariants_report  # noqa: E402
-from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL, PV_MINUTE_MODELS  # noqa: E402
-from plant_sim.reference_data import load_reference_year  # noqa: E402
-from plant_sim.summary import summarise  # noqa: E402
+from plant_sim.grid.feeder_io import load_reference_feeder  # noqa: E402
+from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL, PV_MINUTE_MODELS  # noqa: E402
+from plant_sim.inputs.reference_data import load_reference_year  # noqa: E402
+from plant_sim.loop.closed_loop import ClosedLoop, Scenario  # noqa: E402
+from plant_sim.loop.invariants import invariants_report  # noqa: E402
+from plant_sim.loop.summary import summarise  # noqa: E402
+from plant_sim.studies.backflow_limit import REFERENCE_P_MIN_KW  # noqa: E402
 
 
 def main() -> int:

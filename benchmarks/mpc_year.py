@@ -7,9 +7,9 @@ plant: the SoC evolves as planned); 20 individually controlled (ramp) PV units w
 ``penetration * 2607 kWh * 10 / (8760 h * 0.0983)`` kWp per bus; P_max = 220 kW, P_min = -150 kW
 (parameter); c_shed = 0.342 EUR/kWh; c_sw = 0.1 EUR. Forecasts are the actual data (the benchmark times
 the solver, not the forecast).
-Data: ``plant_sim.reference_data.load_reference_year()`` averaged from minutes to 10-minute steps; if that
-cannot be loaded, a documented synthetic year (clear-sky PV with seeded cloudiness, double-peaked load,
-daily price cycle) is used and ``inputs`` says so.
+Data: ``plant_sim.inputs.reference_data.load_reference_year()`` averaged from minutes to 10-minute steps;
+if that cannot be loaded, a documented synthetic year (clear-sky PV with seeded cloudiness, double-peaked
+load, daily price cycle) is used and ``inputs`` says so.
 
 Every MPC re-solve (24 a day, horizon to midnight) is timed. A sample of the same problems (every
 ``--naive-every``-th) is solved again by the plain bulk-HiGHS route to compare time and objective.
@@ -44,7 +44,7 @@ STEPS = 144
 def load_year() -> dict[str, object]:
     """Per-day 10-minute arrays: load [kW], price (D, 144), PV per kWp per bus (D, 144, 20), draw share."""
     try:
-        from plant_sim.reference_data import load_reference_year
+        from plant_sim.inputs.reference_data import load_reference_year
 
         y = load_reference_year()
         d = len(y.day_start)

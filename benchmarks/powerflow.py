@@ -5,14 +5,14 @@ Usage::
     .venv/bin/python benchmarks/powerflow.py --json          # one JSON object on stdout
     .venv/bin/python benchmarks/powerflow.py                 # the same as a readable table
 
-Inputs: the embedded reference year (``plant_sim.reference_data.load_reference_year()``: passive load and
-PV per kWp, EWHs not included) at ``--kwp-per-household`` (default 1.5 kWp, i.e. 15 kWp per bus) if it
+Inputs: the embedded reference year (``plant_sim.inputs.reference_data.load_reference_year()``: passive load
+and PV per kWp, EWHs not included) at ``--kwp-per-household`` (default 1.5 kWp, i.e. 15 kWp per bus) if it
 can be loaded; otherwise a seeded synthetic year (documented in ``synthetic_year``). If the reference year
 has fewer than 525,600 minutes (days dropped by the missing-data rule), it is wrapped around to 525,600 so
 the timing is always for a full year. The year is solved ``--repeat`` times (default 3) and
 ``year_seconds`` is the fastest run (as :mod:`timeit` does: other processes only ever slow a run down);
 every run's wall time and the CPU time are reported too. Our engine:
-:func:`plant_sim.powerflow.run_power_flow` (power-grid-model batch, iterative current, full float32
+:func:`plant_sim.grid.powerflow.run_power_flow` (power-grid-model batch, iterative current, full float32
 voltage matrix kept). pandapower: ``runpp`` Newton-Raphson
 (lightsim2grid off, numba off, 1e-10 MVA, flat start) on a sample of snapshots of the same inputs, the net
 built once and only the loads changed per snapshot; the sample includes the strongest reverse flow.
@@ -68,7 +68,7 @@ def reference_inputs(n_bus: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     from plant_sim.errors import PlantSimError
 
     try:
-        from plant_sim.reference_data import load_reference_year
+        from plant_sim.inputs.reference_data import load_reference_year
 
         year = load_reference_year()
     except (ImportError, OSError, PlantSimError, KeyError, ValueError, zipfile.BadZipFile) as exc:
@@ -79,7 +79,7 @@ def reference_inputs(n_bus: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
         return p, q, pv, pvq, f"{source}; reference year has {year.p_load_kw.shape[1]} buses"
     reps = -(-MINUTES_PER_YEAR // year.n_minutes)
     wrap = np.arange(MINUTES_PER_YEAR) % year.n_minutes
-    source = "plant_sim.reference_data.load_reference_year()"
+    source = "plant_sim.inputs.reference_data.load_reference_year()"
     if reps > 1 or year.n_minutes != MINUTES_PER_YEAR:
         source += f" ({year.n_minutes} minutes, wrapped around to {MINUTES_PER_YEAR})"
     return (
@@ -108,8 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
 
-    from plant_sim.feeder_io import load_reference_feeder, to_pandapower
-    from plant_sim.powerflow import run_power_flow
+    from plant_sim.grid.feeder_io import load_reference_feeder, to_pandapower
+    from plant_sim.grid.powerflow import run_power_flow
 
     feeder = load_reference_feeder()
     p_load, q_load, pv_p, pv_q, source = reference_inputs(feeder.n_load_bus)

@@ -5,7 +5,8 @@
     PlantSimError
     ├── DataValidationError     input data (file, column, problem); carries every issue found
     ├── FeederValidationError   feeder description (bus, line, problem); carries every issue found
-    └── PowerFlowError          (plant_sim.powerflow) a snapshot did not converge or its input was rejected
+    └── PowerFlowError          (plant_sim.grid.powerflow) a snapshot did not converge or its input was
+                                rejected
 """
 
 from __future__ import annotations

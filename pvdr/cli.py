@@ -10,9 +10,9 @@ from typing import Annotated, Any, cast
 
 import typer
 
-from plant_sim.backflow_limit import REFERENCE_P_MIN_KW
 from plant_sim.errors import PlantSimError
-from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL
+from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL
+from plant_sim.studies.backflow_limit import REFERENCE_P_MIN_KW
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -76,12 +76,12 @@ def feeder_report(
 ) -> None:
     """Calibration of the reference data and feeder, the DACHCZ hosting capacity and the backflow limit."""
     from api.inprocess import direct_client
-    from plant_sim.feeder_geometry import rooftop_positions_m
-    from plant_sim.feeder_io import load_reference_feeder, read_feeder
-    from plant_sim.feeder_report import build_feeder_report
-    from plant_sim.no_dr_schedule import no_dr_schedule
-    from plant_sim.pv_minute import PV_MINUTE_MODELS
-    from plant_sim.reference_data import load_reference_year, load_user_year
+    from plant_sim.grid.feeder_geometry import rooftop_positions_m
+    from plant_sim.grid.feeder_io import load_reference_feeder, read_feeder
+    from plant_sim.inputs.pv_minute import PV_MINUTE_MODELS
+    from plant_sim.inputs.reference_data import load_reference_year, load_user_year
+    from plant_sim.loop.no_dr_schedule import no_dr_schedule
+    from plant_sim.studies.feeder_report import build_feeder_report
 
     say = (lambda _m: None) if json_out else _say
     try:
@@ -128,7 +128,7 @@ def feeder_report(
         return
     out.mkdir(parents=True, exist_ok=True)
     png = out / "feeder_topology.png"
-    from plant_sim.feeder_plot import plot_feeder
+    from plant_sim.plots.feeder import plot_feeder
 
     plot_feeder(feeder, png)
     d = report.to_dict()
@@ -287,12 +287,12 @@ def run_simulation(o: SimulateOptions) -> None:
 
     from api.client import ControllerClient
     from api.errors import ControllerClientError
-    from plant_sim.closed_loop import ClosedLoop, Scenario
-    from plant_sim.feeder_geometry import rooftop_positions_m
-    from plant_sim.feeder_io import load_reference_feeder, read_feeder
-    from plant_sim.loop_io import write_results
-    from plant_sim.reference_data import load_reference_year
-    from plant_sim.summary import summarise
+    from plant_sim.grid.feeder_geometry import rooftop_positions_m
+    from plant_sim.grid.feeder_io import load_reference_feeder, read_feeder
+    from plant_sim.inputs.reference_data import load_reference_year
+    from plant_sim.loop.closed_loop import ClosedLoop, Scenario
+    from plant_sim.loop.loop_io import write_results
+    from plant_sim.loop.summary import summarise
 
     try:
         feeder = read_feeder(o.feeder_file) if o.feeder_file else load_reference_feeder()

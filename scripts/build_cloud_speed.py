@@ -28,7 +28,7 @@ import pandas as pd
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from plant_sim.pv_minute import CLOUD_SPEED_FILE  # noqa: E402
+from plant_sim.inputs.pv_minute import CLOUD_SPEED_FILE  # noqa: E402
 
 WHEEL = "vpplib-0.0.6-py3-none-any.whl"
 PIN = "vpplib==0.0.6"

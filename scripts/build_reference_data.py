@@ -31,9 +31,9 @@ import pandas as pd
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from plant_sim import reference_data as rd  # noqa: E402
-from plant_sim.disaggregation import fit_minute_variability  # noqa: E402
-from plant_sim.hot_water import normalise_profile  # noqa: E402
+from plant_sim.inputs import reference_data as rd  # noqa: E402
+from plant_sim.inputs.disaggregation import fit_minute_variability  # noqa: E402
+from plant_sim.inputs.hot_water import normalise_profile  # noqa: E402
 
 WHEELS = {
     "vpplib": "vpplib-0.0.6-py3-none-any.whl",

@@ -26,10 +26,10 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-from plant_sim.dachcz import max_rise_at
-from plant_sim.feeder import Feeder
-from plant_sim.feeder_io import feeder_from_dict, feeder_to_dict
-from plant_sim.powerflow import PowerFlowEngine
+from plant_sim.grid.feeder import Feeder
+from plant_sim.grid.feeder_io import feeder_from_dict, feeder_to_dict
+from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.studies.dachcz import max_rise_at
 
 OUT = Path(__file__).resolve().parents[1] / "plant_sim" / "data" / "feeders" / "reference.json"
 

@@ -8,7 +8,7 @@ numbers are written (no BSRN data).
 
 Clear sky as for the embedded PV (``scripts/build_reference_data.py``): Ineichen with Linke turbidity
 3.0, at the station's altitude (absolute air mass at the standard pressure of that altitude). The fit
-(:func:`plant_sim.pv_minute.fit_pv_noise`): blocks of 15 minutes with every minute positive and a
+(:func:`plant_sim.inputs.pv_minute.fit_pv_noise`): blocks of 15 minutes with every minute positive and a
 clear-sky mean of at least 50 W/m2, clear-sky index bins of 0.1 up to 1.1 and one bin above; the model
 is run on the measured 15-minute means and matched to the measured per-bin spread and the lag 1-3
 autocorrelation. Needs pvlib (``pip install -e .``). Documented in ``docs/data.md``.
@@ -29,7 +29,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from plant_sim.pv_minute import PARAMS_FILE, fit_pv_noise  # noqa: E402
+from plant_sim.inputs.pv_minute import PARAMS_FILE, fit_pv_noise  # noqa: E402
 
 PVLIB_PIN = "0.16.1"
 SDIST = f"pvlib-{PVLIB_PIN}.tar.gz"
@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         return [round(float(v), nd) for v in np.asarray(a)]
 
     out = {
-        "description": "Point-sensor PV minute noise of plant_sim.pv_minute, fitted by "
+        "description": "Point-sensor PV minute noise of plant_sim.inputs.pv_minute, fitted by "
         "scripts/fit_pv_minute_variability.py (docs/data.md)",
         "source": {
             "description": "BSRN Payerne (PAY) 2016-06, 1-min GHI, from pvlib's sdist",

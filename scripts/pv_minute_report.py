@@ -1,12 +1,12 @@
 """Validate the PV minute models on the embedded year and draw ``docs/pv_minute_models.png``.
 
 For the kept days of the embedded 2015 year (the calibrated 15-minute PV and clear-sky PV, as
-``plant_sim.reference_data`` builds them), the reference feeder's rooftop positions
-(:func:`plant_sim.feeder_geometry.rooftop_positions_m`) and the daily cloud speed
-(:func:`plant_sim.pv_minute.read_cloud_speed`), every model of :mod:`plant_sim.pv_minute` is run with
-the PV generator of ``load_reference_year(seed)`` (``SeedSequence([seed, 20150101]).spawn(2)[1]``) and
-measured: energy preservation, minute ramps and 10-minute excess of one bus and of the feeder mean
-(:func:`plant_sim.pv_minute.minute_stats`), days at the AC limit, run time. Also, per WVM timescale,
+``plant_sim.inputs.reference_data`` builds them), the reference feeder's rooftop positions
+(:func:`plant_sim.grid.feeder_geometry.rooftop_positions_m`) and the daily cloud speed
+(:func:`plant_sim.inputs.pv_minute.read_cloud_speed`), every model of :mod:`plant_sim.inputs.pv_minute` is
+run with the PV generator of ``load_reference_year(seed)`` (``SeedSequence([seed, 20150101]).spawn(2)[1]``)
+and measured: energy preservation, minute ramps and 10-minute excess of one bus and of the feeder mean
+(:func:`plant_sim.inputs.pv_minute.minute_stats`), days at the AC limit, run time. Also, per WVM timescale,
 the variance of the ``wvm`` feeder-mean and single-bus fluctuations relative to a point sensor.
 
 The day drawn: among the days whose PV energy is above the median, the one where the point-sensor
@@ -29,12 +29,12 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from plant_sim import pv_minute as pm  # noqa: E402
-from plant_sim import reference_data as rd  # noqa: E402
-from plant_sim.disaggregation import mean_preserving_base  # noqa: E402
-from plant_sim.feeder_geometry import rooftop_positions_m  # noqa: E402
-from plant_sim.feeder_io import load_reference_feeder  # noqa: E402
-from plant_sim.pv_minute_plot import plot_pv_minute_models  # noqa: E402
+from plant_sim.grid.feeder_geometry import rooftop_positions_m  # noqa: E402
+from plant_sim.grid.feeder_io import load_reference_feeder  # noqa: E402
+from plant_sim.inputs import pv_minute as pm  # noqa: E402
+from plant_sim.inputs import reference_data as rd  # noqa: E402
+from plant_sim.inputs.disaggregation import mean_preserving_base  # noqa: E402
+from plant_sim.plots.pv_minute import plot_pv_minute_models  # noqa: E402
 
 
 def reference_inputs(seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

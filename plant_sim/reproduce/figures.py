@@ -190,11 +190,11 @@ def plot_hot_water(profile_frac_1min: np.ndarray, kwh_per_household_day: float, 
 
 def draw_figures(results: dict, out: Path) -> list[Path]:
     """Every figure of :data:`FIGURES` into ``out``."""
-    from plant_sim.dachcz import kwp_per_household_at_penetration
-    from plant_sim.feeder_io import load_reference_feeder
-    from plant_sim.feeder_plot import plot_feeder
-    from plant_sim.forecast_plot import plot_forecast_at_hour
-    from plant_sim.reference_data import load_reference_year
+    from plant_sim.grid.feeder_io import load_reference_feeder
+    from plant_sim.inputs.reference_data import load_reference_year
+    from plant_sim.plots.feeder import plot_feeder
+    from plant_sim.plots.forecast import plot_forecast_at_hour
+    from plant_sim.studies.dachcz import kwp_per_household_at_penetration
 
     year = load_reference_year(seed=int(results["settings"]["data_seed"]))
     feeder = load_reference_feeder()

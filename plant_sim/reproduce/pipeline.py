@@ -29,14 +29,14 @@ from typing import Any
 
 import numpy as np
 
-from plant_sim.dachcz import dachcz_hosting_capacity, kwp_per_household_at_penetration, penetration
-from plant_sim.ewh import EwhParams
-from plant_sim.pv_minute import PV_MINUTE_MODELS
+from plant_sim.devices.ewh import EwhParams
+from plant_sim.inputs.pv_minute import PV_MINUTE_MODELS
 from plant_sim.reproduce import sweeps
 from plant_sim.reproduce.cache import CachedRunner
 from plant_sim.reproduce.hosting import ScanResult, SearchResult, k_section, scan_refine
 from plant_sim.reproduce.queue import TaskQueue
 from plant_sim.reproduce.scenarios import STUDY_PENETRATION, Variant, make_variant
+from plant_sim.studies.dachcz import dachcz_hosting_capacity, kwp_per_household_at_penetration, penetration
 
 #: Queue priorities (lower runs first): the headline chain, what waits for it, the sensitivities, sweeps.
 PRIORITY_SEARCH, PRIORITY_AFTER_SEARCH, PRIORITY_SENSITIVITY, PRIORITY_SWEEP = 0, 1, 2, 3
@@ -367,8 +367,8 @@ def reproduce(
     settings : limits, seeds, the curtailment limit, the PV model and the sensitivities.
     say : called with a short message at each step (the CLI prints it).
     """
-    from plant_sim.feeder_io import load_reference_feeder
-    from plant_sim.reference_data import load_reference_year
+    from plant_sim.grid.feeder_io import load_reference_feeder
+    from plant_sim.inputs.reference_data import load_reference_year
 
     t0 = time.perf_counter()
     say = say or (lambda _m: None)

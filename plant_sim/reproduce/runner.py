@@ -1,24 +1,26 @@
 """Run one :class:`~plant_sim.reproduce.scenarios.Task` and return its summary (a JSON-able dict).
 
-``kind="loop"``: the closed loop of :mod:`plant_sim.closed_loop` against a fresh controller opened by the
+``kind="loop"``: the closed loop of :mod:`plant_sim.loop.closed_loop` against a fresh controller opened by the
 caller's client factory (:data:`api.client.ClientFactory`; the ``pvdr reproduce`` command passes
 :func:`api.inprocess.direct_client`: the service layer without HTTP, the same answers as over HTTP at
 half the overhead per request, tested in ``tests/api/test_inprocess.py``) for every block of days,
-summarised by :func:`plant_sim.summary.summarise` and combined over the blocks (:func:`combine_summaries`).
+summarised by :func:`plant_sim.loop.summary.summarise` and combined over the blocks
+(:func:`combine_summaries`).
 
 ``kind="load_correlation"``: the hosting capacity "by load correlation" needs the actual load and PV
 with the EWHs on the no-DR schedule and no guard, so that violations are counted. In ``no_dr`` mode the
 controller ignores PV and the transformer limits (``controller.problem``: ``ignore_grid``) and with the
 guard off the plant never touches PV, so the heaters' power does not depend on the penetration
-(:mod:`plant_sim.no_dr_schedule`). The runner therefore simulates the no-DR closed loop once per process
+(:mod:`plant_sim.loop.no_dr_schedule`). The runner therefore simulates the no-DR closed loop once per process
 and block set (at zero PV, memoised) and each penetration step is one vectorised power flow over the
 daylight minutes (PV adds no rise at night). ``tests/plant_sim/test_reproduce.py`` checks that this equals
 the full closed loop.
 
 ``kind="backflow_limit"``: the backflow limit ``p_min_kw`` derived for the task's PV minute model with
-the same no-DR schedule (:func:`plant_sim.backflow_limit.derive_backflow_limit`, docs/decisions.md #5).
+the same no-DR schedule (:func:`plant_sim.studies.backflow_limit.derive_backflow_limit`,
+docs/decisions.md #5).
 
-Scenario fields besides :class:`~plant_sim.closed_loop.Scenario`'s: ``ewh_demand_kwh_per_household_day``
+Scenario fields besides :class:`~plant_sim.loop.closed_loop.Scenario`'s: ``ewh_demand_kwh_per_household_day``
 (the heaters' daily hot-water energy, and with it their tanks) and, for ``backflow_limit``,
 ``p_min_quantile``.
 
@@ -68,26 +70,26 @@ _EXTENSIVE = (
 
 @functools.lru_cache(maxsize=2)
 def _feeder():
-    from plant_sim.feeder_io import load_reference_feeder
+    from plant_sim.grid.feeder_io import load_reference_feeder
 
     return load_reference_feeder()
 
 
 def _year(data_seed: int, pv_minute_model: str):
-    from plant_sim.reference_data import load_reference_year
+    from plant_sim.inputs.reference_data import load_reference_year
 
     return load_reference_year(seed=data_seed, pv_minute_model=pv_minute_model)
 
 
 def _ewh_params(params: dict[str, Any]):
-    from plant_sim.ewh import EwhParams
+    from plant_sim.devices.ewh import EwhParams
 
     demand = params.get("ewh_demand_kwh_per_household_day")
     return EwhParams() if demand is None else EwhParams(demand_kwh_per_household_day=float(demand))
 
 
 def _scenario_kwargs(params: dict[str, Any]) -> dict[str, Any]:
-    """Task scenario fields -> :class:`~plant_sim.closed_loop.Scenario` keyword arguments."""
+    """Task scenario fields -> :class:`~plant_sim.loop.closed_loop.Scenario` keyword arguments."""
     out = {k: v for k, v in params.items() if k not in ("ewh_demand_kwh_per_household_day", "p_min_quantile")}
     out["ewh"] = _ewh_params(params)
     return out
@@ -98,7 +100,7 @@ def combine_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
 
     Parameters
     ----------
-    parts : summaries of :func:`plant_sim.summary.summarise`, one per block.
+    parts : summaries of :func:`plant_sim.loop.summary.summarise`, one per block.
 
     Returns
     -------
@@ -143,8 +145,8 @@ def combine_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _loop_results(task: Task, client_factory: ClientFactory, **override: Any):
-    """Yield the :class:`~plant_sim.closed_loop.LoopResult` of every block of ``task``."""
-    from plant_sim.closed_loop import ClosedLoop, Scenario
+    """Yield the :class:`~plant_sim.loop.closed_loop.LoopResult` of every block of ``task``."""
+    from plant_sim.loop.closed_loop import ClosedLoop, Scenario
 
     year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
     params = _scenario_kwargs({**task.params, **override})
@@ -157,7 +159,7 @@ def _loop_results(task: Task, client_factory: ClientFactory, **override: Any):
 def run_loop(task: Task, client_factory: ClientFactory) -> dict[str, Any]:
     """Closed loop over every block of ``task`` against a controller of ``client_factory``; the combined
     summary."""
-    from plant_sim.summary import summarise
+    from plant_sim.loop.summary import summarise
 
     feeder = _feeder()
     parts = [summarise(res, feeder.has_ewh) for res in _loop_results(task, client_factory)]
@@ -179,7 +181,7 @@ def no_dr_schedule(task_no_pv: Task, client_factory: ClientFactory) -> tuple[np.
         Row indices of the year's minutes covered, shape (T,); EWH power per bus there, shape (T, n)
         [kW]; the schedule's switching count [-].
     """
-    from plant_sim.no_dr_schedule import no_dr_schedule as run_schedule
+    from plant_sim.loop.no_dr_schedule import no_dr_schedule as run_schedule
 
     year, feeder = _year(task_no_pv.data_seed, task_no_pv.pv_minute_model), _feeder()
     p = task_no_pv.params
@@ -226,8 +228,8 @@ def run_load_correlation(
         ``max_voltage_rise_pu``, ``min_transformer_power_kw``, ``kwp_per_household``,
         ``switches_per_ewh_per_day`` of the schedule, ``pv_energy_kwh``, ``days``.
     """
-    from plant_sim.dachcz import kwp_per_household_at_penetration
-    from plant_sim.powerflow import PowerFlowEngine
+    from plant_sim.grid.powerflow import PowerFlowEngine
+    from plant_sim.studies.dachcz import kwp_per_household_at_penetration
 
     year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
     params = task.params
@@ -275,9 +277,9 @@ def run_backflow_limit(
         ``p_min_kw`` [kW], ``n_violating_minutes``, ``n_violating_above``, ``penetrations_pct``,
         ``quantile``, ``p_transformer_min_kw``.
     """
-    from plant_sim.backflow_limit import derive_backflow_limit
-    from plant_sim.dachcz import kwp_per_household_at_penetration
-    from plant_sim.powerflow import PowerFlowEngine
+    from plant_sim.grid.powerflow import PowerFlowEngine
+    from plant_sim.studies.backflow_limit import derive_backflow_limit
+    from plant_sim.studies.dachcz import kwp_per_household_at_penetration
 
     year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
     params = task.params

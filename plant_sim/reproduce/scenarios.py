@@ -31,7 +31,7 @@ STUDY_PENETRATION = 0.7
 
 KINDS = ("loop", "load_correlation", "backflow_limit")
 
-#: Scenario fields a task may set (the rest keep :class:`plant_sim.closed_loop.Scenario`'s defaults).
+#: Scenario fields a task may set (the rest keep :class:`plant_sim.loop.closed_loop.Scenario`'s defaults).
 SCENARIO_FIELDS = (
     "mode",
     "penetration",
@@ -52,12 +52,8 @@ SCENARIO_FIELDS = (
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 #: Source trees whose code decides a task's numbers (the report and plotting code do not).
 _CODE_DIRS = ("controller", "api", "plant_sim")
-_CODE_EXCLUDE = (
-    "plant_sim/feeder_plot.py",
-    "plant_sim/forecast_plot.py",
-    "plant_sim/loop_io.py",
-    "plant_sim/pv_minute_plot.py",
-)
+#: Code that decides no number, as path prefixes: the plots and the minute-file I/O.
+_CODE_EXCLUDE = ("plant_sim/plots/", "plant_sim/loop/loop_io.py")
 #: Of the reproduction package only the runner decides a task's numbers (a task's content is hashed itself).
 _REPRODUCE_DIR = "plant_sim/reproduce/"
 _REPRODUCE_KEEP = ("plant_sim/reproduce/runner.py",)
@@ -84,7 +80,7 @@ class Task:
         initial SoC [-].
     data_seed : seed of the reference year's minute disaggregation [-].
     pv_minute_model : how the reference year's PV is spread to minutes and buses
-        (:data:`plant_sim.pv_minute.PV_MINUTE_MODELS`).
+        (:data:`plant_sim.inputs.pv_minute.PV_MINUTE_MODELS`).
     """
 
     kind: str
@@ -158,7 +154,7 @@ def _file_digest(path: Path) -> str:
 
 
 def _decides_numbers(rel: str) -> bool:
-    if rel in _CODE_EXCLUDE:
+    if rel.startswith(_CODE_EXCLUDE):
         return False
     return not rel.startswith(_REPRODUCE_DIR) or rel in _REPRODUCE_KEEP
 

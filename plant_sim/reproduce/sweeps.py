@@ -38,9 +38,10 @@ def increase_pct(value: float, reference: float) -> float | None:
     return 100.0 * (float(value) - float(reference)) / float(reference)
 
 
-#: Scenario fields at the value :class:`plant_sim.closed_loop.Scenario` gives them by default: a closed-loop
-#: task leaves them out, so the same run asked for by two sweeps (individual control at 70 % is the grouping
-#: reference, the 20-group points, the c_sw = 0 point and a losses point) is one task and runs once.
+#: Scenario fields at the value :class:`plant_sim.loop.closed_loop.Scenario` gives them by default: a
+#: closed-loop task leaves them out, so the same run asked for by two sweeps (individual control at 70 % is
+#: the grouping reference, the 20-group points, the c_sw = 0 point and a losses point) is one task and runs
+#: once.
 SCENARIO_DEFAULTS = {
     "n_ewh_groups": 20,
     "n_pv_groups": 20,

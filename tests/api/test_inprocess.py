@@ -17,10 +17,10 @@ from api import errors
 from api.inprocess import direct_client, in_process_client
 from api.main import create_app
 from api.schemas import ControlRequestCreate, FeederCreate
-from plant_sim.closed_loop import ClosedLoop, Scenario
-from plant_sim.feeder_io import load_reference_feeder
-from plant_sim.reference_data import load_reference_year
-from plant_sim.summary import summarise
+from plant_sim.grid.feeder_io import load_reference_feeder
+from plant_sim.inputs.reference_data import load_reference_year
+from plant_sim.loop.closed_loop import ClosedLoop, Scenario
+from plant_sim.loop.summary import summarise
 from tests.api.conftest import DAY, PRICES, at_hour, control_body, feeder_config, make_settings
 
 TIMING_KEYS = ("solve_seconds", "http_seconds", "powerflow_seconds", "wall_seconds")

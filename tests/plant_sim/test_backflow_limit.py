@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from plant_sim.backflow_limit import backflow_limit_from_samples
+from plant_sim.studies.backflow_limit import backflow_limit_from_samples
 
 
 def test_limit_is_least_negative_violating_power():

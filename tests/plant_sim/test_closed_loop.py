@@ -15,11 +15,11 @@ import pytest
 from api import errors
 from api.client import ControllerClient
 from api.inprocess import in_process_client
-from plant_sim.closed_loop import MODES, ClosedLoop, LoopResult, Scenario
-from plant_sim.feeder_io import load_reference_feeder
-from plant_sim.invariants import invariants_report
-from plant_sim.reference_data import load_reference_year
-from plant_sim.summary import summarise
+from plant_sim.grid.feeder_io import load_reference_feeder
+from plant_sim.inputs.reference_data import load_reference_year
+from plant_sim.loop.closed_loop import MODES, ClosedLoop, LoopResult, Scenario
+from plant_sim.loop.invariants import invariants_report
+from plant_sim.loop.summary import summarise
 
 SUMMER_DAY = 170
 P_MIN_KW = -140.0  # a limit the 70 % summer day passes without the guard

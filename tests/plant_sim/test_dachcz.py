@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from plant_sim.dachcz import (
+from plant_sim.grid.feeder_io import feeder_from_dict, load_reference_feeder
+from plant_sim.studies.dachcz import (
     dachcz_hosting_capacity,
     kwp_per_household_at_penetration,
     max_rise_at,
     penetration,
 )
-from plant_sim.feeder_io import feeder_from_dict, load_reference_feeder
 
 
 def one_line_feeder(r_ohm: float) -> dict:

@@ -4,10 +4,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from plant_sim.data_io import read_user_year as _read_user_year
-from plant_sim.data_io import write_user_files
 from plant_sim.errors import DataValidationError
-from plant_sim.reference_data import load_user_year
+from plant_sim.inputs.data_io import read_user_year as _read_user_year
+from plant_sim.inputs.data_io import write_user_files
+from plant_sim.inputs.reference_data import load_user_year
 
 DAY0 = np.datetime64("2015-06-01T00:00", "m")
 N_DAYS = 2

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from plant_sim.disaggregation import (
+from plant_sim.inputs.disaggregation import (
     block_stats,
     cap_keeping_means,
     disaggregate,

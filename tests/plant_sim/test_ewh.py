@@ -1,4 +1,4 @@
-"""Tests of the minute-resolution EWH physics (plant_sim.ewh)."""
+"""Tests of the minute-resolution EWH physics (plant_sim.devices.ewh)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from plant_sim import ewh
+from plant_sim.devices import ewh
 
 P = ewh.DEFAULT_EWH_PARAMS
 E_MIN = P.p_rated_kw / 60.0  # energy of one minute at rated power [kWh]

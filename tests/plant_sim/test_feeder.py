@@ -10,11 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from plant_sim.cable_types import CABLE_TYPES, get_cable_type
-from plant_sim.dachcz import max_rise_at
 from plant_sim.errors import FeederValidationError
-from plant_sim.feeder import Feeder, empty_buses, empty_lines, validate_feeder
-from plant_sim.feeder_io import (
+from plant_sim.grid.cable_types import CABLE_TYPES, get_cable_type
+from plant_sim.grid.feeder import Feeder, empty_buses, empty_lines, validate_feeder
+from plant_sim.grid.feeder_io import (
     feeder_from_dict,
     feeder_to_dict,
     from_pandapower,
@@ -23,7 +22,8 @@ from plant_sim.feeder_io import (
     to_pandapower,
     write_feeder,
 )
-from plant_sim.powerflow import PowerFlowEngine
+from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.studies.dachcz import max_rise_at
 
 
 @pytest.fixture(scope="module")
@@ -290,7 +290,7 @@ def test_pandapower_import_of_a_plain_net_and_its_errors():
 
 
 def test_topology_plot(tmp_path, reference):
-    from plant_sim.feeder_plot import plot_feeder
+    from plant_sim.plots.feeder import plot_feeder
 
     path = tmp_path / "out" / "topology.png"
     png = plot_feeder(reference, path, dpi=60)

@@ -7,11 +7,11 @@ import pytest
 from typer.testing import CliRunner
 
 from api.inprocess import direct_client
-from plant_sim.feeder_io import load_reference_feeder
-from plant_sim.feeder_report import build_feeder_report
-from plant_sim.no_dr_schedule import no_dr_schedule
-from plant_sim.powerflow import PowerFlowEngine
-from plant_sim.reference_data import load_reference_year, select_days
+from plant_sim.grid.feeder_io import load_reference_feeder
+from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.inputs.reference_data import load_reference_year, select_days
+from plant_sim.loop.no_dr_schedule import no_dr_schedule
+from plant_sim.studies.feeder_report import build_feeder_report
 from pvdr.cli import app
 
 

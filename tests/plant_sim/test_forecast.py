@@ -1,4 +1,4 @@
-"""Tests of the PV forecast error model (plant_sim.forecast)."""
+"""Tests of the PV forecast error model (plant_sim.forecast.forecast)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from plant_sim import forecast as fc
+from plant_sim.forecast import forecast as fc
 
 N = 144  # steps per day at 10 min
 MINUTES = np.arange(1440)
@@ -251,7 +251,7 @@ def test_forecast_cap() -> None:
 
 
 def test_plot_forecast_at_hour_8(tmp_path) -> None:
-    from plant_sim.forecast_plot import plot_forecast_at_hour
+    from plant_sim.plots.forecast import plot_forecast_at_hour
 
     out = tmp_path / "forecast_hour8.png"
     fig = plot_forecast_at_hour(P, seed=3, day_index=1, path=out)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from plant_sim.gaps import apply_gap_rule, interpolate_short_gaps, nan_runs
+from plant_sim.inputs.gaps import apply_gap_rule, interpolate_short_gaps, nan_runs
 
 N_DAYS = 3
 DAY0 = np.datetime64("2015-03-01T00:00", "m")

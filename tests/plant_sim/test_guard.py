@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from plant_sim.feeder_io import load_reference_feeder
-from plant_sim.guard import GuardParams, load_sensitivity, pick_order, switch_on
-from plant_sim.plant import PlantConfig, run_block
-from plant_sim.powerflow import PowerFlowEngine
+from plant_sim.grid.feeder_io import load_reference_feeder
+from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.loop.guard import GuardParams, load_sensitivity, pick_order, switch_on
+from plant_sim.loop.plant import PlantConfig, run_block
 
 CAP_KWH = 10.3
 P_RATED_KW = 4.5

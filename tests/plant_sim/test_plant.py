@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from plant_sim.feeder_io import load_reference_feeder
-from plant_sim.plant import PlantConfig, run_block
-from plant_sim.powerflow import PowerFlowEngine
+from plant_sim.grid.feeder_io import load_reference_feeder
+from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.loop.plant import PlantConfig, run_block
 
 
 @pytest.fixture(scope="module")

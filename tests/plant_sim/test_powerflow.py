@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from plant_sim.errors import PlantSimError
-from plant_sim.feeder_io import feeder_from_dict, load_reference_feeder, to_pandapower
-from plant_sim.powerflow import PowerFlowEngine, PowerFlowError, run_power_flow
+from plant_sim.grid.feeder_io import feeder_from_dict, load_reference_feeder, to_pandapower
+from plant_sim.grid.powerflow import PowerFlowEngine, PowerFlowError, run_power_flow
 
 TAN_PHI_LOAD = np.tan(np.arccos(0.97))
 

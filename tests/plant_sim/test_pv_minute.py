@@ -1,4 +1,4 @@
-"""Per-bus one-minute PV (plant_sim.pv_minute) and rooftop positions (plant_sim.feeder_geometry)."""
+"""Per-bus one-minute PV (plant_sim.inputs.pv_minute), rooftop positions (plant_sim.grid.feeder_geometry)."""
 
 import json
 
@@ -6,11 +6,11 @@ import numpy as np
 import pvlib
 import pytest
 
-from plant_sim import pv_minute as pm
-from plant_sim.disaggregation import cap_keeping_means, disaggregate, mean_preserving_base
-from plant_sim.feeder import Feeder, empty_buses, empty_lines
-from plant_sim.feeder_geometry import bus_positions_m, rooftop_positions_m
-from plant_sim.feeder_io import load_reference_feeder
+from plant_sim.grid.feeder import Feeder, empty_buses, empty_lines
+from plant_sim.grid.feeder_geometry import bus_positions_m, rooftop_positions_m
+from plant_sim.grid.feeder_io import load_reference_feeder
+from plant_sim.inputs import pv_minute as pm
+from plant_sim.inputs.disaggregation import cap_keeping_means, disaggregate, mean_preserving_base
 
 PARAMS = pm.PvMinuteParams.default()
 SITES = rooftop_positions_m(load_reference_feeder())
@@ -379,7 +379,7 @@ def test_households_spread_along_the_feeding_line_and_an_empty_bus_gets_one_site
 
 
 def test_plot_writes_one_panel_per_model(tmp_path):
-    from plant_sim.pv_minute_plot import plot_pv_minute_models
+    from plant_sim.plots.pv_minute import plot_pv_minute_models
 
     pv15, cs15 = _variable_days(n_days=2)
     runs = {m: _run(m, pv15, cs15) for m in pm.PV_MINUTE_MODELS}

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from plant_sim import reference_data as rd
-from plant_sim.gaps import apply_gap_rule
+from plant_sim.inputs import reference_data as rd
+from plant_sim.inputs.gaps import apply_gap_rule
 
 N_HOUSEHOLDS = 200
 

@@ -85,7 +85,7 @@ def test_task_key_depends_on_content_and_code():
 def test_the_same_closed_loop_run_asked_for_by_several_sweeps_is_one_task():
     import dataclasses
 
-    from plant_sim.closed_loop import Scenario
+    from plant_sim.loop.closed_loop import Scenario
     from plant_sim.reproduce import sweeps
 
     defaults = {f.name: f.default for f in dataclasses.fields(Scenario)}
@@ -104,10 +104,11 @@ def test_the_same_closed_loop_run_asked_for_by_several_sweeps_is_one_task():
 def test_code_version_is_stable_and_sensitive(tmp_path):
     (tmp_path / "plant_sim").mkdir()
     (tmp_path / "plant_sim" / "physics.py").write_text("X = 1\n")
-    (tmp_path / "plant_sim" / "feeder_plot.py").write_text("Y = 1\n")
+    (tmp_path / "plant_sim" / "plots").mkdir()
+    (tmp_path / "plant_sim" / "plots" / "feeder.py").write_text("Y = 1\n")
     v1 = code_version(tmp_path)
     assert v1 == code_version(tmp_path)
-    (tmp_path / "plant_sim" / "feeder_plot.py").write_text("Y = 2\n")  # plotting does not decide numbers
+    (tmp_path / "plant_sim" / "plots" / "feeder.py").write_text("Y = 2\n")  # plotting does not decide numbers
     assert code_version(tmp_path) == v1
     (tmp_path / "plant_sim" / "reproduce").mkdir()
     (tmp_path / "plant_sim" / "reproduce" / "report.py").write_text("Z = 1\n")  # nor does the report

@@ -30,10 +30,10 @@ import pytest
 from api.client import ControllerClient
 from api.inprocess import in_process_client
 from api.launch import free_port, kill_service, launch_service, wait_healthy
-from plant_sim.closed_loop import ClosedLoop, LoopResult, Scenario
-from plant_sim.feeder_io import load_reference_feeder
-from plant_sim.reference_data import load_reference_year
-from plant_sim.summary import summarise
+from plant_sim.grid.feeder_io import load_reference_feeder
+from plant_sim.inputs.reference_data import load_reference_year
+from plant_sim.loop.closed_loop import ClosedLoop, LoopResult, Scenario
+from plant_sim.loop.summary import summarise
 
 PVDR = str(Path(sys.executable).with_name("pvdr"))
 P_MIN_KW = -155.0

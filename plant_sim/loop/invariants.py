@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant_sim.closed_loop import LoopResult
+from plant_sim.loop.closed_loop import LoopResult
 
 #: Tolerance of the energy balance [kW] (the power flow solves to far tighter mismatches).
 BALANCE_TOL_KW = 1e-5

@@ -10,7 +10,7 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
-from plant_sim.feeder import Feeder
+from plant_sim.grid.feeder import Feeder
 
 _COLOURS = (
     "tab:blue",

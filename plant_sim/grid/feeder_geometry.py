@@ -1,7 +1,7 @@
 """Plan-view positions of the rooftops of a feeder, drawn from its topology (pure numpy).
 
 A feeder description has no coordinates, only the tree and the line lengths. The rooftop sites that the
-PV minute model needs (:mod:`plant_sim.pv_minute`) are laid out by this rule:
+PV minute model needs (:mod:`plant_sim.inputs.pv_minute`) are laid out by this rule:
 
 1. the busbar (slack) is at the origin;
 2. the ``n`` outgoing feeders leave it in evenly spread directions, ``2 pi f / n`` for feeder
@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plant_sim.feeder import Feeder
+from plant_sim.grid.feeder import Feeder
 
 
 def bus_positions_m(feeder: Feeder) -> dict[int, np.ndarray]:

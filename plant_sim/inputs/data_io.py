@@ -18,7 +18,7 @@ hot water   24/96/1440    ``hot_water_fraction`` (one row per hour, 15 min or mi
   (e.g. CET/CEST); everything is converted to the simulation's local standard time
   (``utc_offset_min``, default UTC+01:00).
 * Rows must lie on the resolution grid, strictly increasing, without duplicates. Missing rows and
-  empty cells are gaps: the missing-data rule (:mod:`plant_sim.gaps`) interpolates gaps under 15
+  empty cells are gaps: the missing-data rule (:mod:`plant_sim.inputs.gaps`) interpolates gaps under 15
   minutes and drops days with longer ones, and reports both.
 * Load and PV are in kW (per bus, per kWp); load must not be negative.
 
@@ -38,11 +38,11 @@ import numpy as np
 import pandas as pd
 
 from plant_sim.errors import DataIssue, DataValidationError
-from plant_sim.gaps import apply_gap_rule
-from plant_sim.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY, normalise_profile
-from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL
+from plant_sim.inputs.gaps import apply_gap_rule
+from plant_sim.inputs.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY, normalise_profile
+from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL
+from plant_sim.inputs.year import ReferenceYear, embedded_hot_water_profile, q_from_cos_phi
 from plant_sim.timebase import MINUTES_PER_DAY
-from plant_sim.year import ReferenceYear, embedded_hot_water_profile, q_from_cos_phi
 
 TIME_COLUMN = "timestamp"
 BUS_P_RE = re.compile(r"^bus_(\d+)_p_kw$")
@@ -253,8 +253,8 @@ def read_user_year(
     cloud_speed_m_per_s: float | None = None,
     seed: int = 0,
 ):
-    """Read, validate and gap-fill user files; see :func:`plant_sim.reference_data.load_user_year`."""
-    from plant_sim import pv_minute
+    """Read, validate and gap-fill user files; see :func:`plant_sim.inputs.reference_data.load_user_year`."""
+    from plant_sim.inputs import pv_minute
 
     issues: list[DataIssue] = []
     t_load, v_load = _read_series(
@@ -391,8 +391,8 @@ REFERENCE_N_BUS = 20
 
 
 def _reference_sites() -> list[np.ndarray]:
-    from plant_sim.feeder_geometry import rooftop_positions_m
-    from plant_sim.feeder_io import load_reference_feeder
+    from plant_sim.grid.feeder_geometry import rooftop_positions_m
+    from plant_sim.grid.feeder_io import load_reference_feeder
 
     return rooftop_positions_m(load_reference_feeder())
 

@@ -6,9 +6,9 @@ daylight-saving time), so every day has exactly 1440 minutes and 144 controller 
 The embedded year (``plant_sim/data/reference_year_2015.npz``, built by
 ``scripts/build_reference_data.py``, provenance and calibration in ``docs/data.md``) stores 15-minute
 household profiles, 15-minute PV per kWp and hourly prices; :func:`load_reference_year` applies the
-missing-data rule (:mod:`plant_sim.gaps`) and disaggregates to minutes (:mod:`plant_sim.disaggregation`)
-at load time, seeded. :func:`load_user_year` reads bring-your-own files (:mod:`plant_sim.data_io`). Both
-return a :class:`plant_sim.year.ReferenceYear`.
+missing-data rule (:mod:`plant_sim.inputs.gaps`) and disaggregates to minutes
+(:mod:`plant_sim.inputs.disaggregation`) at load time, seeded. :func:`load_user_year` reads bring-your-own
+files (:mod:`plant_sim.inputs.data_io`). Both return a :class:`plant_sim.inputs.year.ReferenceYear`.
 """
 
 from __future__ import annotations
@@ -21,12 +21,12 @@ from typing import cast
 
 import numpy as np
 
-from plant_sim import pv_minute
-from plant_sim.disaggregation import disaggregate_group_sums
-from plant_sim.gaps import apply_gap_rule
-from plant_sim.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY
-from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL
-from plant_sim.year import DATA_DIR, REFERENCE_FILE, ReferenceYear, q_from_cos_phi
+from plant_sim.inputs import pv_minute
+from plant_sim.inputs.disaggregation import disaggregate_group_sums
+from plant_sim.inputs.gaps import apply_gap_rule
+from plant_sim.inputs.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY
+from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL
+from plant_sim.inputs.year import DATA_DIR, REFERENCE_FILE, ReferenceYear, q_from_cos_phi
 
 #: stored value of a missing load sample (profiles are stored as uint16 watts)
 LOAD_MISSING = 65535
@@ -225,8 +225,8 @@ def _load_cached(
 
 def _reference_sites() -> list[np.ndarray]:
     """Rooftop positions of the reference feeder's households, one (n_sites, 2) array per bus [m]."""
-    from plant_sim.feeder_geometry import rooftop_positions_m
-    from plant_sim.feeder_io import load_reference_feeder
+    from plant_sim.grid.feeder_geometry import rooftop_positions_m
+    from plant_sim.grid.feeder_io import load_reference_feeder
 
     return rooftop_positions_m(load_reference_feeder())
 
@@ -255,12 +255,13 @@ def load_reference_year(
     data_dir : pathlib.Path, optional
         Directory holding ``reference_year_2015.npz``; default the package's ``plant_sim/data``.
     pv_minute_model : str
-        How the 15-minute PV becomes one-minute PV at every bus (:data:`plant_sim.pv_minute.PV_MINUTE_MODELS`,
-        ``docs/data.md``): ``"wvm"`` (default: each bus its own series, geographically smoothed),
-        ``"point_sensor"`` (one noisy series at every bus) or ``"interpolated"``.
+        How the 15-minute PV becomes one-minute PV at every bus
+        (:data:`plant_sim.inputs.pv_minute.PV_MINUTE_MODELS`, ``docs/data.md``): ``"wvm"`` (default: each
+        bus its own series, geographically smoothed), ``"point_sensor"`` (one noisy series at every bus) or
+        ``"interpolated"``.
     site_positions_m : sequence of numpy.ndarray, optional
         Rooftop positions of each bus's households, one (n_sites, 2) array per bus [m]
-        (:func:`plant_sim.feeder_geometry.rooftop_positions_m`); default the reference feeder's.
+        (:func:`plant_sim.grid.feeder_geometry.rooftop_positions_m`); default the reference feeder's.
     load_cos_phi : float, optional
         Power factor of the passive load (inductive); default from the data file (0.97) [-].
     pv_cos_phi : float, optional
@@ -302,7 +303,7 @@ def load_user_year(
     cloud_speed_m_per_s: float | None = None,
     seed: int = 0,
 ) -> ReferenceYear:
-    """Load a bring-your-own year (format in ``docs/data.md`` and :mod:`plant_sim.data_io`).
+    """Load a bring-your-own year (format in ``docs/data.md`` and :mod:`plant_sim.inputs.data_io`).
 
     Parameters
     ----------
@@ -320,13 +321,13 @@ def load_user_year(
         Power factors used where the files have no reactive-power columns [-].
     pv_minute_model : str
         How the measured PV series becomes each bus's series
-        (:func:`plant_sim.pv_minute.pv_minutes_from_measured`): ``"wvm"`` (default), ``"point_sensor"``
+        (:func:`plant_sim.inputs.pv_minute.pv_minutes_from_measured`): ``"wvm"`` (default), ``"point_sensor"``
         (the measured minutes at every bus) or ``"interpolated"``.
     site_positions_m : sequence of numpy.ndarray, optional
-        Rooftop positions per bus [m] (:func:`plant_sim.feeder_geometry.rooftop_positions_m` of the feeder);
-        default the reference feeder's (only for 20 buses).
+        Rooftop positions per bus [m] (:func:`plant_sim.grid.feeder_geometry.rooftop_positions_m` of the
+        feeder); default the reference feeder's (only for 20 buses).
     cloud_speed_m_per_s : float, optional
-        Cloud speed of the WVM [m/s]; default ``plant_sim.pv_minute.USER_CLOUD_SPEED_M_PER_S``.
+        Cloud speed of the WVM [m/s]; default ``plant_sim.inputs.pv_minute.USER_CLOUD_SPEED_M_PER_S``.
     seed : int
         Seed of the WVM's noise realisations [-].
 
@@ -339,7 +340,7 @@ def load_user_year(
     plant_sim.errors.DataValidationError
         Once, with every problem found in the files.
     """
-    from plant_sim import data_io  # imports pandas: only for user files
+    from plant_sim.inputs import data_io  # imports pandas: only for user files
 
     return data_io.read_user_year(
         load_path,

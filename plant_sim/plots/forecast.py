@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from plant_sim.forecast import (
+from plant_sim.forecast.forecast import (
     DEFAULT_FORECAST_PARAMS,
     MINUTES_PER_DAY,
     ForecastParams,

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from plant_sim.errors import PlantSimError
-from plant_sim.feeder import Feeder
+from plant_sim.grid.feeder import Feeder
 
 DEFAULT_CHUNK_SIZE = 2**15
 """Snapshots per batch call (bounds memory: about 20 MB of PGM buffers per chunk for a 21-bus feeder)."""

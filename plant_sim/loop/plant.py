@@ -2,7 +2,7 @@
 
 EWHs follow the commanded on/off states and their own physical SoC (draws at minute resolution); PV follows
 the commanded curtailment; the AC power flow gives every node's voltage and the feeder losses each minute.
-A real-time guard (:mod:`plant_sim.guard`) acts within the minute when the transformer backflow passes
+A real-time guard (:mod:`plant_sim.loop.guard`) acts within the minute when the transformer backflow passes
 ``p_min_kw``: it first switches on heaters that are off and not full, and sheds PV only for what they
 cannot absorb. Planned shed, guard heater energy and guard shed are reported apart.
 
@@ -14,7 +14,7 @@ proportion to its current output (units that are off stay off) until the transfo
 How a block is computed: the heaters are first simulated under the commands alone and the power flow is
 solved for every minute at once. From the first minute whose backflow passes the limit, the guard runs
 minute by minute (heater states and SoC depend on the previous minute), estimating the transformer power
-from the first solution and the change in heater power (:func:`plant_sim.guard.load_sensitivity`), until
+from the first solution and the change in heater power (:func:`plant_sim.loop.guard.load_sensitivity`), until
 it holds no heater any more; the commanded physics is then re-simulated from the actual SoC and the search
 goes on. Finally every minute whose heater power changed is solved again, and PV is shed where the exact
 transformer power still passes the limit.
@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from plant_sim.ewh import ewh_step, heater_minute
-from plant_sim.guard import GuardParams, absorbable_kw, load_sensitivity, pick_order, release, switch_on
-from plant_sim.powerflow import PowerFlowEngine
+from plant_sim.devices.ewh import ewh_step, heater_minute
+from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.loop.guard import GuardParams, absorbable_kw, load_sensitivity, pick_order, release, switch_on
 
 
 @dataclass(frozen=True, eq=False)

@@ -14,11 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from api.client import ControllerApi
-from plant_sim.closed_loop import ClosedLoop, Scenario
-from plant_sim.ewh import EwhParams
-from plant_sim.feeder import Feeder
-from plant_sim.reference_data import ReferenceYear
-from plant_sim.summary import switches_per_ewh_per_day
+from plant_sim.devices.ewh import EwhParams
+from plant_sim.grid.feeder import Feeder
+from plant_sim.inputs.reference_data import ReferenceYear
+from plant_sim.loop.closed_loop import ClosedLoop, Scenario
+from plant_sim.loop.summary import switches_per_ewh_per_day
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,7 +1,7 @@
 """The year record the simulator runs on (:class:`ReferenceYear`), and what its readers share.
 
-:mod:`plant_sim.reference_data` builds it from the embedded data, :mod:`plant_sim.data_io` from a user's
-files; both import this module, neither imports the other's internals.
+:mod:`plant_sim.inputs.reference_data` builds it from the embedded data, :mod:`plant_sim.inputs.data_io`
+from a user's files; both import this module, neither imports the other's internals.
 """
 
 from __future__ import annotations
@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
-from plant_sim.gaps import GapReport
-from plant_sim.pv_minute import DEFAULT_PV_MINUTE_MODEL
+from plant_sim.inputs.gaps import GapReport
+from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL
 from plant_sim.timebase import MINUTES_PER_DAY
 
 #: Where the embedded data set lives, and its file (built by ``scripts/build_reference_data.py``).
-DATA_DIR = Path(__file__).resolve().parent / "data"
+DATA_DIR = Path(__file__).resolve().parents[1] / "data"
 REFERENCE_FILE = "reference_year_2015.npz"
 
 
@@ -61,7 +61,7 @@ class ReferenceYear:
         PV reactive power per kWp at each load bus, generator convention, shape (D*1440, n_bus)
         [kvar/kWp]; default: ``pv_q_kvar_per_kwp`` at every bus.
     pv_minute_model : str
-        How the PV minutes and buses were made (:data:`plant_sim.pv_minute.PV_MINUTE_MODELS`, or
+        How the PV minutes and buses were made (:data:`plant_sim.inputs.pv_minute.PV_MINUTE_MODELS`, or
         ``"measured"`` for a user's one-minute series used as is).
     """
 

@@ -42,17 +42,17 @@ from api.client import (
     ServerError,
     TransportError,
 )
-from plant_sim.ewh import EwhParams, draw_kwh_1min, draw_kwh_per_step, initial_soc_kwh
-from plant_sim.feeder import Feeder
-from plant_sim.forecast import ForecastParams, load_forecast, pv_forecast, pv_perfect_forecast
-from plant_sim.guard import GuardParams
-from plant_sim.plant import PlantConfig, run_block
-from plant_sim.powerflow import PowerFlowEngine
-from plant_sim.reference_data import ReferenceYear
+from plant_sim.devices.ewh import EwhParams, draw_kwh_1min, draw_kwh_per_step, initial_soc_kwh
+from plant_sim.forecast.forecast import ForecastParams, load_forecast, pv_forecast, pv_perfect_forecast
+from plant_sim.grid.feeder import Feeder
+from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.inputs.reference_data import ReferenceYear
+from plant_sim.loop.guard import GuardParams
+from plant_sim.loop.plant import PlantConfig, run_block
 from plant_sim.timebase import MINUTES_PER_DAY, STEP_MIN, STEPS_PER_DAY, STEPS_PER_HOUR, local_datetime
 
 MODES = ("perfect", "day_ahead", "mpc", "no_dr")
-#: Fields of :class:`~plant_sim.plant.BlockResult` recorded minute by minute into :class:`LoopResult`
+#: Fields of :class:`~plant_sim.loop.plant.BlockResult` recorded minute by minute into :class:`LoopResult`
 #: (same names there).
 _RECORDED = (
     "ewh_p_kw",

@@ -20,7 +20,7 @@ The feeder file (``format: "pvdr-feeder"``, ``version: 1``; documented in ``docs
 
 Bus defaults: ``name`` = ``"bus <id>"``, ``u_rated_v`` = the file's, ``households`` = 0, ``has_ewh`` = false,
 ``pv_share`` = 0 (if no bus gives ``pv_share``, the PV is spread evenly over the buses with households).
-A line gives either ``cable_type`` (a name of :data:`plant_sim.cable_types.CABLE_TYPES`) or
+A line gives either ``cable_type`` (a name of :data:`plant_sim.grid.cable_types.CABLE_TYPES`) or
 ``r_ohm_per_km`` and ``x_ohm_per_km`` (then ``c_nf_per_km`` defaults to 0 and ``i_max_a`` is required);
 explicit per-km values override the catalogue's.
 
@@ -37,9 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from plant_sim.cable_types import CABLE_TYPES
 from plant_sim.errors import FeederIssue, FeederValidationError
-from plant_sim.feeder import DEFAULT_V_SLACK_PU, Feeder, empty_buses, empty_lines, validate_feeder
+from plant_sim.grid.cable_types import CABLE_TYPES
+from plant_sim.grid.feeder import DEFAULT_V_SLACK_PU, Feeder, empty_buses, empty_lines, validate_feeder
 
 FORMAT_NAME = "pvdr-feeder"
 FORMAT_VERSION = 1

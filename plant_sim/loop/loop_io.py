@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from plant_sim.closed_loop import LoopResult
+from plant_sim.loop.closed_loop import LoopResult
 from plant_sim.timebase import MINUTES_PER_DAY
 
 
@@ -62,7 +62,7 @@ def write_results(res: LoopResult, summary: dict[str, object], out: Path) -> lis
 
 def plot_forecast(res: LoopResult, out: Path, hour: int = 8) -> Path:
     """The PV forecast issued at ``hour`` against the actual, on the run's sunniest day (paper Fig. 3)."""
-    from plant_sim.forecast_plot import plot_forecast_at_hour
+    from plant_sim.plots.forecast import plot_forecast_at_hour
 
     d = sunniest_day(res)
     sl = slice(d * MINUTES_PER_DAY, (d + 1) * MINUTES_PER_DAY)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plant_sim.closed_loop import LoopResult
+from plant_sim.loop.closed_loop import LoopResult
 from plant_sim.timebase import MINUTES_PER_DAY, MINUTES_PER_HOUR
 
 MIN_PER_H = float(MINUTES_PER_HOUR)

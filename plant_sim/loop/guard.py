@@ -7,10 +7,10 @@ backflows ... by directly switching flexible loads, and in extreme situations al
 1. **Heaters.** It switches on heaters that are off and not full, emptiest tank first (lowest state of
    charge as a share of the capacity; ties: the heater farther from the busbar first), until their
    expected absorption covers the deficit. A heater's absorption in a minute is its rated power, or less
-   when the tank fills within the minute (the thermostat stops it, :mod:`plant_sim.ewh`). The expected
+   when the tank fills within the minute (the thermostat stops it, :mod:`plant_sim.devices.ewh`). The expected
    effect on the transformer power is the heaters' power times ``kappa``, the sensitivity of the
    transformer power to load (below 1 in backflow: every kW of load also lowers the feeder losses).
-2. **PV.** Whatever the heaters cannot absorb is shed from PV (:mod:`plant_sim.plant`).
+2. **PV.** Whatever the heaters cannot absorb is shed from PV (:mod:`plant_sim.loop.plant`).
 
 A guard heater stays on for at least ``min_on_min`` minutes and is then released only when the
 transformer power without it would still be ``release_margin_kw`` above the limit, one heater per minute,

@@ -1,7 +1,7 @@
 """The feeder report: calibration of the reference year and feeder, and the first row of Table I.
 
-Pure computation over a :class:`~plant_sim.reference_data.ReferenceYear` and a
-:class:`~plant_sim.feeder.Feeder`; the CLI prints and plots it.
+Pure computation over a :class:`~plant_sim.inputs.reference_data.ReferenceYear` and a
+:class:`~plant_sim.grid.feeder.Feeder`; the CLI prints and plots it.
 """
 
 from __future__ import annotations
@@ -12,12 +12,17 @@ from typing import Any, cast
 
 import numpy as np
 
-from plant_sim.backflow_limit import BackflowLimit, derive_backflow_limit
-from plant_sim.dachcz import DACHCZ_RISE_LIMIT_PU, HOURS_PER_YEAR, dachcz_hosting_capacity, penetration
-from plant_sim.ewh import EwhParams
-from plant_sim.feeder import Feeder
-from plant_sim.powerflow import PowerFlowEngine
-from plant_sim.reference_data import ReferenceYear
+from plant_sim.devices.ewh import EwhParams
+from plant_sim.grid.feeder import Feeder
+from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.inputs.reference_data import ReferenceYear
+from plant_sim.studies.backflow_limit import BackflowLimit, derive_backflow_limit
+from plant_sim.studies.dachcz import (
+    DACHCZ_RISE_LIMIT_PU,
+    HOURS_PER_YEAR,
+    dachcz_hosting_capacity,
+    penetration,
+)
 from plant_sim.timebase import MINUTES_PER_DAY, local_datetime
 
 #: Penetrations simulated to derive the backflow limit (docs/decisions.md #5) [-].
@@ -115,9 +120,9 @@ def build_feeder_report(
     year : the reference year (or the user's data).
     feeder : the feeder; its load buses must match ``year``'s columns.
     ewh_kw : heater power per bus and minute on the no-DR schedule, shape (T, n_load_bus) [kW]
-        (:func:`plant_sim.no_dr_schedule.no_dr_schedule`).
+        (:func:`plant_sim.loop.no_dr_schedule.no_dr_schedule`).
     ewh_params : EWH parameters of that schedule (default: the reference EWHs,
-        :class:`~plant_sim.ewh.EwhParams`).
+        :class:`~plant_sim.devices.ewh.EwhParams`).
     p_min_penetrations : PV penetrations simulated to derive ``p_min_kw`` [-].
     p_min_quantile : share of the violating minutes allowed above ``p_min_kw`` [-] (0: the safe limit).
     rise_limit_pu : voltage-rise limit [p.u.].

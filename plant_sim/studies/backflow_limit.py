@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant_sim.powerflow import PowerFlowEngine
+from plant_sim.grid.powerflow import PowerFlowEngine
 
 #: Backflow limit of the reference feeder and year per PV minute model [kW], derived by
 #: ``pvdr feeder-report --pv-minute-model MODEL`` (safe: quantile 0; docs/decisions.md #5). The default of

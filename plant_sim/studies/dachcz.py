@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from plant_sim.feeder import Feeder
-from plant_sim.powerflow import PowerFlowEngine
+from plant_sim.grid.feeder import Feeder
+from plant_sim.grid.powerflow import PowerFlowEngine
 
 DACHCZ_RISE_LIMIT_PU = 0.03
 """Voltage-rise limit of the DACHCZ rule [p.u.]."""

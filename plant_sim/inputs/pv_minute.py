@@ -4,10 +4,10 @@ Three models (:data:`PV_MINUTE_MODELS`), all keeping every 15-minute mean of eve
 non-negative and never above the AC limit:
 
 ``interpolated``
-    The smooth mean-preserving base (:func:`plant_sim.disaggregation.mean_preserving_base`), the same
+    The smooth mean-preserving base (:func:`plant_sim.inputs.disaggregation.mean_preserving_base`), the same
     at every bus: no minute variability at all (a lower bound).
 ``point_sensor``
-    One realisation of the point-sensor noise (:func:`plant_sim.disaggregation.disaggregate` with the
+    One realisation of the point-sensor noise (:func:`plant_sim.inputs.disaggregation.disaggregate` with the
     spread ``sigma(kc)`` of :class:`PvMinuteParams`), the same at every bus: every rooftop sees one
     pyranometer's minute spikes in lockstep (an upper bound).
 ``wvm`` (default, :data:`DEFAULT_PV_MINUTE_MODEL`)
@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from plant_sim.disaggregation import (
+from plant_sim.inputs.disaggregation import (
     BLOCK_MIN,
     _rescale_blocks,
     cap_keeping_means,
@@ -62,7 +62,7 @@ DEFAULT_PV_MINUTE_MODEL = "wvm"
 BLOCKS_PER_DAY = MINUTES_PER_DAY // BLOCK_MIN
 DT_S = 60.0
 """Time step of the minute series [s]."""
-DATA_DIR = Path(__file__).resolve().parent / "data"
+DATA_DIR = Path(__file__).resolve().parents[1] / "data"
 PARAMS_FILE = DATA_DIR / "pv_minute_params.json"
 CLOUD_SPEED_FILE = DATA_DIR / "cloud_speed_2015.csv"
 #: Cloud speed for bring-your-own data, which has no wind: the median of the embedded 2015 days [m/s].
@@ -93,7 +93,7 @@ class PvMinuteParams:
         between, constant beyond the first and last knot.
     window_min : int
         Correlation window of the fluctuation (boxcar of
-        :func:`plant_sim.disaggregation.smoothed_normal`) [min].
+        :func:`plant_sim.inputs.disaggregation.smoothed_normal`) [min].
     ac_limit_kw_per_kwp : float
         Inverter AC rating per kWp; no minute exceeds it [kW/kWp].
     clear_sky_night_kw_per_kwp : float
@@ -423,7 +423,7 @@ def rescale_to_block_means(x_min: np.ndarray, means: np.ndarray, block_min: int 
 
 
 def cap_columns_keeping_means(x_min: np.ndarray, cap: float, block_min: int = BLOCK_MIN) -> np.ndarray:
-    """:func:`plant_sim.disaggregation.cap_keeping_means` applied to every column of (T, k).
+    """:func:`plant_sim.inputs.disaggregation.cap_keeping_means` applied to every column of (T, k).
 
     Only the blocks with a minute above ``cap`` are touched (the others are unchanged by it).
 
@@ -616,7 +616,7 @@ def pv_minutes(
         Clear-sky PV power per kWp of the same blocks, shape (n_blocks,) [kW/kWp].
     site_positions_m : sequence of numpy.ndarray
         Rooftop positions of each bus (one entry per bus, in column order), each of shape
-        (n_sites_i, 2) [m] (see :func:`plant_sim.feeder_geometry.rooftop_positions_m`).
+        (n_sites_i, 2) [m] (see :func:`plant_sim.grid.feeder_geometry.rooftop_positions_m`).
     cloud_speed_m_per_s : numpy.ndarray
         Cloud speed of each day, shape (n_days,) [m/s] (:func:`read_cloud_speed`).
     params : PvMinuteParams
@@ -844,11 +844,11 @@ def fit_pv_noise(
 ) -> PvNoiseFit:
     """Fit the point-sensor noise table ``sigma(kc)`` and window to measured one-minute data.
 
-    Method of moments, as :func:`plant_sim.disaggregation.fit_minute_variability` but per clear-sky
+    Method of moments, as :func:`plant_sim.inputs.disaggregation.fit_minute_variability` but per clear-sky
     index bin. Used blocks: complete (finite), every minute positive, clear-sky block mean at least
     ``min_clear_sky``. Measured per bin: the mean within-block standard deviation of
     ``log(x / mu_b)``; pooled over all used blocks: the autocorrelation at lags 1-3 of the
-    block-demeaned ``log(x / mu_b)``. The model (:func:`plant_sim.disaggregation.disaggregate` with
+    block-demeaned ``log(x / mu_b)``. The model (:func:`plant_sim.inputs.disaggregation.disaggregate` with
     ``sigma_b = interp(kc_b, knots, sigma_knots)``) is run ``n_sim`` times on the measured 15-minute
     means themselves (common random numbers) and the same statistics are taken on the same blocks:
     the window is the one whose autocorrelation is closest (least squares over lags 1-3), and the

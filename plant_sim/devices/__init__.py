@@ -1,0 +1,1 @@
+"""The controllable devices at the households: electric water heaters."""

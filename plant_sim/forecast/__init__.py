@@ -1,0 +1,1 @@
+"""PV and load forecasts as the controller receives them: perfect and with errors."""
