@@ -48,28 +48,10 @@ from plant_sim.grid.feeder import Feeder
 from plant_sim.grid.powerflow import PowerFlowEngine
 from plant_sim.inputs.reference_data import ReferenceYear
 from plant_sim.loop.guard import GuardParams
-from plant_sim.loop.plant import PlantConfig, run_block
+from plant_sim.loop.plant import PlantConfig, PlantMinutes, run_block
 from plant_sim.timebase import MINUTES_PER_DAY, STEP_MIN, STEPS_PER_DAY, STEPS_PER_HOUR, local_datetime
 
 MODES = ("perfect", "day_ahead", "mpc", "no_dr")
-#: Fields of :class:`~plant_sim.loop.plant.BlockResult` recorded minute by minute into :class:`LoopResult`
-#: (same names there).
-_RECORDED = (
-    "ewh_p_kw",
-    "ewh_forced_on",
-    "ewh_guard_on",
-    "pv_avail_kw",
-    "pv_kw",
-    "shed_planned_kw",
-    "shed_realtime_kw",
-    "unmet_hot_water_kwh",
-    "p_transformer_kw",
-    "p_loss_kw",
-    "v_max_pu",
-    "v_min_pu",
-    "v_rise_max_pu",
-    "n_nodes_over_limit",
-)
 HOURS_PER_YEAR = 8760.0
 
 
@@ -154,12 +136,10 @@ class LoopResult:
     ----------
     minute_times : (T,) local standard time of each minute.
     price_eur_per_mwh : (T,) spot price [EUR/MWh].
-    p_load_kw, ewh_p_kw, pv_avail_kw, pv_kw, shed_planned_kw, shed_realtime_kw : (T, n) per bus [kW].
-    p_transformer_kw, p_loss_kw, v_max_pu, v_min_pu, v_rise_max_pu : (T,) [kW], [p.u.].
-    n_nodes_over_limit : (T,) buses above the rise limit [-].
-    ewh_cmd : (T, n) commanded heater states [bool]; ewh_forced_on : (T, n) safety thermostat [bool];
-    ewh_guard_on : (T, n) switched on by the real-time guard [bool].
-    soc_kwh : (T+1, n) heater SoC [kWh]; unmet_hot_water_kwh : (T, n) [kWh].
+    p_load_kw : (T, n) passive load per bus [kW].
+    ewh_cmd : (T, n) commanded heater states [bool].
+    plant : what the plant did in those T minutes (:class:`~plant_sim.loop.plant.PlantMinutes`: heater
+        SoC and power, PV available, fed in and shed, transformer power, losses, voltages).
     soc_max_kwh, ewh_p_rated_kw : (n,) heater capacity [kWh] and rated power [kW] (0 where a bus has none).
     group_soc_kwh : (T+1, G) SoC per EWH group [kWh].
     missed_hours, fallback_hours, control_hours : counts [-]; solve_seconds, http_seconds,
@@ -173,23 +153,9 @@ class LoopResult:
     minute_times: np.ndarray
     price_eur_per_mwh: np.ndarray
     p_load_kw: np.ndarray
-    ewh_p_kw: np.ndarray
     ewh_cmd: np.ndarray
-    ewh_forced_on: np.ndarray
-    ewh_guard_on: np.ndarray
-    pv_avail_kw: np.ndarray
-    pv_kw: np.ndarray
-    shed_planned_kw: np.ndarray
-    shed_realtime_kw: np.ndarray
-    p_transformer_kw: np.ndarray
-    p_loss_kw: np.ndarray
-    v_max_pu: np.ndarray
-    v_min_pu: np.ndarray
-    v_rise_max_pu: np.ndarray
-    n_nodes_over_limit: np.ndarray
-    soc_kwh: np.ndarray
+    plant: PlantMinutes
     group_soc_kwh: np.ndarray
-    unmet_hot_water_kwh: np.ndarray
     soc_max_kwh: np.ndarray
     ewh_p_rated_kw: np.ndarray
     control_hours: int
@@ -371,14 +337,12 @@ class ClosedLoop:
         days = self.days()
         n = self.feeder.n_load_bus
         t_len = len(days) * MINUTES_PER_DAY
-        rec: dict[str, np.ndarray] = {}  # BlockResult fields over the whole run, allocated at the first hour
+        blocks: list[PlantMinutes] = []
         cmd_rec = np.zeros((t_len, n), dtype=bool)
-        soc_rec = np.zeros((t_len + 1, n))
         g_mat = cfg.ewh_group_matrix()
 
         self.client.register_or_update_feeder(self.feeder_config())
         soc = self.soc0.copy()
-        soc_rec[0] = soc
         held = np.zeros(n, dtype=np.int64)  # the guard's hold state, carried from block to block
         plan: PlanPublic | None = None
         plan_day: int | None = None
@@ -418,9 +382,7 @@ class ClosedLoop:
                 cmds = [self._hour_commands(plan, plan_day, d, h) for h in range(hour, end)]
                 on_g = np.concatenate([c[0] for c in cmds], axis=0)
                 limit = np.concatenate([c[1] for c in cmds], axis=0)
-                m0 = di * MINUTES_PER_DAY + hour * 60
-                m1 = di * MINUTES_PER_DAY + end * 60
-                rows = slice(m0, m1)
+                rows = slice(di * MINUTES_PER_DAY + hour * 60, di * MINUTES_PER_DAY + end * 60)
                 src = slice(d * MINUTES_PER_DAY + hour * 60, d * MINUTES_PER_DAY + end * 60)
                 t0 = time.perf_counter()
                 blk = run_block(
@@ -437,16 +399,11 @@ class ClosedLoop:
                     guard_held_min=held,
                 )
                 pf_s += time.perf_counter() - t0
-                soc = blk.soc_kwh[-1].copy()
+                soc = blk.plant.soc_kwh[-1].copy()
                 held = blk.guard_held_min
-                soc_rec[m0 + 1 : m1 + 1] = blk.soc_kwh[1:]
-                for name in _RECORDED:
-                    value = getattr(blk, name)
-                    if name not in rec:
-                        rec[name] = np.zeros((t_len, *value.shape[1:]), dtype=value.dtype)
-                    rec[name][rows] = value
+                blocks.append(blk.plant)
                 cmd_rec[rows] = (on_g.astype(np.int8) @ g_mat.astype(np.int8)) > 0
-                p_tr_last = float(blk.p_transformer_kw[-60:].mean())  # the last hour's mean
+                p_tr_last = float(blk.plant.p_transformer_kw[-60:].mean())  # the last hour's mean
                 hour = end
                 if progress is not None:
                     progress(di * 24 + hour, total_hours)
@@ -454,6 +411,7 @@ class ClosedLoop:
         sl = slice(first, first + t_len)
         minute_times = year.minute_times[sl]
         price = np.repeat(year.price_eur_per_mwh[days.start * 24 : days.stop * 24], 60)
+        plant = PlantMinutes.concatenate(blocks)
         return LoopResult(
             scenario=sc,
             kwp_per_household=self.kwp_per_household,
@@ -463,9 +421,8 @@ class ClosedLoop:
             price_eur_per_mwh=price,
             p_load_kw=year.p_load_kw[sl],
             ewh_cmd=cmd_rec,
-            **rec,
-            soc_kwh=soc_rec,
-            group_soc_kwh=soc_rec @ g_mat.T.astype(float),
+            plant=plant,
+            group_soc_kwh=plant.soc_kwh @ g_mat.T.astype(float),
             soc_max_kwh=cfg.ewh_capacity_kwh,
             ewh_p_rated_kw=cfg.ewh_p_rated_kw,
             control_hours=asked,

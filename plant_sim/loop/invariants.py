@@ -44,42 +44,44 @@ class Invariant:
 
 def check_invariants(res: LoopResult, has_ewh: np.ndarray) -> list[Invariant]:
     """Every invariant of the module docstring on ``res``; ``has_ewh`` (n_bus,) marks buses with a heater."""
+    plant = res.plant
     out: list[Invariant] = []
-    balance = (res.p_load_kw + res.ewh_p_kw - res.pv_kw).sum(axis=1) + res.p_loss_kw
-    err = float(np.max(np.abs(balance - res.p_transformer_kw), initial=0.0))
-    neg_loss = float(max(-np.min(res.p_loss_kw, initial=0.0), 0.0))
+    balance = (res.p_load_kw + plant.ewh_p_kw - plant.pv_kw).sum(axis=1) + plant.p_loss_kw
+    err = float(np.max(np.abs(balance - plant.p_transformer_kw), initial=0.0))
+    neg_loss = float(max(-np.min(plant.p_loss_kw, initial=0.0), 0.0))
     out.append(
         Invariant("energy_balance", err <= BALANCE_TOL_KW and neg_loss == 0.0, max(err, neg_loss), "kW")
     )
 
     split = float(
         np.max(
-            np.abs(res.pv_kw - (res.pv_avail_kw - res.shed_planned_kw - res.shed_realtime_kw)), initial=0.0
+            np.abs(plant.pv_kw - (plant.pv_avail_kw - plant.shed_planned_kw - plant.shed_realtime_kw)),
+            initial=0.0,
         )
     )
     neg = float(
         max(
-            -np.min(res.shed_planned_kw, initial=0.0),
-            -np.min(res.shed_realtime_kw, initial=0.0),
-            -np.min(res.pv_kw, initial=0.0),
+            -np.min(plant.shed_planned_kw, initial=0.0),
+            -np.min(plant.shed_realtime_kw, initial=0.0),
+            -np.min(plant.pv_kw, initial=0.0),
             0.0,
         )
     )
     out.append(Invariant("pv_split", split <= 1e-9 and neg <= 1e-12, max(split, neg), "kW"))
 
-    below = float(max(-np.min(res.soc_kwh, initial=0.0), 0.0))
-    above = float(max(np.max(res.soc_kwh - res.soc_max_kwh[None, :], initial=0.0), 0.0))
+    below = float(max(-np.min(plant.soc_kwh, initial=0.0), 0.0))
+    above = float(max(np.max(plant.soc_kwh - res.soc_max_kwh[None, :], initial=0.0), 0.0))
     out.append(Invariant("soc_bounds", below <= 1e-12 and above <= 1e-9, max(below, above), "kWh"))
 
-    unmet = float(np.sum(res.unmet_hot_water_kwh))
+    unmet = float(np.sum(plant.unmet_hot_water_kwh))
     out.append(Invariant("hot_water", unmet == 0.0, unmet, "kWh"))
 
     has = np.asarray(has_ewh, dtype=bool)
-    guard = res.ewh_guard_on[:, has]
+    guard = plant.ewh_guard_on[:, has]
     cmd = res.ewh_cmd[:, has] | guard
-    p_kw, rated = res.ewh_p_kw[:, has], res.ewh_p_rated_kw[has]
-    forced, cap = res.ewh_forced_on[:, has], res.soc_max_kwh[has]
-    soc_after = res.soc_kwh[1:, has]
+    p_kw, rated = plant.ewh_p_kw[:, has], res.ewh_p_rated_kw[has]
+    forced, cap = plant.ewh_forced_on[:, has], res.soc_max_kwh[has]
+    soc_after = plant.soc_kwh[1:, has]
     heating = p_kw > 0
     bad = int(np.sum(heating & ~cmd & ~forced)) + int(np.sum(forced & cmd))
     short = cmd & (p_kw < rated[None, :] - 1e-9)
@@ -95,8 +97,8 @@ def check_invariants(res: LoopResult, has_ewh: np.ndarray) -> list[Invariant]:
         out.append(Invariant("guard_heaters_first", True, 0.0, "minutes"))
         return out
     both = int(np.sum(guard & res.ewh_cmd[:, has]))
-    shed_rt = res.shed_realtime_kw.sum(axis=1) > 1e-9
-    room = res.soc_kwh[:-1, has] < cap[None, :] - 1e-6
+    shed_rt = plant.shed_realtime_kw.sum(axis=1) > 1e-9
+    room = plant.soc_kwh[:-1, has] < cap[None, :] - 1e-6
     left_off = (room & ~cmd & (rated[None, :] > 0)).any(axis=1)
     skipped = int(np.sum(shed_rt & left_off))
     out.append(Invariant("guard_heaters_first", both + skipped == 0, float(both + skipped), "minutes"))

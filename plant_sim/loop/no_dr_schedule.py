@@ -78,7 +78,7 @@ def no_dr_schedule(
         )
         res = ClosedLoop(year, feeder, sc, client).run()
         rows.append(np.arange(start_day * 1440, (start_day + n_days) * 1440))
-        power.append(res.ewh_p_kw)
+        power.append(res.plant.ewh_p_kw)
         switches += switches_per_ewh_per_day(res.ewh_cmd, feeder.has_ewh, n_days) * n_days
         days += n_days
     return NoDrSchedule(np.concatenate(rows), np.concatenate(power), switches / days)

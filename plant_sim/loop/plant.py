@@ -22,7 +22,8 @@ transformer power still passes the limit.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -85,8 +86,10 @@ class PlantConfig:
 
 
 @dataclass(frozen=True, eq=False)
-class BlockResult:
-    """Minute-resolution outcome of :func:`run_block` for ``m`` minutes and ``n`` buses.
+class PlantMinutes:
+    """What the physical plant did, minute by minute, over ``m`` minutes at ``n`` load buses.
+
+    :func:`run_block` returns it for one block; :meth:`concatenate` joins the blocks of a closed-loop run.
 
     Attributes
     ----------
@@ -104,9 +107,7 @@ class BlockResult:
     p_loss_kw : (m,) feeder line losses [kW].
     v_max_pu, v_min_pu : (m,) highest / lowest node voltage [p.u.].
     v_rise_max_pu : (m,) highest node voltage minus busbar voltage [p.u.].
-    n_nodes_over_limit : (m,) load buses whose rise exceeds ``v_rise_limit_pu`` [-].
-    guard_held_min : (n,) minutes each heater has been held on by the guard at the end of the block [-]
-        (0: not held); pass it to the next block.
+    n_nodes_over_limit : (m,) load buses whose rise exceeds ``PlantConfig.v_rise_limit_pu`` [-].
     """
 
     soc_kwh: np.ndarray
@@ -125,6 +126,34 @@ class BlockResult:
     v_min_pu: np.ndarray
     v_rise_max_pu: np.ndarray
     n_nodes_over_limit: np.ndarray
+
+    @classmethod
+    def concatenate(cls, blocks: Sequence[PlantMinutes]) -> PlantMinutes:
+        """Consecutive blocks as one record: every minute series joined in order; ``soc_kwh`` keeps the
+        first block's start and the end of every minute (each block starts where the one before ended)."""
+        if not blocks:
+            raise ValueError("concatenate needs at least one block")
+        joined = {
+            f.name: np.concatenate([getattr(b, f.name) for b in blocks], axis=0)
+            for f in fields(cls)
+            if f.name != "soc_kwh"
+        }
+        soc = np.concatenate([blocks[0].soc_kwh[:1], *(b.soc_kwh[1:] for b in blocks)], axis=0)
+        return cls(soc_kwh=soc, **joined)
+
+
+@dataclass(frozen=True, eq=False)
+class BlockResult:
+    """Outcome of :func:`run_block`: the plant's minutes and the guard state the next block starts from.
+
+    Attributes
+    ----------
+    plant : the block's minute record.
+    guard_held_min : (n,) minutes each heater has been held on by the guard at the end of the block [-]
+        (0: not held); pass it to the next block.
+    """
+
+    plant: PlantMinutes
     guard_held_min: np.ndarray
 
 
@@ -352,7 +381,7 @@ def run_block(
             frac = np.clip(np.divide(deficit, total, out=np.ones_like(total), where=total > 0), 0.0, 1.0)
             pv_final[rows] *= (1.0 - frac)[:, None]
             resolve(rows)
-    return BlockResult(
+    minutes = PlantMinutes(
         soc_kwh=soc,
         ewh_p_kw=p_heat,
         ewh_on=ewh_on,
@@ -369,5 +398,5 @@ def run_block(
         v_min_pu=v_min,
         v_rise_max_pu=v_max - engine.feeder.v_slack_pu,
         n_nodes_over_limit=n_over,
-        guard_held_min=held_min,
     )
+    return BlockResult(plant=minutes, guard_held_min=held_min)

@@ -34,8 +34,8 @@ def full_tank_stop_minutes(res: LoopResult) -> int:
     (``ewh_forced_on``); both are counted in the summary.
     """
     rated = np.asarray(res.ewh_p_rated_kw, dtype=float)[None, :]
-    applied = res.ewh_cmd | res.ewh_guard_on
-    return int((applied & (rated > 0) & (res.ewh_p_kw < rated - 1e-9)).sum())
+    applied = res.ewh_cmd | res.plant.ewh_guard_on
+    return int((applied & (rated > 0) & (res.plant.ewh_p_kw < rated - 1e-9)).sum())
 
 
 def _day_labels(res: LoopResult) -> np.ndarray:
@@ -44,7 +44,7 @@ def _day_labels(res: LoopResult) -> np.ndarray:
 
 def days_with_violations(res: LoopResult, v_rise_limit_pu: float = 0.03) -> list[dict[str, object]]:
     """Days with minutes over the rise limit: ``[{"date", "minutes"}]`` in time order."""
-    per_day = (res.v_rise_max_pu > v_rise_limit_pu).reshape(-1, 1440).sum(axis=1)
+    per_day = (res.plant.v_rise_max_pu > v_rise_limit_pu).reshape(-1, 1440).sum(axis=1)
     return [
         {"date": str(d), "minutes": int(k)} for d, k in zip(_day_labels(res), per_day, strict=True) if k > 0
     ]
@@ -52,8 +52,11 @@ def days_with_violations(res: LoopResult, v_rise_limit_pu: float = 0.03) -> list
 
 def top_shed_days(res: LoopResult, n: int = 5) -> list[dict[str, object]]:
     """The ``n`` days with the most PV shed: ``[{"date", "shed_kwh", "guard_heater_kwh"}]``, most first."""
-    shed = (res.shed_planned_kw + res.shed_realtime_kw).sum(axis=1).reshape(-1, 1440).sum(axis=1) / MIN_PER_H
-    guard = (res.ewh_p_kw * res.ewh_guard_on).sum(axis=1).reshape(-1, 1440).sum(axis=1) / MIN_PER_H
+    plant = res.plant
+    shed = (plant.shed_planned_kw + plant.shed_realtime_kw).sum(axis=1).reshape(-1, 1440).sum(
+        axis=1
+    ) / MIN_PER_H
+    guard = (plant.ewh_p_kw * plant.ewh_guard_on).sum(axis=1).reshape(-1, 1440).sum(axis=1) / MIN_PER_H
     labels = _day_labels(res)
     order = np.argsort(-shed, kind="stable")[:n]
     return [
@@ -71,20 +74,21 @@ def summarise(res: LoopResult, has_ewh: np.ndarray, v_rise_limit_pu: float = 0.0
     applied states, the guard's switchings included (``switches_per_ewh_per_day``), and the plan's alone
     (``switches_commanded_per_ewh_per_day``).
     """
+    plant = res.plant
     sc = res.scenario
-    n_days = res.p_transformer_kw.shape[0] // MINUTES_PER_DAY
+    n_days = plant.p_transformer_kw.shape[0] // MINUTES_PER_DAY
     price_eur_per_kwh = res.price_eur_per_mwh / 1000.0
-    consumed_kw = res.p_load_kw.sum(axis=1) + res.ewh_p_kw.sum(axis=1)
+    consumed_kw = res.p_load_kw.sum(axis=1) + plant.ewh_p_kw.sum(axis=1)
     spot = float((price_eur_per_kwh * consumed_kw).sum() / MIN_PER_H)
-    shed_planned = float(res.shed_planned_kw.sum() / MIN_PER_H)
-    shed_rt = float(res.shed_realtime_kw.sum() / MIN_PER_H)
+    shed_planned = float(plant.shed_planned_kw.sum() / MIN_PER_H)
+    shed_rt = float(plant.shed_realtime_kw.sum() / MIN_PER_H)
     shed_total = shed_planned + shed_rt
     shed_cost = sc.c_shed_eur_per_kwh * shed_total
     consumed = float(consumed_kw.sum() / MIN_PER_H)
-    pv_fed = float(res.pv_kw.sum() / MIN_PER_H)
-    losses = float(res.p_loss_kw.sum() / MIN_PER_H)
-    pv_avail = float(res.pv_avail_kw.sum() / MIN_PER_H)
-    applied = res.ewh_cmd | res.ewh_guard_on
+    pv_fed = float(plant.pv_kw.sum() / MIN_PER_H)
+    losses = float(plant.p_loss_kw.sum() / MIN_PER_H)
+    pv_avail = float(plant.pv_avail_kw.sum() / MIN_PER_H)
+    applied = res.ewh_cmd | plant.ewh_guard_on
     return {
         "mode": sc.mode,
         "penetration_pct": 100.0 * sc.penetration,
@@ -96,28 +100,28 @@ def summarise(res: LoopResult, has_ewh: np.ndarray, v_rise_limit_pu: float = 0.0
         "energy_shed_planned_kwh": shed_planned,
         "energy_shed_realtime_kwh": shed_rt,
         "energy_shed_pct_of_available": 100.0 * shed_total / pv_avail if pv_avail > 0 else 0.0,
-        "guard_heater_minutes": int((res.ewh_guard_on & (res.ewh_p_kw > 0)).sum()),
-        "guard_heater_energy_kwh": float((res.ewh_p_kw * res.ewh_guard_on).sum() / MIN_PER_H),
+        "guard_heater_minutes": int((plant.ewh_guard_on & (plant.ewh_p_kw > 0)).sum()),
+        "guard_heater_energy_kwh": float((plant.ewh_p_kw * plant.ewh_guard_on).sum() / MIN_PER_H),
         "consumption_kwh": consumed,
-        "ewh_energy_kwh": float(res.ewh_p_kw.sum() / MIN_PER_H),
+        "ewh_energy_kwh": float(plant.ewh_p_kw.sum() / MIN_PER_H),
         "penetration_fed_in_pct": 100.0 * pv_fed / consumed if consumed > 0 else 0.0,
         "spot_cost_eur": spot,
         "shed_cost_eur": shed_cost,
         "total_cost_eur": spot + shed_cost,
         "switches_per_ewh_per_day": switches_per_ewh_per_day(applied, has_ewh, n_days),
         "switches_commanded_per_ewh_per_day": switches_per_ewh_per_day(res.ewh_cmd, has_ewh, n_days),
-        "max_voltage_rise_pu": float(res.v_rise_max_pu.max()),
-        "min_voltage_pu": float(res.v_min_pu.min()),
-        "violation_minutes": int((res.v_rise_max_pu > v_rise_limit_pu).sum()),
-        "violation_node_minutes": int(res.n_nodes_over_limit.sum()),
+        "max_voltage_rise_pu": float(plant.v_rise_max_pu.max()),
+        "min_voltage_pu": float(plant.v_min_pu.min()),
+        "violation_minutes": int((plant.v_rise_max_pu > v_rise_limit_pu).sum()),
+        "violation_node_minutes": int(plant.n_nodes_over_limit.sum()),
         "days_with_violations": days_with_violations(res, v_rise_limit_pu),
         "top_shed_days": top_shed_days(res),
         "losses_kwh": losses,
         "losses_pct": 100.0 * losses / consumed if consumed > 0 else 0.0,
-        "min_transformer_power_kw": float(res.p_transformer_kw.min()),
-        "max_transformer_power_kw": float(res.p_transformer_kw.max()),
-        "unmet_hot_water_kwh": float(res.unmet_hot_water_kwh.sum()),
-        "forced_on_minutes": int(res.ewh_forced_on.sum()),
+        "min_transformer_power_kw": float(plant.p_transformer_kw.min()),
+        "max_transformer_power_kw": float(plant.p_transformer_kw.max()),
+        "unmet_hot_water_kwh": float(plant.unmet_hot_water_kwh.sum()),
+        "forced_on_minutes": int(plant.ewh_forced_on.sum()),
         "full_tank_stop_minutes": full_tank_stop_minutes(res),
         "control_hours": res.control_hours,
         "missed_control_hours": res.missed_hours,

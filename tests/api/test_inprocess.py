@@ -24,7 +24,8 @@ from plant_sim.loop.summary import summarise
 from tests.api.conftest import DAY, PRICES, at_hour, control_body, feeder_config, make_settings
 
 TIMING_KEYS = ("solve_seconds", "http_seconds", "powerflow_seconds", "wall_seconds")
-RECORDED = ("ewh_cmd", "ewh_p_kw", "pv_kw", "shed_planned_kw", "p_transformer_kw", "soc_kwh")
+#: Plant minutes compared between the two clients (with the commanded heater states).
+RECORDED = ("ewh_p_kw", "pv_kw", "shed_planned_kw", "p_transformer_kw", "soc_kwh")
 
 
 @pytest.mark.parametrize("mode", ["mpc", "perfect"])
@@ -41,8 +42,10 @@ def test_direct_client_gives_the_http_path_results(mode):
     assert {k: v for k, v in a.items() if k not in TIMING_KEYS} == {
         k: v for k, v in b.items() if k not in TIMING_KEYS
     }
+    np.testing.assert_array_equal(via_http.ewh_cmd, direct.ewh_cmd)
     for name in RECORDED:
-        np.testing.assert_array_equal(getattr(via_http, name), getattr(direct, name), err_msg=name)
+        got, want = getattr(via_http.plant, name), getattr(direct.plant, name)
+        np.testing.assert_array_equal(got, want, err_msg=name)
 
 
 def test_direct_client_refuses_like_the_http_client():

@@ -72,22 +72,24 @@ def test_energy_balance_at_the_transformer(runs, mode):
     res = runs[mode][0]
     # PV fed in = available - planned shed - real-time shed, per bus and minute
     np.testing.assert_allclose(
-        res.pv_kw, res.pv_avail_kw - res.shed_planned_kw - res.shed_realtime_kw, atol=1e-9
+        res.plant.pv_kw,
+        res.plant.pv_avail_kw - res.plant.shed_planned_kw - res.plant.shed_realtime_kw,
+        atol=1e-9,
     )
-    assert np.all(res.shed_planned_kw >= -1e-12) and np.all(res.shed_realtime_kw >= -1e-12)
-    assert np.all(res.pv_kw >= -1e-12)
+    assert np.all(res.plant.shed_planned_kw >= -1e-12) and np.all(res.plant.shed_realtime_kw >= -1e-12)
+    assert np.all(res.plant.pv_kw >= -1e-12)
     # passive + EWH - PV fed in + losses = transformer power, every minute
-    balance = (res.p_load_kw + res.ewh_p_kw - res.pv_kw).sum(axis=1) + res.p_loss_kw
-    np.testing.assert_allclose(balance, res.p_transformer_kw, atol=BALANCE_TOL_KW)
-    assert np.all(res.p_loss_kw >= 0)
+    balance = (res.p_load_kw + res.plant.ewh_p_kw - res.plant.pv_kw).sum(axis=1) + res.plant.p_loss_kw
+    np.testing.assert_allclose(balance, res.plant.p_transformer_kw, atol=BALANCE_TOL_KW)
+    assert np.all(res.plant.p_loss_kw >= 0)
 
 
 @pytest.mark.parametrize("mode", MODES)
 def test_soc_within_bounds_and_hot_water_delivered(runs, feeder, mode):
     res = runs[mode][0]
-    assert np.all(res.soc_kwh >= -1e-12)
-    assert np.all(res.soc_kwh <= res.soc_max_kwh[None, :] + 1e-9)
-    assert float(res.unmet_hot_water_kwh.sum()) == 0.0
+    assert np.all(res.plant.soc_kwh >= -1e-12)
+    assert np.all(res.plant.soc_kwh <= res.soc_max_kwh[None, :] + 1e-9)
+    assert float(res.plant.unmet_hot_water_kwh.sum()) == 0.0
     assert summarise(res, feeder.has_ewh)["unmet_hot_water_kwh"] == 0.0
 
 
@@ -95,12 +97,12 @@ def test_soc_within_bounds_and_hot_water_delivered(runs, feeder, mode):
 def test_commanded_states_are_applied(runs, feeder, mode):
     res = runs[mode][0]
     has = feeder.has_ewh.astype(bool)
-    guard = res.ewh_guard_on[:, has]
+    guard = res.plant.ewh_guard_on[:, has]
     assert not np.any(guard & res.ewh_cmd[:, has])  # the guard switches on only what the plan left off
     # the applied state: the plan's command or the real-time guard
-    cmd, p_kw, rated = res.ewh_cmd[:, has] | guard, res.ewh_p_kw[:, has], res.ewh_p_rated_kw[has]
-    forced, cap = res.ewh_forced_on[:, has], res.soc_max_kwh[has]
-    soc_after = res.soc_kwh[1:, has]
+    cmd, p_kw, rated = res.ewh_cmd[:, has] | guard, res.plant.ewh_p_kw[:, has], res.ewh_p_rated_kw[has]
+    forced, cap = res.plant.ewh_forced_on[:, has], res.soc_max_kwh[has]
+    soc_after = res.plant.soc_kwh[1:, has]
     heating = p_kw > 0
     # off unless switched on, except the safety thermostat's forced-on minutes (which are switched off)
     assert not np.any(heating & ~cmd & ~forced)
@@ -110,7 +112,7 @@ def test_commanded_states_are_applied(runs, feeder, mode):
     np.testing.assert_allclose(soc_after[short], np.broadcast_to(cap, soc_after.shape)[short], atol=1e-9)
     np.testing.assert_allclose(p_kw[cmd & ~short], np.broadcast_to(rated, p_kw.shape)[cmd & ~short])
     s = summarise(res, feeder.has_ewh)
-    assert s["forced_on_minutes"] == int(res.ewh_forced_on.sum())
+    assert s["forced_on_minutes"] == int(res.plant.ewh_forced_on.sum())
     assert s["full_tank_stop_minutes"] == int(short.sum())
     # every heater of an EWH group gets the group's command
     for members in res.ewh_groups:
@@ -121,21 +123,24 @@ def test_commanded_states_are_applied(runs, feeder, mode):
 def test_deterministic_for_a_seed(runs, feeder, mode):
     a, b = runs[mode]
     assert _numbers(summarise(a, feeder.has_ewh)) == _numbers(summarise(b, feeder.has_ewh))
-    for name in ("ewh_cmd", "ewh_p_kw", "pv_kw", "p_transformer_kw", "v_max_pu", "soc_kwh"):
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    np.testing.assert_array_equal(a.ewh_cmd, b.ewh_cmd)
+    for name in ("ewh_p_kw", "pv_kw", "p_transformer_kw", "v_max_pu", "soc_kwh"):
+        np.testing.assert_array_equal(getattr(a.plant, name), getattr(b.plant, name), err_msg=name)
 
 
 def test_seeds_differ_in_mpc(runs, year, feeder):
     other = _run(year, feeder, _scenario("mpc", seed=1))
     a, b = summarise(runs["mpc"][0], feeder.has_ewh), summarise(other, feeder.has_ewh)
-    assert not np.array_equal(runs["mpc"][0].soc_kwh[0], other.soc_kwh[0])  # initial SoC is seeded
+    assert not np.array_equal(
+        runs["mpc"][0].plant.soc_kwh[0], other.plant.soc_kwh[0]
+    )  # initial SoC is seeded
     assert a["total_cost_eur"] != b["total_cost_eur"]
 
 
 @pytest.mark.parametrize("mode", MODES)
 def test_guard_holds_p_min(runs, mode):
     res = runs[mode][0]
-    assert np.all(res.p_transformer_kw >= P_MIN_KW - 0.01 - 1e-6)
+    assert np.all(res.plant.p_transformer_kw >= P_MIN_KW - 0.01 - 1e-6)
     assert res.control_hours == (24 if mode == "mpc" else 1)
     assert res.missed_hours == 0
 
@@ -144,17 +149,17 @@ def test_no_dr_ignores_pv(runs, year, feeder):
     """no_dr heats at the cheapest prices whatever the PV: its schedule is that of a feeder without PV."""
     no_pv = _run(year, feeder, _scenario("no_dr", penetration=0.0))
     np.testing.assert_array_equal(runs["no_dr"][0].ewh_cmd, no_pv.ewh_cmd)
-    assert float(no_pv.pv_avail_kw.sum()) == 0.0
+    assert float(no_pv.plant.pv_avail_kw.sum()) == 0.0
     # heating happens in the cheapest hours: the energy-weighted price is at most the day's mean price
     res = runs["no_dr"][0]
-    e_kw = res.ewh_p_kw.sum(axis=1)
+    e_kw = res.plant.ewh_p_kw.sum(axis=1)
     assert (e_kw * res.price_eur_per_mwh).sum() / e_kw.sum() < res.price_eur_per_mwh.mean()
 
 
 def test_no_guard_lets_the_backflow_pass_p_min(year, feeder):
     res = _run(year, feeder, _scenario("no_dr", guard=False))
-    assert res.p_transformer_kw.min() < P_MIN_KW - 1.0
-    assert float(res.shed_realtime_kw.sum()) == 0.0
+    assert res.plant.p_transformer_kw.min() < P_MIN_KW - 1.0
+    assert float(res.plant.shed_realtime_kw.sum()) == 0.0
 
 
 class FlakyClient(ControllerClient):
@@ -207,10 +212,10 @@ def test_no_plan_for_the_day_leaves_heaters_to_their_thermostats(year, feeder):
         res = ClosedLoop(year, feeder, _scenario("day_ahead", feeder_id="test-no-plan"), flaky).run()
     assert res.missed_hours == 1 and res.control_hours == 1
     assert not res.ewh_cmd.any()
-    assert float(res.shed_planned_kw.sum()) == 0.0
-    assert np.all(res.p_transformer_kw >= P_MIN_KW - 0.01 - 1e-6)
-    assert np.array_equal(res.ewh_p_kw > 0, res.ewh_forced_on | res.ewh_guard_on)
-    assert res.ewh_guard_on.any()  # the guard's heaters take the midday surplus first
+    assert float(res.plant.shed_planned_kw.sum()) == 0.0
+    assert np.all(res.plant.p_transformer_kw >= P_MIN_KW - 0.01 - 1e-6)
+    assert np.array_equal(res.plant.ewh_p_kw > 0, res.plant.ewh_forced_on | res.plant.ewh_guard_on)
+    assert res.plant.ewh_guard_on.any()  # the guard's heaters take the midday surplus first
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -219,24 +224,29 @@ def test_invariants_module_holds_on_every_mode(runs, feeder, mode):
     assert report["all_hold"], report
 
 
+def _with_plant(res: LoopResult, **changes) -> LoopResult:
+    """``res`` with some of its plant minutes replaced."""
+    return dataclasses.replace(res, plant=dataclasses.replace(res.plant, **changes))
+
+
 def test_invariants_module_detects_broken_results(runs, feeder):
     res = runs["mpc"][0]
-    broken = dataclasses.replace(res, p_transformer_kw=res.p_transformer_kw + 0.01)
+    broken = _with_plant(res, p_transformer_kw=res.plant.p_transformer_kw + 0.01)
     assert not invariants_report(broken, feeder.has_ewh)["energy_balance"]["ok"]
     cmd = res.ewh_cmd.copy()
-    on_minutes = np.argwhere(res.ewh_p_kw > 0)
+    on_minutes = np.argwhere(res.plant.ewh_p_kw > 0)
     cmd[tuple(on_minutes[0])] = False  # heating although commanded off
     broken = dataclasses.replace(res, ewh_cmd=cmd)
     assert not invariants_report(broken, feeder.has_ewh)["commands_applied"]["ok"]
-    soc = res.soc_kwh.copy()
+    soc = res.plant.soc_kwh.copy()
     soc[5, 0] = -0.1
-    assert not invariants_report(dataclasses.replace(res, soc_kwh=soc), feeder.has_ewh)["soc_bounds"]["ok"]
+    assert not invariants_report(_with_plant(res, soc_kwh=soc), feeder.has_ewh)["soc_bounds"]["ok"]
     # PV shed by the guard in a minute where a heater was left off with room: not heaters first
-    off = ~(res.ewh_cmd | res.ewh_guard_on) & (res.soc_kwh[:-1] < res.soc_max_kwh[None, :] - 1e-6)
-    t = int(np.flatnonzero(off.any(axis=1) & (res.pv_kw.sum(axis=1) > 1.0))[0])
-    shed = res.shed_realtime_kw.copy()
+    off = ~(res.ewh_cmd | res.plant.ewh_guard_on) & (res.plant.soc_kwh[:-1] < res.soc_max_kwh[None, :] - 1e-6)
+    t = int(np.flatnonzero(off.any(axis=1) & (res.plant.pv_kw.sum(axis=1) > 1.0))[0])
+    shed = res.plant.shed_realtime_kw.copy()
     shed[t, 0] += 0.5
-    pv = res.pv_kw.copy()
+    pv = res.plant.pv_kw.copy()
     pv[t, 0] -= 0.5
-    broken = dataclasses.replace(res, shed_realtime_kw=shed, pv_kw=pv)
+    broken = _with_plant(res, shed_realtime_kw=shed, pv_kw=pv)
     assert not invariants_report(broken, feeder.has_ewh)["guard_heaters_first"]["ok"]

@@ -66,12 +66,12 @@ def test_heaters_absorb_the_spike_and_no_pv_is_shed(engine):
     p0 = _p_transformer_without_guard(engine, 0.9)
     cfg = _config(engine, p_min_kw=p0 + 3.0)  # 3 kW too much backflow: one 4.5 kW heater covers it
     res = _run(engine, cfg, np.full(n, 5.0), 0.9)
-    assert res.shed_realtime_kw.sum() == 0.0
-    assert res.ewh_guard_on.sum() == 1
+    assert res.plant.shed_realtime_kw.sum() == 0.0
+    assert res.plant.ewh_guard_on.sum() == 1
     # the farthest heater from the busbar is the one switched on
-    assert int(np.flatnonzero(res.ewh_guard_on[0])[0]) == int(np.argmax(engine.feeder.path_length_km()))
-    assert res.p_transformer_kw[0] >= cfg.p_min_kw
-    np.testing.assert_allclose(res.ewh_p_kw[0].sum(), P_RATED_KW)
+    assert int(np.flatnonzero(res.plant.ewh_guard_on[0])[0]) == int(np.argmax(engine.feeder.path_length_km()))
+    assert res.plant.p_transformer_kw[0] >= cfg.p_min_kw
+    np.testing.assert_allclose(res.plant.ewh_p_kw[0].sum(), P_RATED_KW)
 
 
 def test_full_heaters_cannot_absorb_so_pv_is_shed_to_the_limit(engine):
@@ -79,11 +79,11 @@ def test_full_heaters_cannot_absorb_so_pv_is_shed_to_the_limit(engine):
     p0 = _p_transformer_without_guard(engine, 0.9)
     cfg = _config(engine, p_min_kw=p0 + 3.0)
     res = _run(engine, cfg, np.full(n, CAP_KWH), 0.9)
-    assert res.ewh_guard_on.sum() == 0
-    assert res.ewh_p_kw.sum() == 0.0
-    assert res.shed_realtime_kw.sum() > 2.5  # about the 3 kW deficit (minus the losses it saves)
-    assert abs(res.p_transformer_kw[0] - cfg.p_min_kw) <= cfg.guard_tol_kw
-    assert np.all(res.soc_kwh <= CAP_KWH)
+    assert res.plant.ewh_guard_on.sum() == 0
+    assert res.plant.ewh_p_kw.sum() == 0.0
+    assert res.plant.shed_realtime_kw.sum() > 2.5  # about the 3 kW deficit (minus the losses it saves)
+    assert abs(res.plant.p_transformer_kw[0] - cfg.p_min_kw) <= cfg.guard_tol_kw
+    assert np.all(res.plant.soc_kwh <= CAP_KWH)
 
 
 def test_two_heaters_with_room_then_pv_for_the_rest(engine):
@@ -93,10 +93,10 @@ def test_two_heaters_with_room_then_pv_for_the_rest(engine):
     soc = np.full(n, CAP_KWH)
     soc[[3, 15]] = 2.0
     res = _run(engine, cfg, soc, 0.9)
-    assert set(np.flatnonzero(res.ewh_guard_on[0])) == {3, 15}
-    shed = res.shed_realtime_kw.sum()
+    assert set(np.flatnonzero(res.plant.ewh_guard_on[0])) == {3, 15}
+    shed = res.plant.shed_realtime_kw.sum()
     assert 20.0 - 2 * P_RATED_KW - 1.0 < shed < 20.0 - 2 * P_RATED_KW + 1.0
-    assert abs(res.p_transformer_kw[0] - cfg.p_min_kw) <= cfg.guard_tol_kw
+    assert abs(res.plant.p_transformer_kw[0] - cfg.p_min_kw) <= cfg.guard_tol_kw
 
 
 def test_a_guard_heater_is_held_then_released_without_chatter(engine):
@@ -106,12 +106,12 @@ def test_a_guard_heater_is_held_then_released_without_chatter(engine):
     # spikes every other minute for 10 minutes, then low PV for 20 minutes
     pv = np.array([0.9, 0.6] * 5 + [0.3] * 20)
     res = _run(engine, cfg, np.full(n, 2.0), pv, m=pv.size)
-    on = res.ewh_guard_on.any(axis=1)
+    on = res.plant.ewh_guard_on.any(axis=1)
     assert on[:10].all()  # held through the spikes (one switch-on, no off in between)
-    changes = np.abs(np.diff(res.ewh_guard_on.astype(int), axis=0)).sum()
+    changes = np.abs(np.diff(res.plant.ewh_guard_on.astype(int), axis=0)).sum()
     assert changes == 1  # switched off once, after the minimum on-time, when the surplus allowed it
     assert not on[-1]
-    assert res.shed_realtime_kw.sum() == 0.0
+    assert res.plant.shed_realtime_kw.sum() == 0.0
 
 
 def test_the_hold_state_carries_over_to_the_next_block(engine):
@@ -120,11 +120,11 @@ def test_the_hold_state_carries_over_to_the_next_block(engine):
     cfg = _config(engine, p_min_kw=p0 + 3.0)
     first = _run(engine, cfg, np.full(n, 2.0), 0.9)
     assert first.guard_held_min.sum() == 1
-    nxt = _run(engine, cfg, first.soc_kwh[-1], 0.3, m=3, held=first.guard_held_min)
+    nxt = _run(engine, cfg, first.plant.soc_kwh[-1], 0.3, m=3, held=first.guard_held_min)
     # low PV now, but the heater is kept for its minimum on-time
-    assert nxt.ewh_guard_on.sum() == 3
-    fresh = _run(engine, cfg, first.soc_kwh[-1], 0.3, m=3)
-    assert fresh.ewh_guard_on.sum() == 0
+    assert nxt.plant.ewh_guard_on.sum() == 3
+    fresh = _run(engine, cfg, first.plant.soc_kwh[-1], 0.3, m=3)
+    assert fresh.plant.ewh_guard_on.sum() == 0
 
 
 def test_a_guard_heater_stops_when_its_tank_is_full(engine):
@@ -134,10 +134,10 @@ def test_a_guard_heater_stops_when_its_tank_is_full(engine):
     soc = np.full(n, CAP_KWH)
     soc[0] = CAP_KWH - 0.2  # room for 0.2 kWh: under 3 minutes at 4.5 kW
     res = _run(engine, cfg, soc, 0.9, m=6)
-    assert np.all(res.soc_kwh <= CAP_KWH + 1e-12)
-    np.testing.assert_allclose(res.ewh_p_kw[:, 0].sum() / 60.0, 0.2)
-    assert res.shed_realtime_kw[-1].sum() > 0  # once it is full, PV takes the rest
-    assert res.unmet_hot_water_kwh.sum() == 0.0
+    assert np.all(res.plant.soc_kwh <= CAP_KWH + 1e-12)
+    np.testing.assert_allclose(res.plant.ewh_p_kw[:, 0].sum() / 60.0, 0.2)
+    assert res.plant.shed_realtime_kw[-1].sum() > 0  # once it is full, PV takes the rest
+    assert res.plant.unmet_hot_water_kwh.sum() == 0.0
 
 
 def test_pv_only_guard_sheds_instead(engine):
@@ -145,8 +145,8 @@ def test_pv_only_guard_sheds_instead(engine):
     p0 = _p_transformer_without_guard(engine, 0.9)
     cfg = _config(engine, p_min_kw=p0 + 3.0, guard_params=GuardParams(heaters_first=False))
     res = _run(engine, cfg, np.full(n, 5.0), 0.9)
-    assert res.ewh_guard_on.sum() == 0
-    assert res.shed_realtime_kw.sum() > 2.5
+    assert res.plant.ewh_guard_on.sum() == 0
+    assert res.plant.shed_realtime_kw.sum() > 2.5
 
 
 def test_switch_on_covers_the_deficit_in_order():

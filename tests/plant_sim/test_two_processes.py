@@ -175,5 +175,6 @@ def test_kill_and_restart_the_controller_mid_week(service: Service):
     a = {k: v for k, v in summarise(killed, feeder.has_ewh).items() if k not in NOT_COMPARED}
     b = {k: v for k, v in summarise(clean, feeder.has_ewh).items() if k not in NOT_COMPARED}
     assert a == b
-    for name in ("ewh_cmd", "ewh_p_kw", "pv_kw", "shed_planned_kw", "p_transformer_kw", "soc_kwh"):
-        np.testing.assert_array_equal(getattr(killed, name), getattr(clean, name), err_msg=name)
+    np.testing.assert_array_equal(killed.ewh_cmd, clean.ewh_cmd)
+    for name in ("ewh_p_kw", "pv_kw", "shed_planned_kw", "p_transformer_kw", "soc_kwh"):
+        np.testing.assert_array_equal(getattr(killed.plant, name), getattr(clean.plant, name), err_msg=name)
