@@ -35,10 +35,9 @@ from controller.modes import Mode, ModePolicy, run_day
 from controller.problem import ControlProblem, EwhGroup, PvControl, PvGroup, SolverOptions
 from controller.result import SolveResult
 from controller.solve import solve
+from plant_sim.timebase import STEP_MIN, STEPS_PER_DAY, STEPS_PER_HOUR
 
 N_BUS = 20
-STEP_MIN = 10
-STEPS = 144
 
 
 def load_year() -> dict[str, object]:
@@ -48,10 +47,10 @@ def load_year() -> dict[str, object]:
 
         y = load_reference_year()
         d = len(y.day_start)
-        load = y.p_load_kw.sum(axis=1).reshape(d, STEPS, STEP_MIN).mean(axis=2)
-        pv = np.asarray(y.pv_bus_p_kw_per_kwp).reshape(d, STEPS, STEP_MIN, N_BUS).mean(axis=2)
+        load = y.p_load_kw.sum(axis=1).reshape(d, STEPS_PER_DAY, STEP_MIN).mean(axis=2)
+        pv = np.asarray(y.pv_bus_p_kw_per_kwp).reshape(d, STEPS_PER_DAY, STEP_MIN, N_BUS).mean(axis=2)
         price = np.repeat(np.asarray(y.price_eur_per_mwh).reshape(d, 24), 6, axis=1)
-        share = np.asarray(y.hot_water_profile).reshape(STEPS, STEP_MIN).sum(axis=1)
+        share = np.asarray(y.hot_water_profile).reshape(STEPS_PER_DAY, STEP_MIN).sum(axis=1)
         hh = float(y.hot_water_kwh_per_household_day) * int(y.households_per_bus)
         return dict(load=load, pv=pv, price=price, share=share, draw_kwh_day=hh, inputs="reference_year")
     except Exception as exc:  # noqa: BLE001 - the benchmark falls back to synthetic data, whatever failed
@@ -62,7 +61,7 @@ def synthetic_year(reason: str) -> dict[str, object]:
     """Seeded synthetic year: clear-sky PV x cloudiness, double-peaked load, daily price cycle."""
     rng = np.random.default_rng(7)
     d = 365
-    t = (np.arange(STEPS) + 0.5) / 6.0
+    t = (np.arange(STEPS_PER_DAY) + 0.5) / STEPS_PER_HOUR
     doy = np.arange(d)[:, None]
     season = 0.5 - 0.5 * np.cos(2 * np.pi * (doy - 10) / 365)
     half = 4.5 + 3.5 * season

@@ -31,7 +31,9 @@ import zipfile
 import numpy as np
 from scipy.signal import lfilter
 
-MINUTES_PER_YEAR = 525_600
+from plant_sim.timebase import DAYS_PER_YEAR, MINUTES_PER_DAY, MINUTES_PER_HOUR
+
+MINUTES_PER_YEAR = int(DAYS_PER_YEAR) * MINUTES_PER_DAY
 
 
 def synthetic_year(n_bus: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, str]:
@@ -44,8 +46,8 @@ def synthetic_year(n_bus: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, n
     """
     rng = np.random.default_rng(seed)
     minute = np.arange(MINUTES_PER_YEAR)
-    hour = (minute % 1440) / 60.0
-    day = minute // 1440
+    hour = (minute % MINUTES_PER_DAY) / MINUTES_PER_HOUR
+    day = minute // MINUTES_PER_DAY
     season = np.cos(2 * np.pi * (day + 10) / 365.0)  # +1 in winter
     shape = 0.35 + 0.5 * np.exp(-(((hour - 7.5) / 1.5) ** 2)) + 0.9 * np.exp(-(((hour - 19.0) / 2.5) ** 2))
     shape = shape * (1 + 0.15 * season)

@@ -35,6 +35,7 @@ from plant_sim.inputs import pv_minute as pm  # noqa: E402
 from plant_sim.inputs import reference_data as rd  # noqa: E402
 from plant_sim.inputs.disaggregation import mean_preserving_base  # noqa: E402
 from plant_sim.plots.pv_minute import plot_pv_minute_models  # noqa: E402
+from plant_sim.timebase import MINUTES_PER_DAY, MINUTES_PER_HOUR  # noqa: E402
 
 
 def reference_inputs(seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -102,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
             x = pm.pv_minutes(model, pv15, cs15, sites, v, params, pv_rng(args.seed))
             times.append(time.perf_counter() - t0)
         out[model] = x
-        e = x.reshape(-1, 1440, x.shape[1]).sum(axis=1) / 60.0
+        e = x.reshape(-1, MINUTES_PER_DAY, x.shape[1]).sum(axis=1) / MINUTES_PER_HOUR
         with np.errstate(invalid="ignore", divide="ignore"):
             rel = np.abs(e / e_day[:, None] - 1.0)
         m15 = x.reshape(-1, 15, x.shape[1]).mean(axis=1)

@@ -27,6 +27,7 @@ from plant_sim.inputs.gaps import apply_gap_rule
 from plant_sim.inputs.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY
 from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL
 from plant_sim.inputs.year import DATA_DIR, REFERENCE_FILE, ReferenceYear, q_from_cos_phi
+from plant_sim.timebase import MINUTES_PER_DAY
 
 #: stored value of a missing load sample (profiles are stored as uint16 watts)
 LOAD_MISSING = 65535
@@ -377,7 +378,7 @@ def select_days(year: ReferenceYear, start_day: int, n_days: int) -> ReferenceYe
         raise ValueError(
             f"days {start_day}..{start_day + n_days - 1} are outside the {year.n_days} kept days"
         )
-    m = slice(start_day * 1440, (start_day + n_days) * 1440)
+    m = slice(start_day * MINUTES_PER_DAY, (start_day + n_days) * MINUTES_PER_DAY)
     h = slice(start_day * 24, (start_day + n_days) * 24)
     return ReferenceYear(
         day_start=year.day_start[start_day : start_day + n_days],

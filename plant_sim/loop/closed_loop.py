@@ -49,10 +49,19 @@ from plant_sim.grid.powerflow import PowerFlowEngine
 from plant_sim.inputs.reference_data import ReferenceYear
 from plant_sim.loop.guard import GuardParams
 from plant_sim.loop.plant import PlantConfig, PlantMinutes, run_block
-from plant_sim.timebase import MINUTES_PER_DAY, STEP_MIN, STEPS_PER_DAY, STEPS_PER_HOUR, local_datetime
+from plant_sim.timebase import (
+    DAYS_PER_YEAR,
+    HOURS_PER_YEAR,
+    MINUTES_PER_DAY,
+    MINUTES_PER_HOUR,
+    STEP_MIN,
+    STEPS_PER_DAY,
+    STEPS_PER_HOUR,
+    local_date,
+    local_datetime,
+)
 
 MODES = ("perfect", "day_ahead", "mpc", "no_dr")
-HOURS_PER_YEAR = 8760.0
 
 
 @dataclass(frozen=True)
@@ -181,8 +190,9 @@ class ClosedLoop:
         self.cf = sc.capacity_factor if sc.capacity_factor is not None else float(year.pv_p_kw_per_kwp.mean())
         cons = sc.consumption_kwh_per_household_year
         if cons is None:
-            passive = float(year.p_load_kw.sum()) / 60.0 * (365.0 / year.n_days) / feeder.households.sum()
-            cons = passive + sc.ewh.demand_kwh_per_household_day * 365.0
+            passive_kwh_year = float(year.p_load_kw.sum()) / MINUTES_PER_HOUR * (DAYS_PER_YEAR / year.n_days)
+            passive = passive_kwh_year / feeder.households.sum()
+            cons = passive + sc.ewh.demand_kwh_per_household_day * DAYS_PER_YEAR
         self.consumption_kwh_per_household_year = cons
         self.kwp_per_household = sc.penetration * cons / (HOURS_PER_YEAR * self.cf)
         households = feeder.households.astype(float)
@@ -321,11 +331,12 @@ class ClosedLoop:
     def _hour_commands(self, plan: PlanPublic | None, d_plan: int | None, d: int, hour: int):
         """(60, G) heater group states and (60, S) PV limits [kW] for ``hour`` from ``plan``."""
         g_n, s_n = len(self.ewh_groups), len(self.pv_groups)
+        idle = np.zeros((MINUTES_PER_HOUR, g_n), dtype=bool), np.full((MINUTES_PER_HOUR, s_n), np.inf), False
         if plan is None or d_plan != d:
-            return np.zeros((60, g_n), dtype=bool), np.full((60, s_n), np.inf), False
+            return idle
         i0 = hour * STEPS_PER_HOUR - plan.start_step
         if i0 < 0:
-            return np.zeros((60, g_n), dtype=bool), np.full((60, s_n), np.inf), False
+            return idle
         on, limit = self._plan_steps(plan)
         steps = slice(i0, i0 + STEPS_PER_HOUR)
         return np.repeat(on[steps], STEP_MIN, axis=0), np.repeat(limit[steps], STEP_MIN, axis=0), True
@@ -352,7 +363,7 @@ class ClosedLoop:
         p_tr_last = 0.0
         total_hours = len(days) * 24
         for di, d in enumerate(days):
-            day_date = (year.day_start[d].astype("datetime64[D]")).astype(dt.date)
+            day_date = local_date(year.day_start[d])
             t0 = time.perf_counter()
             prices = year.price_eur_per_mwh[d * 24 : (d + 1) * 24]
             self.client.put_prices(sc.feeder_id, day_date, [float(x) for x in prices])
@@ -382,8 +393,9 @@ class ClosedLoop:
                 cmds = [self._hour_commands(plan, plan_day, d, h) for h in range(hour, end)]
                 on_g = np.concatenate([c[0] for c in cmds], axis=0)
                 limit = np.concatenate([c[1] for c in cmds], axis=0)
-                rows = slice(di * MINUTES_PER_DAY + hour * 60, di * MINUTES_PER_DAY + end * 60)
-                src = slice(d * MINUTES_PER_DAY + hour * 60, d * MINUTES_PER_DAY + end * 60)
+                first_min, end_min = hour * MINUTES_PER_HOUR, end * MINUTES_PER_HOUR  # minutes of the day
+                rows = slice(di * MINUTES_PER_DAY + first_min, di * MINUTES_PER_DAY + end_min)
+                src = slice(d * MINUTES_PER_DAY + first_min, d * MINUTES_PER_DAY + end_min)
                 t0 = time.perf_counter()
                 blk = run_block(
                     cfg,
@@ -393,7 +405,7 @@ class ClosedLoop:
                     year.q_load_kvar[src],
                     cast(np.ndarray, year.pv_bus_p_kw_per_kwp)[src],
                     cast(np.ndarray, year.pv_bus_q_kvar_per_kwp)[src],
-                    self.draw_day_kwh[hour * 60 : end * 60],
+                    self.draw_day_kwh[first_min:end_min],
                     on_g,
                     limit,
                     guard_held_min=held,
@@ -403,14 +415,15 @@ class ClosedLoop:
                 held = blk.guard_held_min
                 blocks.append(blk.plant)
                 cmd_rec[rows] = (on_g.astype(np.int8) @ g_mat.astype(np.int8)) > 0
-                p_tr_last = float(blk.plant.p_transformer_kw[-60:].mean())  # the last hour's mean
+                # the transformer power measured over the last hour
+                p_tr_last = float(blk.plant.p_transformer_kw[-MINUTES_PER_HOUR:].mean())
                 hour = end
                 if progress is not None:
                     progress(di * 24 + hour, total_hours)
         first = days.start * MINUTES_PER_DAY
         sl = slice(first, first + t_len)
         minute_times = year.minute_times[sl]
-        price = np.repeat(year.price_eur_per_mwh[days.start * 24 : days.stop * 24], 60)
+        price = np.repeat(year.price_eur_per_mwh[days.start * 24 : days.stop * 24], MINUTES_PER_HOUR)
         plant = PlantMinutes.concatenate(blocks)
         return LoopResult(
             scenario=sc,

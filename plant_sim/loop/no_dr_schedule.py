@@ -19,6 +19,7 @@ from plant_sim.grid.feeder import Feeder
 from plant_sim.inputs.reference_data import ReferenceYear
 from plant_sim.loop.closed_loop import ClosedLoop, Scenario
 from plant_sim.loop.summary import switches_per_ewh_per_day
+from plant_sim.timebase import MINUTES_PER_DAY
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,7 +78,7 @@ def no_dr_schedule(
             feeder_id=feeder_id,
         )
         res = ClosedLoop(year, feeder, sc, client).run()
-        rows.append(np.arange(start_day * 1440, (start_day + n_days) * 1440))
+        rows.append(np.arange(start_day * MINUTES_PER_DAY, (start_day + n_days) * MINUTES_PER_DAY))
         power.append(res.plant.ewh_p_kw)
         switches += switches_per_ewh_per_day(res.ewh_cmd, feeder.has_ewh, n_days) * n_days
         days += n_days

@@ -38,13 +38,18 @@ def full_tank_stop_minutes(res: LoopResult) -> int:
     return int((applied & (rated > 0) & (res.plant.ewh_p_kw < rated - 1e-9)).sum())
 
 
+def _daily_kwh(p_kw: np.ndarray) -> np.ndarray:
+    """(T, n) minute powers [kW] -> (D,) energy of every day over all buses [kWh]."""
+    return p_kw.sum(axis=1).reshape(-1, MINUTES_PER_DAY).sum(axis=1) / MIN_PER_H
+
+
 def _day_labels(res: LoopResult) -> np.ndarray:
-    return res.minute_times[::1440].astype("datetime64[D]").astype(str)
+    return res.minute_times[::MINUTES_PER_DAY].astype("datetime64[D]").astype(str)
 
 
 def days_with_violations(res: LoopResult, v_rise_limit_pu: float = 0.03) -> list[dict[str, object]]:
     """Days with minutes over the rise limit: ``[{"date", "minutes"}]`` in time order."""
-    per_day = (res.plant.v_rise_max_pu > v_rise_limit_pu).reshape(-1, 1440).sum(axis=1)
+    per_day = (res.plant.v_rise_max_pu > v_rise_limit_pu).reshape(-1, MINUTES_PER_DAY).sum(axis=1)
     return [
         {"date": str(d), "minutes": int(k)} for d, k in zip(_day_labels(res), per_day, strict=True) if k > 0
     ]
@@ -53,10 +58,8 @@ def days_with_violations(res: LoopResult, v_rise_limit_pu: float = 0.03) -> list
 def top_shed_days(res: LoopResult, n: int = 5) -> list[dict[str, object]]:
     """The ``n`` days with the most PV shed: ``[{"date", "shed_kwh", "guard_heater_kwh"}]``, most first."""
     plant = res.plant
-    shed = (plant.shed_planned_kw + plant.shed_realtime_kw).sum(axis=1).reshape(-1, 1440).sum(
-        axis=1
-    ) / MIN_PER_H
-    guard = (plant.ewh_p_kw * plant.ewh_guard_on).sum(axis=1).reshape(-1, 1440).sum(axis=1) / MIN_PER_H
+    shed = _daily_kwh(plant.shed_planned_kw + plant.shed_realtime_kw)
+    guard = _daily_kwh(plant.ewh_p_kw * plant.ewh_guard_on)
     labels = _day_labels(res)
     order = np.argsort(-shed, kind="stable")[:n]
     return [

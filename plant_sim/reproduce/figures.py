@@ -9,6 +9,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from plant_sim.timebase import MINUTES_PER_DAY
+
 FIGURES = {
     "losses_vs_penetration.png": "Feeder losses versus PV penetration (closed loop with DR, perfect "
     "forecast, guard on), with the hosting capacities (DACHCZ, load correlation, the three DR numbers)",
@@ -215,14 +217,16 @@ def draw_figures(results: dict, out: Path) -> list[Path]:
     paths.append(plot_hot_water(year.hot_water_profile, demand, out / "hot_water_profile.png"))
     plot_feeder(feeder, out / "feeder_topology.png")
     paths.append(out / "feeder_topology.png")
-    daily = np.asarray(year.pv_p_kw_per_kwp).reshape(year.n_days, 1440).sum(axis=1)
+    daily = np.asarray(year.pv_p_kw_per_kwp).reshape(year.n_days, MINUTES_PER_DAY).sum(axis=1)
     d = int(np.argmax(daily))
     data = results["data"]
     kwp_hh = kwp_per_household_at_penetration(
         0.7, data["pv_capacity_factor"], data["consumption_kwh_per_household_year"]
     )
     actual = (
-        np.asarray(year.pv_p_kw_per_kwp[d * 1440 : (d + 1) * 1440]) * kwp_hh * float(feeder.households.sum())
+        np.asarray(year.pv_p_kw_per_kwp[d * MINUTES_PER_DAY : (d + 1) * MINUTES_PER_DAY])
+        * kwp_hh
+        * float(feeder.households.sum())
     )
     plot_forecast_at_hour(
         actual,

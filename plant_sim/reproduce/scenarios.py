@@ -26,6 +26,8 @@ from typing import Any, cast
 
 import numpy as np
 
+from plant_sim.timebase import MINUTES_PER_DAY
+
 #: The penetration of the grouping and forecast studies (paper V.B, V.D) [-].
 STUDY_PENETRATION = 0.7
 
@@ -262,7 +264,7 @@ def season_weeks(day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray, days_per_bl
     tuple of (start_day, n_days), sorted by start day.
     """
     n_days = len(day_start)
-    daily = np.asarray(pv_p_kw_per_kwp, dtype=float).reshape(n_days, 1440).sum(axis=1)
+    daily = np.asarray(pv_p_kw_per_kwp, dtype=float).reshape(n_days, MINUTES_PER_DAY).sum(axis=1)
     month = day_start.astype("datetime64[M]").astype(int) % 12 + 1
     season = {12: 0, 1: 0, 2: 0, 3: 1, 4: 1, 5: 1, 6: 2, 7: 2, 8: 2, 9: 3, 10: 3, 11: 3}
     s_of_day = np.array([season[int(m)] for m in month])

@@ -19,11 +19,10 @@ from scipy.optimize import brentq
 
 from plant_sim.grid.feeder import Feeder
 from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.timebase import HOURS_PER_YEAR
 
 DACHCZ_RISE_LIMIT_PU = 0.03
 """Voltage-rise limit of the DACHCZ rule [p.u.]."""
-
-HOURS_PER_YEAR = 8760.0
 
 
 @dataclass(frozen=True)

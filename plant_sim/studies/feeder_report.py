@@ -19,15 +19,13 @@ from plant_sim.inputs.reference_data import ReferenceYear
 from plant_sim.studies.backflow_limit import BackflowLimit, derive_backflow_limit
 from plant_sim.studies.dachcz import (
     DACHCZ_RISE_LIMIT_PU,
-    HOURS_PER_YEAR,
     dachcz_hosting_capacity,
     penetration,
 )
-from plant_sim.timebase import MINUTES_PER_DAY, local_datetime
+from plant_sim.timebase import DAYS_PER_YEAR, HOURS_PER_YEAR, MINUTES_PER_DAY, local_datetime
 
 #: Penetrations simulated to derive the backflow limit (docs/decisions.md #5) [-].
 DEFAULT_P_MIN_PENETRATIONS: tuple[float, ...] = (0.4, 0.6, 0.8, 1.0)
-DAYS_PER_YEAR = 365.0
 
 
 @dataclass(frozen=True)
