@@ -6,7 +6,7 @@ mode says in its output whether every invariant held:
 - ``energy_balance``: passive + EWH - PV fed in + line losses = transformer power, every minute [kW]
   (the losses are the slack power minus the injections of the power flow, so this checks that the
   recorded loads, heater powers and PV are the ones the power flow solved; the losses themselves are
-  checked against pandapower's Newton-Raphson in ``tests/plant_sim/test_powerflow.py``);
+  checked against pandapower's Newton-Raphson in ``tests/plant_sim/grid/test_powerflow.py``);
 - ``pv_split``: PV fed in = available - planned shed - real-time shed, shed and feed-in >= 0 [kW];
 - ``soc_bounds``: 0 <= SoC <= capacity for every heater and minute boundary [kWh];
 - ``hot_water``: no unmet hot-water demand [kWh];

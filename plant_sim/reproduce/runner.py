@@ -11,10 +11,10 @@ summarised by :func:`plant_sim.loop.summary.summarise` and combined over the blo
 with the EWHs on the no-DR schedule and no guard, so that violations are counted. In ``no_dr`` mode the
 controller ignores PV and the transformer limits (``controller.problem``: ``ignore_grid``) and with the
 guard off the plant never touches PV, so the heaters' power does not depend on the penetration
-(:mod:`plant_sim.loop.no_dr_schedule`). The runner therefore simulates the no-DR closed loop once per process
-and block set (at zero PV, memoised) and each penetration step is one vectorised power flow over the
-daylight minutes (PV adds no rise at night). ``tests/plant_sim/test_reproduce.py`` checks that this equals
-the full closed loop.
+(:mod:`plant_sim.loop.no_dr_schedule`). The runner therefore simulates the no-DR closed loop once per
+process and block set (at zero PV, memoised) and each penetration step is one vectorised power flow over the
+daylight minutes (PV adds no rise at night). ``tests/plant_sim/reproduce/test_reproduce.py`` checks that
+this equals the full closed loop.
 
 ``kind="backflow_limit"``: the backflow limit ``p_min_kw`` derived for the task's PV minute model with
 the same no-DR schedule (:func:`plant_sim.studies.backflow_limit.derive_backflow_limit`,

@@ -316,7 +316,7 @@ def _numbers(obj):
         yield obj
 
 
-GOLDEN_SMOKE = Path(__file__).resolve().parents[1] / "data" / "smoke_results.json"
+GOLDEN_SMOKE = Path(__file__).resolve().parents[2] / "data" / "smoke_results.json"
 
 
 def _golden_smoke(results: dict) -> dict:
