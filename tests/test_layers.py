@@ -136,3 +136,33 @@ def test_the_cycle_check_finds_a_lazy_cycle(tmp_path):
     (pkg / "a.py").write_text("from p.b import f\n")
     (pkg / "b.py").write_text("def f():\n    from p import a\n")
     assert _cycle(_module_graph("p", tmp_path)) == ["p.a", "p.b", "p.a"]
+
+
+#: ``plant_sim``'s sub-packages and top modules from the top down (docs/architecture.md's diagram).
+PLANT_FLOORS = (
+    "reproduce",
+    "studies",
+    "loop",
+    "plots",
+    "inputs",
+    "forecast",
+    "devices",
+    "grid",
+    "timebase",
+    "errors",
+)
+
+
+def test_plant_sub_packages_import_only_those_below_them():
+    graph = {m: deps for m, deps in _module_graph("plant_sim").items() if m != "plant_sim"}
+    unit = {
+        m: m.split(".")[1] for m in {*graph, *(d for deps in graph.values() for d in deps)} - {"plant_sim"}
+    }
+    assert set(unit.values()) <= set(PLANT_FLOORS), sorted(set(unit.values()) - set(PLANT_FLOORS))
+    up = sorted(
+        f"{m} -> {d}"
+        for m, deps in graph.items()
+        for d in deps - {"plant_sim"}
+        if PLANT_FLOORS.index(unit[d]) < PLANT_FLOORS.index(unit[m])
+    )
+    assert not up, f"imports that run up: {up}"
