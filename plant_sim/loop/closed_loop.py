@@ -1,0 +1,449 @@
+"""The closed loop: the plant replays the data minute by minute and asks the controller every hour.
+
+The plant sends the controller only what a DSO's field devices would report (transformer power measured
+over the last hour, forecasts to midnight, the day's prices, EWH SoC per group) through
+:class:`api.client.ControllerApi` (over HTTP or in-process), and applies the commands it gets back. Every
+operating mode uses the same plant; they differ only in when the plant asks and what forecast it sends:
+
+========== ======================================== =====================================================
+mode       asks the controller                      PV forecast sent
+========== ======================================== =====================================================
+perfect    once a day at 00:00                      the actual 10-min means (deterministic reference)
+day_ahead  once a day at 00:00, never updated       the day-ahead forecast issued at 00:00
+mpc        at every full hour (horizon to midnight) the forecast re-issued at that hour
+no_dr      once a day at 00:00, ``objective=no_dr`` none needed (spot prices and switching penalty only)
+========== ======================================== =====================================================
+
+If the controller is unreachable or misses its deadline, the plant keeps applying the last plan it received
+(as field devices would), counts the missed hour and asks again the next hour. With no plan at all for the
+current day the heaters are left to their thermostats and PV to the real-time guard.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import cast
+
+import numpy as np
+
+from api.client import (
+    ControllerApi,
+    ControlRequestCreate,
+    DrawForecast,
+    EwhGroupConfig,
+    EwhState,
+    FeederCreate,
+    PlanPublic,
+    PvForecast,
+    PvGroupConfig,
+    ServerError,
+    TransportError,
+)
+from plant_sim.devices.ewh import EwhParams, draw_kwh_1min, draw_kwh_per_step, initial_soc_kwh
+from plant_sim.forecast.forecast import ForecastParams, load_forecast, pv_forecast, pv_perfect_forecast
+from plant_sim.grid.feeder import Feeder
+from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.inputs.reference_data import ReferenceYear
+from plant_sim.loop.guard import GuardParams
+from plant_sim.loop.plant import PlantConfig, PlantMinutes, run_block
+from plant_sim.timebase import (
+    DAYS_PER_YEAR,
+    HOURS_PER_YEAR,
+    MINUTES_PER_DAY,
+    MINUTES_PER_HOUR,
+    STEP_MIN,
+    STEPS_PER_DAY,
+    STEPS_PER_HOUR,
+    local_date,
+    local_datetime,
+)
+
+MODES = ("perfect", "day_ahead", "mpc", "no_dr")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop run.
+
+    Attributes
+    ----------
+    mode : one of :data:`MODES`.
+    penetration : PV penetration, yearly PV energy / yearly consumption [-] (sets the kWp per household).
+    p_min_kw, p_max_kw : transformer limits sent to the controller and used by the guard [kW].
+    start_day : index of the first kept day of the year to simulate [-].
+    n_days : number of days [-]; ``None`` = to the end of the data.
+    n_ewh_groups, n_pv_groups : control groups (interleaved along the feeders) [-].
+    pv_control : ``"auto"`` (ramp when individual, on/off when grouped), ``"ramp"`` or ``"on_off"``.
+    c_sw_eur : switching penalty per group action [EUR]; c_shed_eur_per_kwh : shedding penalty [EUR/kWh].
+    consumption_kwh_per_household_year : denominator of the penetration [kWh] (``None``: from the data).
+    capacity_factor : PV capacity factor for the kWp conversion [-] (``None``: from the data).
+    seed : seed of the initial SoC and the forecast errors.
+    guard : real-time backflow guard at the plant; guard_params : how it acts (heaters first, hysteresis).
+    deadline_s : answer deadline asked of the controller [s] (``None``: the service's default).
+    feeder_id : the id under which the plant registers its feeder.
+    """
+
+    mode: str = "mpc"
+    penetration: float = 0.7
+    p_min_kw: float = -150.0
+    p_max_kw: float = 220.0
+    start_day: int = 0
+    n_days: int | None = None
+    n_ewh_groups: int = 20
+    n_pv_groups: int = 20
+    pv_control: str = "auto"
+    c_sw_eur: float = 0.0
+    c_shed_eur_per_kwh: float = 0.342
+    consumption_kwh_per_household_year: float | None = None
+    capacity_factor: float | None = None
+    seed: int = 0
+    guard: bool = True
+    deadline_s: float | None = None
+    feeder_id: str = "reference"
+    forecast: ForecastParams = field(default_factory=ForecastParams)
+    ewh: EwhParams = field(default_factory=EwhParams)
+    guard_params: GuardParams = field(default_factory=GuardParams)
+
+    def __post_init__(self) -> None:
+        problems = []
+        if self.mode not in MODES:
+            problems.append(f"mode must be one of {list(MODES)}, got {self.mode!r}")
+        if not (np.isfinite(self.penetration) and self.penetration >= 0):
+            problems.append(f"penetration must be >= 0, got {self.penetration!r}")
+        if not self.p_min_kw < self.p_max_kw:
+            problems.append(f"p_min_kw ({self.p_min_kw}) must be < p_max_kw ({self.p_max_kw})")
+        if self.pv_control not in ("auto", "ramp", "on_off"):
+            problems.append(f"pv_control must be auto, ramp or on_off, got {self.pv_control!r}")
+        if self.n_days is not None and self.n_days < 1:
+            problems.append(f"n_days must be >= 1, got {self.n_days}")
+        if self.start_day < 0:
+            problems.append(f"start_day must be >= 0, got {self.start_day}")
+        if problems:
+            raise ValueError("; ".join(problems))
+
+
+def interleave(order: np.ndarray, n_groups: int) -> tuple[np.ndarray, ...]:
+    """Split units (in their order along the feeders) into ``n_groups`` interleaved groups."""
+    if not 1 <= n_groups <= len(order):
+        raise ValueError(f"number of groups must be in [1, {len(order)}], got {n_groups}")
+    return tuple(np.asarray(order[g::n_groups], dtype=int) for g in range(n_groups))
+
+
+def feeder_order(feeder: Feeder) -> np.ndarray:
+    """Load-bus column indices ordered along the feeders (feeder A outwards, then feeder B, ...)."""
+    return np.lexsort((feeder.path_length_km(), feeder.feeder_index()))
+
+
+@dataclass(frozen=True, eq=False)
+class LoopResult:
+    """Minute-resolution record of a closed-loop run (T = days x 1440 minutes, n buses, G EWH groups).
+
+    Attributes
+    ----------
+    minute_times : (T,) local standard time of each minute.
+    price_eur_per_mwh : (T,) spot price [EUR/MWh].
+    p_load_kw : (T, n) passive load per bus [kW].
+    ewh_cmd : (T, n) commanded heater states [bool].
+    plant : what the plant did in those T minutes (:class:`~plant_sim.loop.plant.PlantMinutes`: heater
+        SoC and power, PV available, fed in and shed, transformer power, losses, voltages).
+    soc_max_kwh, ewh_p_rated_kw : (n,) heater capacity [kWh] and rated power [kW] (0 where a bus has none).
+    group_soc_kwh : (T+1, G) SoC per EWH group [kWh].
+    missed_hours, fallback_hours, control_hours : counts [-]; solve_seconds, http_seconds,
+    powerflow_seconds, wall_seconds : timings [s].
+    """
+
+    scenario: Scenario
+    kwp_per_household: float
+    utc_offset_min: int
+    ewh_groups: tuple[np.ndarray, ...]
+    minute_times: np.ndarray
+    price_eur_per_mwh: np.ndarray
+    p_load_kw: np.ndarray
+    ewh_cmd: np.ndarray
+    plant: PlantMinutes
+    group_soc_kwh: np.ndarray
+    soc_max_kwh: np.ndarray
+    ewh_p_rated_kw: np.ndarray
+    control_hours: int
+    missed_hours: int
+    fallback_hours: int
+    solve_seconds: float
+    http_seconds: float
+    powerflow_seconds: float
+    wall_seconds: float
+    decision_sources: dict[str, int]
+
+
+class ClosedLoop:
+    """Drives one controller through ``client`` (any :class:`api.client.ControllerApi`) with the plant of
+    ``feeder`` and ``year``."""
+
+    def __init__(self, year: ReferenceYear, feeder: Feeder, scenario: Scenario, client: ControllerApi):
+        if year.p_load_kw.shape[1] != feeder.n_load_bus:
+            raise ValueError(f"the data has {year.p_load_kw.shape[1]} buses, the feeder {feeder.n_load_bus}")
+        self.year, self.feeder, self.sc, self.client = year, feeder, scenario, client
+        n = feeder.n_load_bus
+        sc = scenario
+        self.cf = sc.capacity_factor if sc.capacity_factor is not None else float(year.pv_p_kw_per_kwp.mean())
+        cons = sc.consumption_kwh_per_household_year
+        if cons is None:
+            passive_kwh_year = float(year.p_load_kw.sum()) / MINUTES_PER_HOUR * (DAYS_PER_YEAR / year.n_days)
+            passive = passive_kwh_year / feeder.households.sum()
+            cons = passive + sc.ewh.demand_kwh_per_household_day * DAYS_PER_YEAR
+        self.consumption_kwh_per_household_year = cons
+        self.kwp_per_household = sc.penetration * cons / (HOURS_PER_YEAR * self.cf)
+        households = feeder.households.astype(float)
+        kwp_bus = self.kwp_per_household * households * (feeder.pv_share > 0)
+        self.demand_kwh_day = households * sc.ewh.demand_kwh_per_household_day * feeder.has_ewh
+        cap = self.demand_kwh_day * (sc.ewh.storage_h / 24.0)
+        order = feeder_order(feeder)
+        ewh_order = order[feeder.has_ewh[order]]
+        pv_order = order[(feeder.pv_share > 0)[order]]
+        self.ewh_groups = interleave(ewh_order, sc.n_ewh_groups)
+        self.pv_groups = interleave(pv_order, sc.n_pv_groups)
+        self.pv_on_off = [
+            sc.pv_control == "on_off" or (sc.pv_control == "auto" and len(m) > 1) for m in self.pv_groups
+        ]
+        self.config = PlantConfig(
+            kwp_per_bus=kwp_bus,
+            ewh_capacity_kwh=cap,
+            ewh_p_rated_kw=np.full(n, sc.ewh.p_rated_kw) * feeder.has_ewh,
+            ewh_groups=self.ewh_groups,
+            pv_groups=self.pv_groups,
+            p_min_kw=sc.p_min_kw,
+            guard=sc.guard,
+            guard_params=sc.guard_params,
+            bus_distance_km=feeder.path_length_km(),
+        )
+        self.engine = PowerFlowEngine(feeder)
+        self.soc0 = initial_soc_kwh(cap, sc.seed, sc.ewh.soc_init_low_frac, sc.ewh.soc_init_high_frac)
+        self.draw_day_kwh = draw_kwh_1min(year.hot_water_profile, self.demand_kwh_day)  # (1440, n)
+        self.draw_step_kwh = draw_kwh_per_step(year.hot_water_profile, self.demand_kwh_day, STEP_MIN)
+        self._plan_cache: tuple | None = None
+
+    # ----------------------------------------------------------------------------------------- feeder
+    def feeder_config(self) -> FeederCreate:
+        """The controller configuration the plant registers (what a DSO would enter)."""
+        sc = self.sc
+        ewh = []
+        for g, members in enumerate(self.ewh_groups):
+            ewh.append(
+                EwhGroupConfig(
+                    group_id=f"ewh-{g + 1}",
+                    members=[int(b) for b in members],
+                    p_rated_kw=float(self.config.ewh_p_rated_kw[members].sum()),
+                    soc_max_kwh=float(self.config.ewh_capacity_kwh[members].sum()),
+                    draw_profile_kwh=[float(x) for x in self.draw_step_kwh[:, members].sum(axis=1)],
+                )
+            )
+        pv = [
+            PvGroupConfig(
+                group_id=f"pv-{s + 1}",
+                members=[int(b) for b in members],
+                p_rated_kw=float(self.config.kwp_per_bus[members].sum()),
+                control="on_off" if self.pv_on_off[s] else "ramp",
+            )
+            for s, members in enumerate(self.pv_groups)
+        ]
+        return FeederCreate(
+            feeder_id=sc.feeder_id,
+            name=self.feeder.name,
+            p_min_kw=sc.p_min_kw,
+            p_max_kw=sc.p_max_kw,
+            c_shed_eur_per_kwh=sc.c_shed_eur_per_kwh,
+            c_sw_eur=sc.c_sw_eur,
+            ewh_groups=ewh,
+            pv_groups=pv,
+        )
+
+    # ------------------------------------------------------------------------------------------- run
+    def days(self) -> range:
+        stop = self.year.n_days if self.sc.n_days is None else self.sc.start_day + self.sc.n_days
+        if self.sc.start_day >= self.year.n_days or stop > self.year.n_days:
+            raise ValueError(
+                f"days {self.sc.start_day}..{stop - 1} are outside the data's {self.year.n_days} days"
+            )
+        return range(self.sc.start_day, stop)
+
+    def _asks(self, hour: int) -> bool:
+        return self.sc.mode == "mpc" or hour == 0
+
+    def _request(self, d: int, hour: int, soc: np.ndarray, p_tr_last_kw: float) -> ControlRequestCreate:
+        sc, year = self.sc, self.year
+        sl = slice(d * MINUTES_PER_DAY, (d + 1) * MINUTES_PER_DAY)
+        step = hour * STEPS_PER_HOUR
+        group_kwp = np.array([self.config.kwp_per_bus[m].sum() for m in self.pv_groups])
+        # each group's actual PV: its members' own minute series times their kWp, (1440, S) [kW]
+        kwp_by_group = self.config.pv_group_matrix().T * self.config.kwp_per_bus[:, None]
+        actual = np.asarray(cast(np.ndarray, year.pv_bus_p_kw_per_kwp)[sl]) @ kwp_by_group
+        if sc.mode == "perfect":
+            fc = pv_perfect_forecast(actual, step, sc.forecast)
+        elif sc.mode in ("mpc", "day_ahead"):
+            fc = pv_forecast(actual, step, sc.seed, d, sc.forecast, p_cap_kw=group_kwp)
+        else:  # no_dr: the controller ignores PV; send the perfect curve for the record
+            fc = pv_perfect_forecast(actual, step, sc.forecast)
+        fc = np.asarray(fc).reshape(STEPS_PER_DAY - step, -1)
+        load_fc = load_forecast(year.p_load_kw[sl].sum(axis=1), step, sc.seed, d, sc.forecast)
+        start = local_datetime(year.day_start[d], year.utc_offset_min) + dt.timedelta(hours=hour)
+        draws = [
+            DrawForecast(
+                group_id=f"ewh-{g + 1}", draw_kwh=[float(x) for x in self.draw_step_kwh[step:, m].sum(1)]
+            )
+            for g, m in enumerate(self.ewh_groups)
+        ]
+        return ControlRequestCreate(
+            interval_start=start,
+            p_transformer_measured_kw=float(p_tr_last_kw),
+            ewh_states=[
+                EwhState(group_id=f"ewh-{g + 1}", soc_kwh=float(soc[m].sum()))
+                for g, m in enumerate(self.ewh_groups)
+            ],
+            pv_forecasts=[
+                PvForecast(group_id=f"pv-{s + 1}", p_kw=[float(x) for x in fc[:, s]])
+                for s in range(fc.shape[1])
+            ],
+            p_load_forecast_kw=[float(x) for x in load_fc],
+            ewh_draw_forecasts=draws,
+            deadline_s=sc.deadline_s,
+            objective="no_dr" if sc.mode == "no_dr" else "dr",
+        )
+
+    def _plan_steps(self, plan: PlanPublic) -> tuple[np.ndarray, np.ndarray]:
+        """The plan's (K, G) heater group states and (K, S) PV limits [kW] per step (``inf``: no limit)."""
+        key = id(plan)
+        if self._plan_cache is not None and self._plan_cache[0] == key:
+            return self._plan_cache[1], self._plan_cache[2]
+        by_id = {p.group_id: p for p in plan.ewh}
+        on = np.stack(
+            [np.asarray(by_id[f"ewh-{g + 1}"].on, dtype=bool) for g in range(len(self.ewh_groups))], axis=1
+        )
+        pv_by_id = {p.group_id: p for p in plan.pv}
+        setpoints = [pv_by_id[f"pv-{s + 1}"].setpoint_kw for s in range(len(self.pv_groups))]
+        limit = np.stack(
+            [np.array([np.inf if x is None else x for x in sp], dtype=float) for sp in setpoints], axis=1
+        )
+        self._plan_cache = (key, on, limit, plan)  # the plan is kept so that its id stays its own
+        return on, limit
+
+    def _hour_commands(self, plan: PlanPublic | None, d_plan: int | None, d: int, hour: int):
+        """(60, G) heater group states and (60, S) PV limits [kW] for ``hour`` from ``plan``."""
+        g_n, s_n = len(self.ewh_groups), len(self.pv_groups)
+        idle = np.zeros((MINUTES_PER_HOUR, g_n), dtype=bool), np.full((MINUTES_PER_HOUR, s_n), np.inf), False
+        if plan is None or d_plan != d:
+            return idle
+        i0 = hour * STEPS_PER_HOUR - plan.start_step
+        if i0 < 0:
+            return idle
+        on, limit = self._plan_steps(plan)
+        steps = slice(i0, i0 + STEPS_PER_HOUR)
+        return np.repeat(on[steps], STEP_MIN, axis=0), np.repeat(limit[steps], STEP_MIN, axis=0), True
+
+    def run(self, progress: Callable[[int, int], None] | None = None) -> LoopResult:
+        """Run every day of the scenario; ``progress(done_hours, total_hours)`` is called each hour."""
+        t_wall = time.perf_counter()
+        year, sc, cfg = self.year, self.sc, self.config
+        days = self.days()
+        n = self.feeder.n_load_bus
+        t_len = len(days) * MINUTES_PER_DAY
+        blocks: list[PlantMinutes] = []
+        cmd_rec = np.zeros((t_len, n), dtype=bool)
+        g_mat = cfg.ewh_group_matrix()
+
+        self.client.register_or_update_feeder(self.feeder_config())
+        soc = self.soc0.copy()
+        held = np.zeros(n, dtype=np.int64)  # the guard's hold state, carried from block to block
+        plan: PlanPublic | None = None
+        plan_day: int | None = None
+        missed = fallback = asked = 0
+        solve_s = http_s = pf_s = 0.0
+        sources: dict[str, int] = {}
+        p_tr_last = 0.0
+        total_hours = len(days) * 24
+        for di, d in enumerate(days):
+            day_date = local_date(year.day_start[d])
+            t0 = time.perf_counter()
+            prices = year.price_eur_per_mwh[d * 24 : (d + 1) * 24]
+            self.client.put_prices(sc.feeder_id, day_date, [float(x) for x in prices])
+            http_s += time.perf_counter() - t0
+            hour = 0
+            while hour < 24:
+                if self._asks(hour):
+                    asked += 1
+                    req = self._request(d, hour, soc, p_tr_last)
+                    t0 = time.perf_counter()
+                    try:
+                        resp = self.client.control(sc.feeder_id, req)
+                    except (TransportError, ServerError):
+                        missed += 1
+                    else:
+                        plan, plan_day = resp.plan, d
+                        diag = resp.diagnostics
+                        solve_s += diag.solve_time_s
+                        fallback += int(diag.fallback_used)
+                        sources[diag.decision_source] = sources.get(diag.decision_source, 0) + 1
+                    http_s += time.perf_counter() - t0
+                # one plant block up to the next hour at which the controller is asked (the commands of
+                # the hours in between are already known; every minute is simulated the same way)
+                end = hour + 1
+                while end < 24 and not self._asks(end):
+                    end += 1
+                cmds = [self._hour_commands(plan, plan_day, d, h) for h in range(hour, end)]
+                on_g = np.concatenate([c[0] for c in cmds], axis=0)
+                limit = np.concatenate([c[1] for c in cmds], axis=0)
+                first_min, end_min = hour * MINUTES_PER_HOUR, end * MINUTES_PER_HOUR  # minutes of the day
+                rows = slice(di * MINUTES_PER_DAY + first_min, di * MINUTES_PER_DAY + end_min)
+                src = slice(d * MINUTES_PER_DAY + first_min, d * MINUTES_PER_DAY + end_min)
+                t0 = time.perf_counter()
+                blk = run_block(
+                    cfg,
+                    self.engine,
+                    soc,
+                    year.p_load_kw[src],
+                    year.q_load_kvar[src],
+                    cast(np.ndarray, year.pv_bus_p_kw_per_kwp)[src],
+                    cast(np.ndarray, year.pv_bus_q_kvar_per_kwp)[src],
+                    self.draw_day_kwh[first_min:end_min],
+                    on_g,
+                    limit,
+                    guard_held_min=held,
+                )
+                pf_s += time.perf_counter() - t0
+                soc = blk.plant.soc_kwh[-1].copy()
+                held = blk.guard_held_min
+                blocks.append(blk.plant)
+                cmd_rec[rows] = (on_g.astype(np.int8) @ g_mat.astype(np.int8)) > 0
+                # the transformer power measured over the last hour
+                p_tr_last = float(blk.plant.p_transformer_kw[-MINUTES_PER_HOUR:].mean())
+                hour = end
+                if progress is not None:
+                    progress(di * 24 + hour, total_hours)
+        first = days.start * MINUTES_PER_DAY
+        sl = slice(first, first + t_len)
+        minute_times = year.minute_times[sl]
+        price = np.repeat(year.price_eur_per_mwh[days.start * 24 : days.stop * 24], MINUTES_PER_HOUR)
+        plant = PlantMinutes.concatenate(blocks)
+        return LoopResult(
+            scenario=sc,
+            kwp_per_household=self.kwp_per_household,
+            utc_offset_min=year.utc_offset_min,
+            ewh_groups=self.ewh_groups,
+            minute_times=minute_times,
+            price_eur_per_mwh=price,
+            p_load_kw=year.p_load_kw[sl],
+            ewh_cmd=cmd_rec,
+            plant=plant,
+            group_soc_kwh=plant.soc_kwh @ g_mat.T.astype(float),
+            soc_max_kwh=cfg.ewh_capacity_kwh,
+            ewh_p_rated_kw=cfg.ewh_p_rated_kw,
+            control_hours=asked,
+            missed_hours=missed,
+            fallback_hours=fallback,
+            solve_seconds=solve_s,
+            http_seconds=http_s,
+            powerflow_seconds=pf_s,
+            wall_seconds=time.perf_counter() - t_wall,
+            decision_sources=sources,
+        )

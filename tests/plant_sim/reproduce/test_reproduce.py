@@ -1,0 +1,617 @@
+"""pvdr reproduce: the search, the cache, the engines and the smoke variant end to end."""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from api.inprocess import direct_client
+from plant_sim.reproduce.cache import CachedRunner, ResultCache
+from plant_sim.reproduce.engine import SerialEngine
+from plant_sim.reproduce.figures import FIGURES
+from plant_sim.reproduce.hosting import k_section, search
+from plant_sim.reproduce.queue import TaskQueue
+from plant_sim.reproduce.runner import combine_summaries, run_task
+from plant_sim.reproduce.scenarios import code_version, make_task, season_weeks, task_key
+
+JUNE_20 = ((170, 1),)
+
+#: run_task against the in-process service, as ``pvdr reproduce`` runs it (pickles to Dask workers).
+_run = functools.partial(run_task, client_factory=direct_client)
+
+
+# ------------------------------------------------------------------------------------------- search
+@pytest.mark.parametrize("k", [1, 2, 3, 5])
+@pytest.mark.parametrize("threshold", [0.0001, 0.2857, 0.3997, 0.5278, 0.9999])
+def test_k_section_brackets_a_known_threshold(k, threshold):
+    calls = []
+
+    def passes(points):
+        calls.append(len(points))
+        assert len(points) <= k
+        return [p <= threshold for p in points]
+
+    res = search(passes, 0.0, 1.0, 0.005, k)
+    assert not res.capped
+    assert res.lo <= threshold < res.hi
+    assert res.hi - res.lo <= 0.005
+    assert res.value == res.lo
+    assert res.rounds == len(calls)
+    # every point passed exactly when it is below the threshold, and the bracket ends are evaluated points
+    assert all(ok == (p <= threshold) for p, ok in res.history)
+    assert res.hi in [p for p, _ in res.history]
+
+
+def test_more_points_per_round_means_fewer_rounds():
+    rounds = [search(lambda ps: [p <= 0.37 for p in ps], 0.0, 1.0, 0.005, k).rounds for k in (1, 2, 4)]
+    assert rounds[0] > rounds[1] > rounds[2]
+
+
+def test_search_capped_when_the_upper_end_passes():
+    res = search(lambda ps: [True] * len(ps), 0.0, 0.8, 0.005, 2)
+    assert res.capped and res.value == pytest.approx(0.8) and math.isinf(res.hi) and res.rounds == 1
+
+
+def test_k_section_checks_outcomes():
+    gen = k_section(0.0, 1.0, 0.01, 2)
+    assert next(gen) == [0.5, 1.0]
+    with pytest.raises(ValueError, match="outcomes"):
+        gen.send([True])
+    with pytest.raises(ValueError):
+        next(k_section(1.0, 0.0, 0.01, 2))
+
+
+# -------------------------------------------------------------------------------------------- tasks
+def test_task_key_depends_on_content_and_code():
+    a = make_task("loop", JUNE_20, mode="perfect", penetration=0.5)
+    b = make_task("loop", JUNE_20, penetration=0.5000000001, mode="perfect")
+    c = make_task("loop", JUNE_20, mode="perfect", penetration=0.51)
+    assert a == b and task_key(a, "v1") == task_key(b, "v1")
+    assert task_key(a, "v1") != task_key(c, "v1")
+    assert task_key(a, "v1") != task_key(a, "v2")
+    with pytest.raises(ValueError, match="unknown"):
+        make_task("loop", JUNE_20, colour="red")
+    with pytest.raises(ValueError, match="kind"):
+        make_task("teleport", JUNE_20)
+
+
+def test_the_same_closed_loop_run_asked_for_by_several_sweeps_is_one_task():
+    import dataclasses
+
+    from plant_sim.loop.closed_loop import Scenario
+    from plant_sim.reproduce import sweeps
+
+    defaults = {f.name: f.default for f in dataclasses.fields(Scenario)}
+    assert all(defaults[k] == v for k, v in sweeps.SCENARIO_DEFAULTS.items())
+    base = {"p_min_kw": -100.0, "p_max_kw": 220.0, "seed": 0, "pv_minute_model": "wvm"}
+    ref = sweeps.reference_task(JUNE_20, base)
+    group = sweeps.grouping_tasks(JUNE_20, base, (1, 20))
+    sw = sweeps.switching_tasks(JUNE_20, base, (0.0, 0.1))
+    loss = sweeps.losses_tasks(JUNE_20, base, (70.0,))
+    assert group[1] == group[3] == group[4] == ref == sw[0] == loss[0]
+    assert sweeps.dr_task(JUNE_20, base, 0.7) == ref
+    assert len({*group, *sw, *loss}) == 5  # 1 EWH group, 1 PV group, c_sw 0.1, no-DR, the reference
+    assert group[0].params["n_ewh_groups"] == 1 and sw[1].params["c_sw_eur"] == 0.1
+
+
+def test_code_version_is_stable_and_sensitive(tmp_path):
+    (tmp_path / "plant_sim").mkdir()
+    (tmp_path / "plant_sim" / "physics.py").write_text("X = 1\n")
+    (tmp_path / "plant_sim" / "plots").mkdir()
+    (tmp_path / "plant_sim" / "plots" / "feeder.py").write_text("Y = 1\n")
+    v1 = code_version(tmp_path)
+    assert v1 == code_version(tmp_path)
+    (tmp_path / "plant_sim" / "plots" / "feeder.py").write_text("Y = 2\n")  # plotting does not decide numbers
+    assert code_version(tmp_path) == v1
+    (tmp_path / "plant_sim" / "reproduce").mkdir()
+    (tmp_path / "plant_sim" / "reproduce" / "report.py").write_text("Z = 1\n")  # nor does the report
+    assert code_version(tmp_path) == v1
+    (tmp_path / "plant_sim" / "reproduce" / "runner.py").write_text("W = 1\n")  # the runner does
+    v2 = code_version(tmp_path)
+    assert v2 != v1
+    (tmp_path / "plant_sim" / "physics.py").write_text("X = 2\n")
+    assert code_version(tmp_path) not in (v1, v2)
+
+
+def test_season_weeks_one_block_per_season():
+    days = np.arange(np.datetime64("2015-01-01"), np.datetime64("2016-01-01")).astype("datetime64[m]")
+    pv = np.zeros((365, 1440))
+    pv[[40, 120, 200, 300], 720] = 1.0  # the sunniest day of each season
+    blocks = season_weeks(days, pv.ravel(), 7)
+    assert blocks == ((37, 7), (117, 7), (197, 7), (297, 7))
+
+
+# -------------------------------------------------------------------------------------------- cache
+def _fake(task):
+    p = task.params
+    return {"value": float(p["penetration"]) * 10 + float(p.get("c_sw_eur", 0.0))}
+
+
+class CountingEngine(SerialEngine):
+    def __init__(self):
+        super().__init__()
+        self.ran = []
+
+    def map(self, fn, tasks, on_done=None):
+        self.ran.extend(tasks)
+        return super().map(fn, tasks, on_done)
+
+
+def test_cache_repeated_run_executes_nothing_and_a_changed_task_reruns_alone(tmp_path):
+    tasks = [make_task("loop", JUNE_20, mode="perfect", penetration=p) for p in (0.1, 0.2, 0.3)]
+    eng = CountingEngine()
+    first = CachedRunner(eng, ResultCache(tmp_path, "v1"), fn=_fake).run(tasks)
+    assert len(eng.ran) == 3
+    eng.ran.clear()
+    runner = CachedRunner(eng, ResultCache(tmp_path, "v1"), fn=_fake)
+    assert runner.run(tasks) == first and eng.ran == [] and runner.n_cached == 3
+    changed = [tasks[0], make_task("loop", JUNE_20, mode="perfect", penetration=0.25), tasks[2]]
+    out = runner.run(changed)
+    assert eng.ran == [changed[1]] and out[1] == {"value": 2.5} and out[0] == first[0]
+    eng.ran.clear()
+    CachedRunner(eng, ResultCache(tmp_path, "v2"), fn=_fake).run(tasks)  # new code: everything reruns
+    assert len(eng.ran) == 3
+
+
+def test_cache_runs_duplicates_once_and_ignores_damaged_entries(tmp_path):
+    t = make_task("loop", JUNE_20, mode="perfect", penetration=0.1)
+    eng = CountingEngine()
+    cache = ResultCache(tmp_path, "v1")
+    assert CachedRunner(eng, cache, fn=_fake).run([t, t]) == [{"value": 1.0}] * 2
+    assert len(eng.ran) == 1
+    cache.path(t).write_text("{not json")
+    assert cache.get(t) is None
+    CachedRunner(eng, cache, fn=_fake).run([t])
+    assert len(eng.ran) == 2 and cache.get(t) == {"value": 1.0}
+
+
+# -------------------------------------------------------------------------------------------- queue
+class OrderEngine(SerialEngine):
+    """Records the order of submitted tasks; ``n_workers`` tasks may run at once (futures stay pending
+    until :meth:`wait_first` finishes the oldest one), so priorities decide what starts next."""
+
+    def __init__(self, n_workers):
+        self.n_workers = n_workers
+        self.started = []
+        self._pending = []
+
+    def submit(self, fn, task):
+        from concurrent.futures import Future
+
+        self.started.append(task)
+        f = Future()
+        self._pending.append((f, fn, task))
+        return f
+
+    def wait_first(self, futures):
+        f, fn, task = self._pending.pop(0)
+        f.set_result(fn(task))
+        return [f]
+
+
+def _pen(p, **kw):
+    return make_task("loop", JUNE_20, mode="perfect", penetration=p, **kw)
+
+
+def test_task_queue_runs_a_chain_ahead_of_the_sweeps_and_each_task_once(tmp_path):
+    sweep = [_pen(0.1 * i) for i in range(1, 7)]
+    eng = OrderEngine(n_workers=2)
+    runner = CachedRunner(eng, ResultCache(tmp_path, "v1"), fn=_fake)
+    queue = TaskQueue(runner)
+    got = {}
+    chain = [_pen(0.05, c_sw_eur=0.1), _pen(0.05, c_sw_eur=0.2), _pen(0.05, c_sw_eur=0.3)]
+
+    def link(i):
+        def done(out):
+            got.setdefault("chain", []).append(out[0]["value"])
+            if i + 1 < len(chain):
+                queue.add([chain[i + 1]], 0, link(i + 1))
+
+        return done
+
+    queue.add([*sweep, sweep[0]], 2, lambda out: got.setdefault("sweeps", []).append(out))
+    queue.add([chain[0]], 0, link(0))
+    queue.add([sweep[1]], 1, lambda out: got.__setitem__("dup", out))  # queued: moves up, runs once
+    queue.run()
+    assert got["chain"] == [0.6, 0.7, 0.8]
+    assert got["sweeps"] == [[_fake(t) for t in [*sweep, sweep[0]]]]  # once, in task order
+    assert got["dup"] == [_fake(sweep[1])]
+    assert len(eng.started) == len(set(eng.started)) == len(sweep) + len(chain)
+    # the chain's first link starts at once; each next link starts as soon as a worker is free, before
+    # the sweeps still waiting (one worker is always on a sweep, the other picks the chain up)
+    starts = [eng.started.index(t) for t in chain]
+    assert starts == [0, 2, 4]
+    # the sweep point asked for again at priority 1 first, then the sweeps longest (highest penetration) first
+    order = [t for t in eng.started if t in sweep]
+    rest = sorted((t for t in sweep if t != sweep[1]), key=lambda t: -t.params["penetration"])
+    assert order == [sweep[1], *rest]
+    # a second queue on the same cache runs nothing
+    eng2 = OrderEngine(n_workers=2)
+    again = TaskQueue(CachedRunner(eng2, ResultCache(tmp_path, "v1"), fn=_fake))
+    again.add(sweep, 2, lambda out: got.__setitem__("again", out))
+    again.run()
+    assert eng2.started == [] and got["again"] == got["sweeps"][0][:-1]
+
+
+# ------------------------------------------------------------------------------------------- runner
+def test_combine_summaries_sums_and_weights():
+    a = {"days": 1, "switches_per_ewh_per_day": 4.0, "energy_shed_kwh": 1.0, "losses_kwh": 1.0}
+    b = {"days": 3, "switches_per_ewh_per_day": 2.0, "energy_shed_kwh": 2.0, "losses_kwh": 3.0}
+    for s, c in ((a, 100.0), (b, 300.0)):
+        s.update(
+            consumption_kwh=c,
+            pv_fed_in_kwh=c / 2,
+            max_voltage_rise_pu=0.01 * s["days"],
+            min_voltage_pu=1.0 - 0.01 * s["days"],
+            min_transformer_power_kw=-s["days"],
+            max_transformer_power_kw=s["days"],
+        )
+    out = combine_summaries([a, b])
+    assert out["days"] == 4 and out["energy_shed_kwh"] == 3.0
+    assert out["switches_per_ewh_per_day"] == pytest.approx(2.5)
+    assert out["losses_pct"] == pytest.approx(1.0) and out["penetration_fed_in_pct"] == pytest.approx(50.0)
+    assert out["max_voltage_rise_pu"] == 0.03 and out["min_transformer_power_kw"] == -3
+
+
+@pytest.mark.slow
+def test_power_flow_only_load_correlation_equals_the_closed_loop():
+    """The no-DR schedule does not depend on PV: one power flow per penetration gives the loop's count."""
+    for pen in (0.5, 0.8):
+        kw = {"mode": "no_dr", "penetration": pen, "p_min_kw": -155.0, "guard": False}
+        fast = run_task(make_task("load_correlation", JUNE_20, **kw), direct_client)
+        loop = run_task(make_task("loop", JUNE_20, **kw), direct_client)
+        assert fast["violation_minutes"] == loop["violation_minutes"]
+        assert fast["violation_node_minutes"] == loop["violation_node_minutes"]
+        assert fast["max_voltage_rise_pu"] == pytest.approx(loop["max_voltage_rise_pu"], abs=1e-9)
+        assert fast["switches_per_ewh_per_day"] == loop["switches_per_ewh_per_day"]
+    assert fast["violation_minutes"] > 0  # 80 % violates on a June day
+
+
+# ------------------------------------------------------------------------------------------- engines
+@pytest.mark.slow
+def test_local_cluster_with_two_workers_equals_serial():
+    pytest.importorskip("distributed")
+    from plant_sim.reproduce.engine import DaskEngine
+
+    tasks = [
+        make_task("loop", JUNE_20, mode="perfect", penetration=0.6, p_min_kw=-155.0),
+        make_task("loop", JUNE_20, mode="perfect", penetration=0.6, p_min_kw=-155.0, c_sw_eur=0.1),
+        make_task("load_correlation", JUNE_20, mode="no_dr", penetration=0.5, guard=False, p_min_kw=-155.0),
+    ]
+    serial = SerialEngine().map(_run, tasks)
+    with DaskEngine(n_workers=2) as eng:
+        assert eng.n_workers == 2
+        seen = []
+        dask = eng.map(_run, tasks, lambda t, r: seen.append(t))
+        # the --dask-scheduler path: the same tasks sent to the running cluster by its address
+        with DaskEngine(scheduler_address=eng.address) as remote:
+            assert remote.n_workers == 2 and remote.cluster is None
+            via_address = remote.map(_run, tasks[:1])
+    assert sorted(map(repr, seen)) == sorted(map(repr, tasks))
+    drop = {"wall_seconds", "solve_seconds", "http_seconds", "powerflow_seconds"}
+
+    def same(a, b):
+        return {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+
+    assert all(same(s, d) for s, d in zip(serial, dask, strict=True))
+    assert same(serial[0], via_address[0])
+
+
+# --------------------------------------------------------------------------------------------- smoke
+def _numbers(obj):
+    if isinstance(obj, dict):
+        for v in obj.values():
+            yield from _numbers(v)
+    elif isinstance(obj, list):
+        for v in obj:
+            yield from _numbers(v)
+    else:
+        yield obj
+
+
+GOLDEN_SMOKE = Path(__file__).resolve().parents[2] / "data" / "smoke_results.json"
+
+
+def _golden_smoke(results: dict) -> dict:
+    """The committed smoke results; ``PVDR_UPDATE_GOLDEN=1`` writes ``results`` there instead."""
+    if os.environ.get("PVDR_UPDATE_GOLDEN") == "1":
+        kept = {k: v for k, v in results.items() if k != "run"}
+        GOLDEN_SMOKE.write_text(json.dumps(kept, indent=1, sort_keys=True) + "\n")
+    return json.loads(GOLDEN_SMOKE.read_text())
+
+
+def _assert_same_numbers(got, want, path: str = "results") -> None:
+    """``got`` equals ``want`` key by key (``run``, the timing and engine record, left out); floats to
+    1e-9 relative (the last bits of a float may differ between CPUs' vector paths), the rest exactly."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict), path
+        keys = set(want) - {"run"}
+        assert set(got) - {"run"} == keys, f"{path}: keys {sorted(set(got) ^ set(want) - {'run'})}"
+        for k in sorted(keys):
+            _assert_same_numbers(got[k], want[k], f"{path}.{k}")
+    elif isinstance(want, list):
+        assert isinstance(got, list) and len(got) == len(want), path
+        for i, (g, w) in enumerate(zip(got, want, strict=True)):
+            _assert_same_numbers(g, w, f"{path}[{i}]")
+    elif isinstance(want, float) and not isinstance(got, bool):
+        assert isinstance(got, int | float), path
+        assert math.isclose(got, want, rel_tol=1e-9, abs_tol=1e-9), f"{path}: {got!r} != {want!r}"
+    else:
+        assert got == want, f"{path}: {got!r} != {want!r}"
+
+
+def test_same_numbers_catches_a_moved_number():
+    want = {"a": [1.0, {"b": 2}], "run": {"wall_seconds": 3.0}}
+    _assert_same_numbers({"a": [1.0 + 1e-12, {"b": 2}], "run": {}}, want)
+    bad_cases = (
+        {"a": [1.001, {"b": 2}]},
+        {"a": [1.0, {"b": 3}]},
+        {"a": [1.0]},
+        {"a": [1.0, {"b": 2}], "c": 1},
+    )
+    for bad in bad_cases:
+        with pytest.raises(AssertionError):
+            _assert_same_numbers(bad, want)
+
+
+@pytest.mark.slow
+def test_smoke_reproduction_writes_every_key_and_figure(tmp_path):
+    from plant_sim.reproduce.run import reproduce_to
+
+    paths = reproduce_to(tmp_path, "smoke", engine="serial", client_factory=direct_client)
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["variant"] == "smoke"
+    keys = {"dachcz", "load_correlation", "dr", "dr_voltage_only", "dr_without_curtailment"}
+    for group in ("hosting_capacity_pct", "kwp_per_household"):
+        assert set(results[group]) == keys
+        assert all(math.isfinite(v) for v in results[group].values())
+    assert results["pv_minute_model"] == "wvm" and results["curtailment_limit_pct"] == 3.0
+    assert math.isfinite(results["dr_shed_pct_at_hosting_capacity"])
+    assert set(results["p_min_kw"]) == {"wvm", "point_sensor", "interpolated"}
+    assert all(math.isfinite(p["p_min_kw"]) and p["derived"] for p in results["p_min_kw"].values())
+    sens = results["sensitivity"]
+    assert set(sens) == {"pv_minute_model", "flexible_energy_kwh_per_day"}
+    assert set(sens["pv_minute_model"]) == {"wvm", "point_sensor", "interpolated"}
+    assert set(sens["flexible_energy_kwh_per_day"]) == {"206", "360"}
+    for entry in [*sens["pv_minute_model"].values(), *sens["flexible_energy_kwh_per_day"].values()]:
+        assert set(entry["hosting_capacity_pct"]) == keys
+        assert math.isfinite(entry["dr_shed_pct_at_hosting_capacity"])
+    for name in ("load_correlation", "dr"):
+        assert isinstance(results["hosting_search"][name]["non_monotone"], bool)
+        assert results["hosting_search"][name]["runs"]
+    for key in ("losses_pct_at_zero_pv", "min_loss_penetration_pct", "no_dr_switches_per_ewh_per_day"):
+        assert math.isfinite(results[key]), key
+    for key in ("mpc_vs_perfect", "day_ahead_vs_perfect"):
+        assert math.isfinite(results[key]["total_cost_increase_pct"]), key
+        shed = results[key]["energy_shed_increase_pct"]  # undefined when the perfect run sheds nothing
+        at70 = results[key]["per_penetration"][0]
+        assert math.isfinite(shed) if at70["perfect"]["mean"]["energy_shed_kwh"] > 1e-6 else shed is None
+        assert len(results[key]["per_penetration"]) == 2
+    for key in ("grouping", "switching_penalty", "losses"):
+        rows = results[key]
+        assert rows and all(isinstance(r, dict) for r in rows)
+        for r in rows:
+            assert all(v is None or isinstance(v, str | bool) or math.isfinite(v) for v in _numbers(r))
+    assert results["settings"]["variant"]["name"] == "smoke"
+    report = (tmp_path / "report.md").read_text()
+    assert "smoke variant" in report
+    embedded = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    assert sorted(embedded) == sorted(FIGURES)
+    for name in FIGURES:
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert paths["report"] == tmp_path / "report.md"
+
+    # Every number equals the committed golden file (a refactoring must not move any).
+    _assert_same_numbers(results, _golden_smoke(results))
+
+    # A second run takes everything from the cache.
+    again = reproduce_to(tmp_path, "smoke", engine="serial", client_factory=direct_client)
+    second = json.loads(again["results"].read_text())
+    assert second["run"]["tasks_run"] == 0 and second["run"]["tasks_cached"] > 0
+    assert second["hosting_capacity_pct"] == results["hosting_capacity_pct"]
+
+
+# ------------------------------------------------------------------------- pipeline (fabricated runs)
+_MODEL_SHIFT = {"wvm": 0.0, "point_sensor": -0.06, "interpolated": 0.02}
+
+
+def _fabricated_run(task):
+    """Plausible results of every task kind, fast: DR fails on shed above 45 %, on voltage in a window."""
+    p = task.params
+    demand = float(p.get("ewh_demand_kwh_per_household_day", 1.03))
+    shift = _MODEL_SHIFT[task.pv_minute_model] + 0.1 * (demand - 1.03)
+    if task.kind == "backflow_limit":
+        return {
+            "p_min_kw": -150.0 - 100.0 * shift,
+            "n_violating_minutes": 12,
+            "penetrations_pct": [40.0, 70.0, 100.0],
+            "quantile": float(p["p_min_quantile"]),
+        }
+    pen = float(p["penetration"])
+    minutes = max(0, round(1000 * (pen - 0.34 - shift)))
+    if task.kind == "load_correlation":
+        return {"violation_minutes": minutes, "max_voltage_rise_pu": 0.03 * pen / 0.34, "days": 2}
+    mode = p["mode"]
+    over = (0.5 + shift < pen < 0.55 + shift) or pen > 0.7 + shift  # non-monotone in voltage
+    shed_pct = max(0.0, 20.0 * (pen - 0.3 - shift)) * (1.1 if mode != "perfect" else 1.0)
+    pv = 1e4 * pen
+    shed = shed_pct * pv / 100.0
+    return {
+        "violation_minutes": 7 if over else 0,
+        "violation_node_minutes": 20 if over else 0,
+        "max_voltage_rise_pu": 0.031 if over else 0.029,
+        "pv_energy_kwh": pv,
+        "energy_shed_kwh": shed,
+        "energy_shed_planned_kwh": 0.7 * shed,
+        "energy_shed_realtime_kwh": 0.3 * shed,
+        "guard_heater_energy_kwh": 5.0 * pen,
+        "guard_heater_minutes": int(60 * pen),
+        "energy_shed_pct_of_available": shed_pct,
+        "days_with_violations": [{"date": "2015-06-20", "minutes": 7}] if over else [],
+        "top_shed_days": [{"date": "2015-06-21", "shed_kwh": shed, "guard_heater_kwh": 5.0 * pen}],
+        "losses_pct": 1.0 + (pen - 0.25) ** 2,
+        "losses_kwh": 10.0,
+        "total_cost_eur": 100.0 + shed * 0.342 - 10 * pen + int(p.get("n_pv_groups", 20) < 20),
+        "switches_per_ewh_per_day": 4.5 - float(p.get("c_sw_eur", 0.0)),
+        "switches_commanded_per_ewh_per_day": 3.5 - float(p.get("c_sw_eur", 0.0)),
+        "missed_control_hours": 0,
+        "fallback_hours": 0,
+        "decision_sources": {"optimal": 24},
+        "days": 2,
+    }
+
+
+class _CountingSerial(SerialEngine):
+    def __init__(self):
+        super().__init__()
+        self.seen = []
+
+    def submit(self, fn, task):
+        self.seen.append(task)
+        return super().submit(fn, task)
+
+
+def test_pipeline_on_fabricated_runs_gives_every_key_and_runs_each_task_once(tmp_path):
+    from plant_sim.reproduce.pipeline import Settings, reproduce
+    from plant_sim.reproduce.run import write_all
+
+    eng = _CountingSerial()
+    runner = CachedRunner(eng, ResultCache(tmp_path / "cache", "v1"), fn=_fabricated_run)
+    r = reproduce("smoke", runner, Settings(curtailment_limit_pct=3.0))
+    assert len(eng.seen) == len(set(eng.seen))  # identical tasks (DR scan on the losses grid) run once
+    kinds = [t.kind for t in eng.seen]
+    assert kinds.count("backflow_limit") == 4  # 3 PV models + 360 kWh/day
+    keys = {"dachcz", "load_correlation", "dr", "dr_voltage_only", "dr_without_curtailment"}
+    assert set(r["hosting_capacity_pct"]) == keys and set(r["kwp_per_household"]) == keys
+    assert r["pv_minute_model"] == "wvm" and r["curtailment_limit_pct"] == 3.0
+    assert set(r["p_min_kw"]) == {"wvm", "point_sensor", "interpolated"}
+    assert r["p_min_kw"]["wvm"]["p_min_kw"] == -150.0 and r["p_min_kw"]["wvm"]["quantile"] == 0.0
+    assert r["settings"]["p_min_kw"] == -150.0
+    sens = r["sensitivity"]
+    assert set(sens["pv_minute_model"]) == {"wvm", "point_sensor", "interpolated"}
+    assert set(sens["flexible_energy_kwh_per_day"]) == {"206", "360"}
+    flex = sens["flexible_energy_kwh_per_day"]
+    assert flex["360"]["ewh_demand_kwh_per_household_day"] == pytest.approx(1.8)
+    assert sens["flexible_energy_kwh_per_day"]["206"] is sens["pv_minute_model"]["wvm"]
+    for e in [*sens["pv_minute_model"].values(), *sens["flexible_energy_kwh_per_day"].values()]:
+        assert set(e["hosting_capacity_pct"]) == keys
+        assert math.isfinite(e["dr_shed_pct_at_hosting_capacity"])
+        assert isinstance(e["hosting_search"]["dr"]["non_monotone"], bool)
+        assert isinstance(e["hosting_search"]["load_correlation"]["non_monotone"], bool)
+    # a larger heater demand raises consumption: the same kWp is a lower penetration
+    assert sens["flexible_energy_kwh_per_day"]["360"]["hosting_capacity_pct"]["dachcz"] < 28.57
+    assert r["hosting_capacity_pct"]["dachcz"] == pytest.approx(28.57, abs=0.01)
+    dr = r["hosting_search"]["dr"]
+    assert dr["method"] == "scan_refine" and dr["runs"]
+    assert all(set(row["passed"]) == set(keys) - {"dachcz", "load_correlation"} for row in dr["runs"])
+    assert r["dr_shed_pct_at_hosting_capacity"] <= 3.0
+    hc = r["hosting_capacity_pct"]
+    assert hc["dr_without_curtailment"] <= hc["dr"] <= hc["dr_voltage_only"] + 1e-9
+    for row in r["losses"] + r["grouping"] + r["switching_penalty"]:
+        assert {"energy_shed_planned_kwh", "energy_shed_realtime_kwh", "guard_heater_energy_kwh"} <= set(row)
+    # switches with the guard's switchings and the controller's commands alone, both reported
+    for row in r["switching_penalty"]:
+        c = row["c_sw_eur"]
+        assert row["switches_per_ewh_per_day"] == pytest.approx(4.5 - c)
+        assert row["switches_commanded_per_ewh_per_day"] == pytest.approx(3.5 - c)
+    assert r["no_dr_switches_commanded_per_ewh_per_day"] == pytest.approx(3.5)
+    assert r["settings"]["deadline_s"] == 10.0
+    # the report and the figures from these numbers
+    paths = write_all(r, tmp_path / "out")
+    report = paths["report"].read_text()
+    for text in (
+        "Table I under each PV minute model",
+        "360",
+        "non-monotone",
+        "guard on",
+        "well above",
+        "commanded alone",
+        "the answer deadline, 10 s",
+    ):
+        assert text in report, text
+    embedded = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    assert sorted(embedded) == sorted(FIGURES)
+    saved = json.loads(paths["results"].read_text())
+    assert saved["sensitivity"]["pv_minute_model"]["point_sensor"]["hosting_capacity_pct"].keys() == keys
+
+
+def test_pipeline_with_a_given_p_min_and_no_sensitivity_runs_one_configuration_without_backflow_task():
+    from plant_sim.reproduce.pipeline import Settings, reproduce
+
+    eng = _CountingSerial()
+    runner = CachedRunner(eng, None, fn=_fabricated_run)
+    st = Settings(p_min_kw=-200.0, sensitivity=False, pv_minute_model="point_sensor")
+    r = reproduce("smoke", runner, st)
+    assert all(t.kind != "backflow_limit" for t in eng.seen)
+    assert {t.pv_minute_model for t in eng.seen} == {"point_sensor"}
+    assert {t.params["p_min_kw"] for t in eng.seen} == {-200.0}
+    assert r["p_min_kw"] == {"point_sensor": {"p_min_kw": -200.0, "derived": False, "quantile": None}}
+    assert list(r["sensitivity"]["pv_minute_model"]) == ["point_sensor"]
+
+
+def test_configurations_map_the_flexible_energy_to_the_heater_demand():
+    from plant_sim.reproduce.pipeline import (
+        Settings,
+        configurations,
+        demand_for_flexible_energy,
+        flex_key,
+    )
+    from plant_sim.reproduce.scenarios import Variant
+
+    v = Variant("x", ((0, 1),), ((0, 1),), ((0, 1),), ((0, 1),))
+    cfgs = configurations(Settings(), v, 200)
+    assert [c.name for c in cfgs] == ["wvm", "point_sensor", "interpolated", "wvm, 360 kWh/day"]
+    assert cfgs[0].headline and not any(c.headline for c in cfgs[1:])
+    assert cfgs[0].ewh_demand_kwh_per_household_day is None  # the data's default, field not set
+    assert cfgs[-1].ewh_demand_kwh_per_household_day == pytest.approx(1.8)
+    assert cfgs[0].flexible_energy_kwh_per_day == pytest.approx(206.0) and flex_key(206.00000001) == "206"
+    assert cfgs[0].scan_step == pytest.approx(v.scan_step_pct / 100)
+    assert cfgs[1].scan_step == pytest.approx(v.sensitivity_scan_step_pct / 100)
+    assert cfgs[0].scan_start(0.2857) == 0.2857  # the headline scans from the DACHCZ capacity
+    assert cfgs[1].scan_start(0.2857) == pytest.approx(0.30)  # the sensitivities from their grid
+    assert dict(cfgs[0].resolution)["dr"] == pytest.approx(v.resolution_pct / 100)
+    assert dict(cfgs[0].resolution)["dr_voltage_only"] == pytest.approx(v.secondary_resolution_pct / 100)
+    assert demand_for_flexible_energy(360.0, 200) == pytest.approx(1.8)
+    head360 = configurations(Settings(flexible_energy_kwh_per_day=360.0), v, 200)
+    # with 360 kWh/day as the headline there is no separate 360 kWh/day sensitivity
+    assert [c.name for c in head360] == ["wvm", "point_sensor", "interpolated"]
+    with pytest.raises(ValueError, match="pv_minute_model"):
+        Settings(pv_minute_model="fog")
+
+
+def test_every_engine_is_an_executor_with_the_same_answers():
+    from plant_sim.reproduce.engine import InlineExecutor, PoolEngine
+
+    tasks = [-3, 1, -2]
+    seen = []
+    with PoolEngine(2) as pool:
+        assert pool.map(abs, tasks, lambda t, r: seen.append((t, r))) == [3, 1, 2]
+        done = pool.wait_first([pool.submit(abs, -5)])
+        assert [f.result() for f in done] == [5]
+    assert sorted(seen) == [(-3, 3), (-2, 2), (1, 1)]
+    assert SerialEngine().map(abs, tasks) == [3, 1, 2]
+    failed = InlineExecutor().submit(int, "not a number")
+    assert failed.done() and isinstance(failed.exception(), ValueError)
+
+
+@pytest.mark.slow
+def test_dask_engine_close_cancels_what_has_not_run():
+    """A failed or interrupted run must not wait for the rest of the queue (one worker, four tasks)."""
+    import time
+
+    from plant_sim.reproduce.engine import DaskEngine
+
+    eng = DaskEngine(n_workers=1)
+    futures = [eng.submit(time.sleep, t) for t in (-1.0, 2.0, 2.0, 2.0)]  # sleep(-1) raises at once
+    eng.wait_first(futures[:1])
+    eng.close()
+    completed = [f.done() and not f.cancelled() and f.exception() is None for f in futures[1:]]
+    assert isinstance(futures[0].exception(), ValueError)
+    assert not all(completed)
