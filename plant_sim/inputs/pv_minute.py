@@ -45,6 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
+from plant_sim import DATA_DIR
 from plant_sim.inputs.disaggregation import (
     BLOCK_MIN,
     _rescale_blocks,
@@ -62,7 +63,6 @@ DEFAULT_PV_MINUTE_MODEL = "wvm"
 BLOCKS_PER_DAY = MINUTES_PER_DAY // BLOCK_MIN
 DT_S = 60.0
 """Time step of the minute series [s]."""
-DATA_DIR = Path(__file__).resolve().parents[1] / "data"
 PARAMS_FILE = DATA_DIR / "pv_minute_params.json"
 CLOUD_SPEED_FILE = DATA_DIR / "cloud_speed_2015.csv"
 #: Cloud speed for bring-your-own data, which has no wind: the median of the embedded 2015 days [m/s].

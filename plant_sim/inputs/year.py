@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
+from plant_sim import DATA_DIR
 from plant_sim.inputs.gaps import GapReport
 from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL
 from plant_sim.timebase import MINUTES_PER_DAY
 
 #: Where the embedded data set lives, and its file (built by ``scripts/build_reference_data.py``).
-DATA_DIR = Path(__file__).resolve().parents[1] / "data"
 REFERENCE_FILE = "reference_year_2015.npz"
 
 
