@@ -15,15 +15,19 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     PATH=/opt/venv/bin:$PATH
 
-# ---- builders: locked dependencies first (a layer that survives code edits), then the package ----
-FROM base AS build-controller
-COPY requirements/controller.lock /tmp/
-RUN python -m venv /opt/venv && pip install --require-hashes -r /tmp/controller.lock
+# ---- the package sources, shared by both builders ----
+FROM base AS source
 COPY pyproject.toml README.md /src/
 COPY controller /src/controller
 COPY api /src/api
 COPY plant_sim /src/plant_sim
 COPY pvdr /src/pvdr
+
+# ---- builders: locked dependencies first (a layer that survives code edits), then the package ----
+FROM base AS build-controller
+COPY requirements/controller.lock /tmp/
+RUN python -m venv /opt/venv && pip install --require-hashes -r /tmp/controller.lock
+COPY --from=source /src /src
 # The wheel holds every package; the controller image leaves the simulator's code out along with
 # its dependencies, and the package tests of the numerical libraries.
 RUN pip install --no-deps /src \
@@ -35,11 +39,7 @@ RUN pip install --no-deps /src \
 FROM base AS build-simulator
 COPY requirements/simulator.lock /tmp/
 RUN python -m venv /opt/venv && pip install --require-hashes -r /tmp/simulator.lock
-COPY pyproject.toml README.md /src/
-COPY controller /src/controller
-COPY api /src/api
-COPY plant_sim /src/plant_sim
-COPY pvdr /src/pvdr
+COPY --from=source /src /src
 RUN pip install --no-deps /src && pip uninstall -y pip setuptools
 
 # ---- runtime images ----

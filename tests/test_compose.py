@@ -192,10 +192,11 @@ def test_dockerfile_targets(compose):
         lock = f"requirements/{name}.lock"
         assert re.search(rf"^COPY {lock} ", builder, re.M), name
         assert f"--require-hashes -r /tmp/{name}.lock" in builder, name
+        assert "COPY --from=source /src /src" in builder, name
         assert re.search(r"pip install --no-deps /src", builder), name
         assert f"--from=build-{name} " in stages[name], name
     for package in ("controller", "api", "pvdr"):  # what [tool.setuptools.packages.find] includes
-        assert re.search(rf"^COPY {package} ", stages["build-controller"], re.M), package
+        assert re.search(rf"^COPY {package} ", stages["source"], re.M), package
     # the simulator's code stays out of the controller image, the service's CMD is `pvdr serve`
     assert "rm -rf /opt/venv/lib/python3.11/site-packages/plant_sim" in stages["build-controller"]
     assert re.search(r'^CMD \["pvdr", "serve"', stages["controller"], re.M)
