@@ -28,7 +28,7 @@ TIMING_KEYS = ("solve_seconds", "http_seconds", "powerflow_seconds", "wall_secon
 RECORDED = ("ewh_p_kw", "pv_kw", "shed_planned_kw", "p_transformer_kw", "soc_kwh")
 
 
-@pytest.mark.parametrize("mode", ["mpc", "perfect"])
+@pytest.mark.parametrize("mode", [pytest.param("mpc", marks=pytest.mark.slow), "perfect"])
 def test_direct_client_gives_the_http_path_results(mode):
     """A sunny day at 70 % PV with shedding: every recorded array equal, summary equal."""
     year, feeder = load_reference_year(seed=0), load_reference_feeder()
