@@ -19,6 +19,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.utils import get_openapi
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api import db
@@ -143,9 +144,47 @@ def _validation_issues(exc: RequestValidationError) -> list[tuple[str, str]]:
     return issues
 
 
+def _is_json(content_type: str | None) -> bool:
+    """``application/json`` or ``application/<anything>+json`` (parameters such as charset ignored)."""
+    media = (content_type or "").split(";", 1)[0].strip().lower()
+    return media == "application/json" or (media.startswith("application/") and media.endswith("+json"))
+
+
+async def _body_problem(request: Request, exc: RequestValidationError) -> Any | None:
+    """415 for a body not declared as JSON, 400 for one that does not parse; ``None`` otherwise."""
+    errors = exc.errors()
+    json_error = next((e for e in errors if e.get("type") == "json_invalid"), None)
+    if json_error is not None:
+        where = f"at character {json_error['loc'][-1]}" if len(json_error["loc"]) > 1 else ""
+        reason = json_error.get("ctx", {}).get("error", "JSON decode error")
+        detail = f"the body is not valid JSON: {reason} {where}".strip()
+        return problem_response(400, "Bad request", detail, [("#", detail)], instance=request.url.path)
+    on_body = any(tuple(e.get("loc", ()))[:1] == ("body",) for e in errors)
+    content_type = request.headers.get("content-type")
+    declared_other = content_type is not None and not _is_json(content_type)
+    if on_body and (declared_other or (content_type is None and await request.body())):
+        detail = f"the body must be application/json, got {content_type or 'no Content-Type'}"
+        return problem_response(415, "Unsupported media type", detail, instance=request.url.path)
+    return None
+
+
+_METHODS = ("DELETE", "GET", "HEAD", "OPTIONS", "PATCH", "POST", "PUT")
+
+
+def _allowed_methods(request: Request) -> str:
+    """Every method some route serves on the request's path, for the ``Allow`` header of a 405."""
+    routes = request.app.router.routes
+    return ", ".join(
+        m for m in _METHODS if any(r.matches({**request.scope, "method": m})[0] == Match.FULL for r in routes)
+    )
+
+
 def _install_error_handlers(app: FastAPI, logger: logging.Logger) -> None:
     @app.exception_handler(RequestValidationError)
     async def on_validation(request: Request, exc: RequestValidationError) -> Any:
+        body_problem = await _body_problem(request, exc)
+        if body_problem is not None:
+            return body_problem
         issues = _validation_issues(exc)
         return problem_response(
             422, "Invalid input", f"{len(issues)} invalid field(s)", issues, instance=request.url.path
@@ -157,12 +196,15 @@ def _install_error_handlers(app: FastAPI, logger: logging.Logger) -> None:
             title = HTTPStatus(exc.status_code).phrase
         except ValueError:
             title = "Error"
+        headers = dict(exc.headers) if exc.headers is not None else None
+        if exc.status_code == HTTPStatus.METHOD_NOT_ALLOWED:
+            headers = {**(headers or {}), "Allow": _allowed_methods(request)}
         return problem_response(
             exc.status_code,
             title,
             str(exc.detail),
             instance=request.url.path,
-            headers=dict(exc.headers) if exc.headers is not None else None,
+            headers=headers,
         )
 
     @app.exception_handler(ServiceError)

@@ -64,12 +64,13 @@ def problem_response(
 
 
 _DESCRIPTIONS = {
-    400: "Body that cannot be parsed (e.g. not UTF-8)",
+    400: "Body that cannot be parsed (not JSON, not UTF-8)",
     401: "Missing, invalid or revoked bearer token",
     403: "Token lacks the scope or is not bound to the feeder",
     404: "Unknown feeder or resource",
     409: "Conflict with stored state",
     413: "Request body too large",
+    415: "Body not declared as application/json",
     422: "Invalid input; `errors` holds a JSON Pointer and a message per bad field",
 }
 

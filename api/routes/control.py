@@ -31,7 +31,7 @@ router = APIRouter(prefix="/v1/feeders/{feeder_id}", tags=["control"])
     summary="Hourly control request: measurements and forecasts in, commands for the next hour out",
     responses={
         200: {"model": ControlResponse, "description": "Repeat of an answered request: the stored answer"},
-        **problem_responses(400, 401, 403, 404, 409, 413, 422),
+        **problem_responses(400, 401, 403, 404, 409, 413, 415, 422),
     },
 )
 async def create_control_request(

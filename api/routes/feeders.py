@@ -19,7 +19,7 @@ router = APIRouter(prefix="/v1/feeders", tags=["feeders"])
     status_code=status.HTTP_201_CREATED,
     response_model=FeederPublic,
     summary="Register a feeder",
-    responses=problem_responses(400, 401, 403, 409, 413, 422),
+    responses=problem_responses(400, 401, 403, 409, 413, 415, 422),
 )
 def create_feeder(body: FeederCreate, _: AdminPrincipal, service: ServiceDep) -> FeederPublic:
     return service.create_feeder(body)
@@ -55,7 +55,7 @@ def get_feeder(feeder_id: ReadableFeeder, service: ServiceDep) -> FeederPublic:
     "/{feeder_id}",
     response_model=FeederPublic,
     summary="Replace a feeder's configuration",
-    responses=problem_responses(400, 401, 403, 404, 413, 422),
+    responses=problem_responses(400, 401, 403, 404, 413, 415, 422),
 )
 def update_feeder(feeder_id: WritableFeeder, body: FeederUpdate, service: ServiceDep) -> FeederPublic:
     return service.update_feeder(feeder_id, body)

@@ -20,7 +20,7 @@ DatePath = Annotated[dt.date, Path(description="Local (standard-time) date of th
     "/{date}",
     response_model=PricesPublic,
     summary="Store the day's 24 hourly spot prices",
-    responses=problem_responses(400, 401, 403, 404, 413, 422),
+    responses=problem_responses(400, 401, 403, 404, 413, 415, 422),
 )
 def put_prices(
     feeder_id: WritableFeeder, date: DatePath, body: PricesPut, service: ServiceDep

@@ -136,7 +136,7 @@ def test_unknown_fields_and_bad_json(feeder):
     r = feeder.client.post(
         URL, content=b"{not json", headers={**feeder.h(), "content-type": "application/json"}
     )
-    assert r.status_code == 422
+    assert r.status_code == 400
     _nothing_stored(feeder)
 
 
