@@ -8,6 +8,7 @@ field names, no NaN or infinite numbers anywhere, unknown fields rejected. Model
 from __future__ import annotations
 
 import datetime as dt
+import re
 from typing import Annotated, Literal
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
@@ -15,11 +16,11 @@ from pydantic import (
     AfterValidator,
     AwareDatetime,
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     ValidationInfo,
     field_validator,
-    model_validator,
 )
 
 #: Controller step [min] (the paper's 10 minutes), steps per day and per hour.
@@ -28,10 +29,72 @@ STEPS_PER_DAY = 144
 STEPS_PER_HOUR = 6
 
 Identifier = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$", examples=["feeder-1"])]
-NonNegFloat = Annotated[float, Field(ge=0.0)]
-PosFloat = Annotated[float, Field(gt=0.0)]
-DayProfile = Annotated[list[NonNegFloat], Field(min_length=STEPS_PER_DAY, max_length=STEPS_PER_DAY)]
-HorizonSeries = Annotated[list[NonNegFloat], Field(min_length=1, max_length=STEPS_PER_DAY)]
+
+#: Bounds of the physical inputs: generous for any LV feeder, small enough for the solvers' arithmetic.
+#: Any power of a group or of the feeder [kW] lies in [-P_ABS_MAX_KW, P_ABS_MAX_KW].
+P_ABS_MAX_KW = 1e5
+#: Any energy (storage capacity, SoC, draw per step) [kWh] lies in [0, E_MAX_KWH].
+E_MAX_KWH = 1e6
+#: Spot prices [EUR/MWh] lie in [PRICE_MIN_EUR_PER_MWH, PRICE_MAX_EUR_PER_MWH].
+PRICE_MIN_EUR_PER_MWH = -1e4
+PRICE_MAX_EUR_PER_MWH = 1e5
+#: Shedding cost [EUR/kWh] (the spot-price cap per kWh) and switching penalty [EUR] caps.
+C_SHED_MAX_EUR_PER_KWH = 100.0
+C_SW_MAX_EUR = 1e4
+#: Largest member (bus) index [-].
+MEMBER_MAX = 2**31 - 1
+#: Timestamps lie in [TIME_MIN_UTC, TIME_MAX_UTC) and dates in [TIME_MIN_UTC, TIME_MAX_UTC) by their day.
+TIME_MIN_UTC = dt.datetime(1970, 1, 1, tzinfo=dt.UTC)
+TIME_MAX_UTC = dt.datetime(2200, 1, 1, tzinfo=dt.UTC)
+TIME_RANGE_TEXT = "from 1970-01-01T00:00:00Z (inclusive) to 2200-01-01T00:00:00Z (exclusive)"
+
+# JSON numbers only (booleans and strings are rejected; integers are accepted where a float is expected).
+Kw = Annotated[float, Field(strict=True, ge=-P_ABS_MAX_KW, le=P_ABS_MAX_KW)]
+NonNegKw = Annotated[float, Field(strict=True, ge=0.0, le=P_ABS_MAX_KW)]
+PosKw = Annotated[float, Field(strict=True, gt=0.0, le=P_ABS_MAX_KW)]
+NonNegKwh = Annotated[float, Field(strict=True, ge=0.0, le=E_MAX_KWH)]
+PosKwh = Annotated[float, Field(strict=True, gt=0.0, le=E_MAX_KWH)]
+PriceEurPerMwh = Annotated[float, Field(strict=True, ge=PRICE_MIN_EUR_PER_MWH, le=PRICE_MAX_EUR_PER_MWH)]
+PosSeconds = Annotated[float, Field(strict=True, gt=0.0)]
+MemberIndex = Annotated[int, Field(strict=True, ge=0, le=MEMBER_MAX)]
+DayProfileKwh = Annotated[list[NonNegKwh], Field(min_length=STEPS_PER_DAY, max_length=STEPS_PER_DAY)]
+HorizonKw = Annotated[list[NonNegKw], Field(min_length=1, max_length=STEPS_PER_DAY)]
+HorizonKwh = Annotated[list[NonNegKwh], Field(min_length=1, max_length=STEPS_PER_DAY)]
+
+_RFC3339_START = re.compile(r"^\d{4}-\d{2}-\d{2}[Tt ]\d{2}:\d{2}")
+_ISO_DATE = re.compile(r"^\d{4}-\d{2}-\d{2}$")
+
+
+def _rfc3339_text(value: object) -> object:
+    """Only an RFC 3339 string (or a ``datetime``) is a timestamp; numbers are not."""
+    if isinstance(value, dt.datetime) or (isinstance(value, str) and _RFC3339_START.match(value)):
+        return value
+    raise ValueError("must be an RFC 3339 date-time string with offset, e.g. 2026-06-01T08:00:00+01:00")
+
+
+def _time_in_range(value: dt.datetime) -> dt.datetime:
+    if not TIME_MIN_UTC <= value < TIME_MAX_UTC:
+        raise ValueError(f"must be {TIME_RANGE_TEXT}")
+    return value
+
+
+def _iso_date_text(value: object) -> object:
+    """Only an ISO 8601 ``YYYY-MM-DD`` string (or a ``date``) is a date; numbers are not."""
+    if type(value) is dt.date or (isinstance(value, str) and _ISO_DATE.match(value)):
+        return value
+    raise ValueError("must be an ISO 8601 date YYYY-MM-DD")
+
+
+def _date_in_range(value: dt.date) -> dt.date:
+    if not TIME_MIN_UTC.date() <= value < TIME_MAX_UTC.date():
+        raise ValueError("must be from 1970-01-01 to 2199-12-31")
+    return value
+
+
+#: An RFC 3339 timestamp with offset within the service's time range.
+Timestamp = Annotated[AwareDatetime, BeforeValidator(_rfc3339_text), AfterValidator(_time_in_range)]
+#: An ISO 8601 date (``YYYY-MM-DD``) from 1970-01-01 to 2199-12-31.
+IsoDate = Annotated[dt.date, BeforeValidator(_iso_date_text), AfterValidator(_date_in_range)]
 
 #: How a PV group is curtailed: ``ramp`` (continuous set-point) or ``on_off`` (switched off whole).
 PvControlKind = Literal["ramp", "on_off"]
@@ -51,7 +114,7 @@ def _full_hour(value: dt.datetime) -> dt.datetime:
     return value
 
 
-FullHour = Annotated[AwareDatetime, AfterValidator(_full_hour)]
+FullHour = Annotated[Timestamp, AfterValidator(_full_hour)]
 
 
 def iso_duration(minutes: int) -> str:
@@ -86,14 +149,14 @@ class EwhGroupConfig(ApiModel):
     """One controllable EWH group (one on/off signal for all members, paper III.B)."""
 
     group_id: Identifier
-    members: list[Annotated[int, Field(ge=0)]] = Field(default_factory=list, max_length=10_000)
-    p_rated_kw: PosFloat = Field(description="Summed rated electric power of the members [kW].")
-    soc_max_kwh: PosFloat = Field(description="Summed storage capacity [kWh].")
-    draw_profile_kwh: DayProfile = Field(
+    members: list[MemberIndex] = Field(default_factory=list, max_length=10_000)
+    p_rated_kw: PosKw = Field(description="Summed rated electric power of the members [kW].")
+    soc_max_kwh: PosKwh = Field(description="Summed storage capacity [kWh].")
+    draw_profile_kwh: DayProfileKwh = Field(
         description="Typical hot-water draw per 10-minute step over a day (144 values) [kWh]; the default "
         "draw forecast of a control request and the source of the terminal SoC requirement."
     )
-    soc_terminal_min_kwh: NonNegFloat | None = Field(
+    soc_terminal_min_kwh: NonNegKwh | None = Field(
         default=None,
         description="Minimum SoC at midnight [kWh]; default the first step of the draw profile (eq. 5).",
     )
@@ -103,8 +166,8 @@ class PvGroupConfig(ApiModel):
     """One PV group: ``ramp`` (individually controlled, continuous) or ``on_off`` (switched whole)."""
 
     group_id: Identifier
-    members: list[Annotated[int, Field(ge=0)]] = Field(default_factory=list, max_length=10_000)
-    p_rated_kw: NonNegFloat = Field(description="Summed rated power of the members [kWp].")
+    members: list[MemberIndex] = Field(default_factory=list, max_length=10_000)
+    p_rated_kw: NonNegKw = Field(description="Summed rated power of the members [kWp].")
     control: PvControlKind = "ramp"
 
 
@@ -117,10 +180,18 @@ class FeederConfig(ApiModel):
         max_length=64,
         description="IANA time zone; the controller day is the zone's standard-time day (always 144 steps).",
     )
-    p_min_kw: float = Field(description="Transformer backflow limit of eq. (1), usually negative [kW].")
-    p_max_kw: float = Field(description="Transformer peak limit of eq. (1) [kW].")
-    c_shed_eur_per_kwh: NonNegFloat = 0.342
-    c_sw_eur: NonNegFloat = Field(default=0.0, description="Penalty per switching action of one group [EUR].")
+    p_min_kw: Kw = Field(description="Transformer backflow limit of eq. (1), usually negative [kW].")
+    p_max_kw: Kw = Field(description="Transformer peak limit of eq. (1) [kW].")
+    c_shed_eur_per_kwh: float = Field(
+        default=0.342, strict=True, ge=0.0, le=C_SHED_MAX_EUR_PER_KWH, description="Cost of shed PV [EUR/kWh]"
+    )
+    c_sw_eur: float = Field(
+        default=0.0,
+        strict=True,
+        ge=0.0,
+        le=C_SW_MAX_EUR,
+        description="Penalty per switching action of one group [EUR].",
+    )
     ewh_groups: list[EwhGroupConfig] = Field(min_length=1, max_length=1000)
     pv_groups: list[PvGroupConfig] = Field(default_factory=list, max_length=1000)
 
@@ -141,13 +212,25 @@ class FeederConfig(ApiModel):
             raise ValueError(f"p_min_kw ({p_min:g}) must be < p_max_kw ({value:g})")
         return value
 
-    @model_validator(mode="after")
-    def _consistent(self) -> FeederConfig:
-        ids = [g.group_id for g in self.ewh_groups] + [g.group_id for g in self.pv_groups]
-        dup = sorted({i for i in ids if ids.count(i) > 1})
-        if dup:
-            raise ValueError(f"group ids must be unique across EWH and PV groups, repeated: {dup}")
-        return self
+    @field_validator("ewh_groups", "pv_groups")
+    @classmethod
+    def _unique_ids(
+        cls, value: list[EwhGroupConfig | PvGroupConfig], info: ValidationInfo
+    ) -> list[EwhGroupConfig | PvGroupConfig]:
+        """Group ids are unique across EWH and PV groups (the PV groups are checked against both)."""
+        ewh: list[EwhGroupConfig] = (
+            [] if info.field_name == "ewh_groups" else info.data.get("ewh_groups") or []
+        )
+        seen = {g.group_id: f"ewh_groups/{i}" for i, g in enumerate(ewh)}
+        for i, g in enumerate(value):
+            where = f"{info.field_name}/{i}"
+            if g.group_id in seen:
+                raise ValueError(
+                    f"group id {g.group_id!r} of {where} repeats {seen[g.group_id]}: group ids must be "
+                    "unique across EWH and PV groups"
+                )
+            seen[g.group_id] = where
+        return value
 
 
 class FeederCreate(FeederConfig):
@@ -181,9 +264,7 @@ class PricesPut(ApiModel):
     """The day's hourly spot prices (24 values, local standard-time hours 0..23)."""
 
     resolution: Literal["PT1H"] = "PT1H"
-    price_eur_per_mwh: list[Annotated[float, Field(ge=-10_000.0, le=100_000.0)]] = Field(
-        min_length=24, max_length=24
-    )
+    price_eur_per_mwh: list[PriceEurPerMwh] = Field(min_length=24, max_length=24)
 
 
 class PricesPublic(PricesPut):
@@ -202,36 +283,34 @@ class IntervalPeriod(ApiModel):
 
 class EwhState(ApiModel):
     group_id: Identifier
-    soc_kwh: NonNegFloat = Field(description="Measured summed SoC at the start of the hour [kWh].")
+    soc_kwh: NonNegKwh = Field(description="Measured summed SoC at the start of the hour [kWh].")
 
 
 class PvForecast(ApiModel):
     group_id: Identifier
-    p_kw: HorizonSeries = Field(description="Available PV power per 10-minute step to midnight [kW].")
+    p_kw: HorizonKw = Field(description="Available PV power per 10-minute step to midnight [kW].")
 
 
 class DrawForecast(ApiModel):
     group_id: Identifier
-    draw_kwh: HorizonSeries = Field(description="Hot-water draw per 10-minute step to midnight [kWh].")
+    draw_kwh: HorizonKwh = Field(description="Hot-water draw per 10-minute step to midnight [kWh].")
 
 
 class ControlRequestCreate(ApiModel):
     """The hourly control request: measurements at the start of the hour and forecasts to midnight."""
 
     interval_start: FullHour = Field(
-        description="Start of the hour to be commanded (a full hour, with offset)."
+        description=f"Start of the hour to be commanded (a full hour with offset), {TIME_RANGE_TEXT}."
     )
     resolution: Literal["PT10M"] = "PT10M"
-    p_transformer_measured_kw: float = Field(
-        ge=-1e6, le=1e6, description="Mean transformer power over the last hour [kW]."
-    )
+    p_transformer_measured_kw: Kw = Field(description="Mean transformer power over the last hour [kW].")
     ewh_states: list[EwhState] = Field(max_length=1000)
     pv_forecasts: list[PvForecast] = Field(default_factory=list, max_length=1000)
-    p_load_forecast_kw: HorizonSeries = Field(description="Passive-load forecast per step to midnight [kW].")
+    p_load_forecast_kw: HorizonKw = Field(description="Passive-load forecast per step to midnight [kW].")
     ewh_draw_forecasts: list[DrawForecast] | None = Field(
         default=None, max_length=1000, description="Default: the feeder's configured draw profiles."
     )
-    deadline_s: PosFloat | None = Field(
+    deadline_s: PosSeconds | None = Field(
         default=None, description="Answer deadline [s]; default the service's."
     )
     objective: Literal["dr", "no_dr"] = Field(

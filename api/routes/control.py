@@ -6,7 +6,6 @@ from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Response, status
 from fastapi.concurrency import run_in_threadpool
-from pydantic import AwareDatetime
 
 from api.answer import answer_control
 from api.deps import (
@@ -19,7 +18,14 @@ from api.deps import (
     WritableFeeder,
 )
 from api.problems import problem_responses
-from api.schemas import CommandPage, ControlRequestCreate, ControlResponse, PlanPublic
+from api.schemas import (
+    TIME_RANGE_TEXT,
+    CommandPage,
+    ControlRequestCreate,
+    ControlResponse,
+    PlanPublic,
+    Timestamp,
+)
 
 router = APIRouter(prefix="/v1/feeders/{feeder_id}", tags=["control"])
 
@@ -92,8 +98,8 @@ def get_plan(feeder_id: ReadableFeeder, service: ServiceDep) -> PlanPublic:
 def list_commands(
     feeder_id: ReadableFeeder,
     service: ServiceDep,
-    start: Annotated[AwareDatetime | None, Query(description="RFC 3339, inclusive")] = None,
-    end: Annotated[AwareDatetime | None, Query(description="RFC 3339, exclusive")] = None,
+    start: Annotated[Timestamp | None, Query(description=f"RFC 3339, inclusive; {TIME_RANGE_TEXT}")] = None,
+    end: Annotated[Timestamp | None, Query(description=f"RFC 3339, exclusive; {TIME_RANGE_TEXT}")] = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
 ) -> CommandPage:

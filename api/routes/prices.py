@@ -2,18 +2,20 @@
 
 from __future__ import annotations
 
-import datetime as dt
 from typing import Annotated
 
 from fastapi import APIRouter, Path
 
 from api.deps import ReadableFeeder, ServiceDep, WritableFeeder
 from api.problems import problem_responses
-from api.schemas import PricesPublic, PricesPut
+from api.schemas import IsoDate, PricesPublic, PricesPut
 
 router = APIRouter(prefix="/v1/feeders/{feeder_id}/prices", tags=["prices"])
 
-DatePath = Annotated[dt.date, Path(description="Local (standard-time) date of the feeder, YYYY-MM-DD.")]
+DatePath = Annotated[
+    IsoDate,
+    Path(description="Local (standard-time) date of the feeder, YYYY-MM-DD, from 1970-01-01 to 2199-12-31."),
+]
 
 
 @router.put(
