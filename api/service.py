@@ -23,7 +23,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from api import schemas as s
 from api.clock import local_standard, now_utc
-from api.convert.problem import LastAnswer, build_problem
+from api.convert.problem import LastAnswer, build_problem, check_request, horizon
 from api.convert.response import control_response, diagnostics
 from api.db import ControlRequestRow
 from api.decision import PreviousPlan, decide
@@ -181,10 +181,13 @@ class Service:
                 deadline_s=deadline_s,
             )
             answers = ControlRequestStore(session)
-            stored = None
-            if idempotency_key is not None and (stored := answers.by_key(feeder_id, idempotency_key)):
-                check_key_reuse(stored.request_sha256, digest, idempotency_key)
-            elif stored := answers.by_hour(feeder_id, start_utc):
+            by_key = answers.by_key(feeder_id, idempotency_key) if idempotency_key is not None else None
+            stored = by_key or answers.by_hour(feeder_id, start_utc)
+            if stored is None or stored.request_sha256 != digest:  # misfits are 422 before any 409
+                check_request(feeder_id, body, feeder, local, horizon(local, feeder.timezone)[1])
+            if by_key is not None and idempotency_key is not None:
+                check_key_reuse(by_key.request_sha256, digest, idempotency_key)
+            elif stored is not None:
                 check_hour_reuse(stored.request_sha256, digest, start_utc, stored.control_request_id)
             if stored is not None:  # same content, so the same hour
                 prep.replay = s.ControlResponse.model_validate_json(stored.response_json)

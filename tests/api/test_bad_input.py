@@ -264,3 +264,26 @@ def test_a_repeated_pv_group_id_names_its_field(env):
     cfg["pv_groups"][1]["group_id"] = "pv-r"
     r = env.client.post("/v1/feeders", json=cfg, headers=env.h())
     assert r.status_code == 422 and "pv_groups/1 repeats pv_groups/0" in _issues(r)["#/pv_groups"]
+
+
+# ------------------------------------------------------------------------------------------ order of checks
+def _misfit(hour: int) -> dict:
+    """A request of ``hour`` that passes the schema but not the feeder (a horizon one step short)."""
+    body = control_body(hour)
+    body["p_load_forecast_kw"] = body["p_load_forecast_kw"][:-1]
+    return body
+
+
+def test_a_misfit_for_an_answered_hour_is_422_not_409(feeder):
+    assert feeder.client.post(URL, json=control_body(8), headers=feeder.h()).status_code == 201
+    r = feeder.client.post(URL, json=_misfit(8), headers=feeder.h())
+    assert r.status_code == 422 and "#/p_load_forecast_kw" in _issues(r)
+    key = {"Idempotency-Key": "k-9"}
+    assert feeder.client.post(URL, json=control_body(9), headers=feeder.h() | key).status_code == 201
+    r = feeder.client.post(URL, json=_misfit(10), headers=feeder.h() | key)
+    assert r.status_code == 422 and "#/p_load_forecast_kw" in _issues(r)
+    r = feeder.client.post(URL, json=_misfit(7), headers=feeder.h())  # older than the last answered hour
+    assert r.status_code == 422 and "#/p_load_forecast_kw" in _issues(r)
+    # a well-formed different body still conflicts, a repeat still replays
+    assert feeder.client.post(URL, json=control_body(8, soc_kwh=11.0), headers=feeder.h()).status_code == 409
+    assert feeder.client.post(URL, json=control_body(9), headers=feeder.h() | key).status_code == 200
