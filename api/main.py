@@ -22,7 +22,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api import db
-from api.observability import Metrics, configure_logging, request_id_var
+from api.observability import UNMATCHED_ROUTE, Metrics, configure_logging, method_label, request_id_var
 from api.problems import PROBLEM_MEDIA_TYPE, ServiceError, pointer, problem_response
 from api.routes import control, feeders, health, prices
 from api.schemas import Problem
@@ -113,10 +113,11 @@ class RequestContext:
         finally:
             elapsed = time.perf_counter() - t0
             route = scope.get("route")
-            route_path = getattr(route, "path", "unmatched")
+            route_path = getattr(route, "path", UNMATCHED_ROUTE)
             method = scope.get("method", "")
-            self.metrics.requests.labels(method=method, route=route_path, status=str(status_code)).inc()
-            self.metrics.latency.labels(method=method, route=route_path).observe(elapsed)
+            label = method_label(method)
+            self.metrics.requests.labels(method=label, route=route_path, status=str(status_code)).inc()
+            self.metrics.latency.labels(method=label, route=route_path).observe(elapsed)
             if status_code >= 500:
                 self.metrics.errors.labels(kind="http_5xx").inc()
             self.logger.info(

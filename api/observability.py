@@ -13,9 +13,25 @@ request_id_var: contextvars.ContextVar[str] = contextvars.ContextVar("request_id
 
 _LATENCY_BUCKETS_S = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 
+#: HTTP methods that get their own ``method`` label; any other method is counted as ``OTHER_METHOD``.
+KNOWN_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"})
+OTHER_METHOD = "other"
+#: ``route`` label of requests that match no route (any unknown path).
+UNMATCHED_ROUTE = "unmatched"
+
+
+def method_label(method: str) -> str:
+    """The ``method`` label of a request: the method itself if it is a known one, else ``"other"``."""
+    return method if method in KNOWN_METHODS else OTHER_METHOD
+
 
 class Metrics:
-    """The service's metrics on a private registry (so several apps can live in one process)."""
+    """The service's metrics on a private registry (so several apps can live in one process).
+
+    Label values come from fixed sets (methods of :data:`KNOWN_METHODS` or ``"other"``, route
+    templates or ``"unmatched"``, the status codes the app answers with), so the number of series
+    is bounded whatever the requests.
+    """
 
     def __init__(self) -> None:
         self.registry = CollectorRegistry()
