@@ -1,8 +1,8 @@
 """FastAPI dependencies as ``Annotated`` aliases: settings, service, solver, metrics and authorisation.
 
 Authorisation: a bearer token (see :mod:`api.auth`) with scope ``read``, ``write`` or ``admin`` (ordered),
-bound to feeders. A token not bound to the feeder in the path gets 403 whether or not that feeder exists,
-so tokens cannot probe other feeders.
+bound to feeders. A token not bound to the feeder in the path (or, when registering a feeder, in the body)
+gets 403 whether or not that feeder exists, so tokens cannot probe other feeders.
 """
 
 from __future__ import annotations
@@ -80,18 +80,19 @@ AdminPrincipal = Annotated[Principal, Depends(require_scope("admin"))]
 FeederIdPath = Annotated[Identifier, Path(description="Feeder id.")]
 
 
-def _feeder_access(principal: Principal, feeder_id: str) -> str:
+def check_feeder_access(principal: Principal, feeder_id: str) -> str:
+    """``feeder_id`` if ``principal`` is bound to it; 403 otherwise, whether or not the feeder exists."""
     if not principal.may_access(feeder_id):
         raise HTTPException(status.HTTP_403_FORBIDDEN, f"this token is not bound to feeder {feeder_id!r}")
     return feeder_id
 
 
 def readable_feeder(feeder_id: FeederIdPath, principal: ReadPrincipal) -> str:
-    return _feeder_access(principal, feeder_id)
+    return check_feeder_access(principal, feeder_id)
 
 
 def writable_feeder(feeder_id: FeederIdPath, principal: WritePrincipal) -> str:
-    return _feeder_access(principal, feeder_id)
+    return check_feeder_access(principal, feeder_id)
 
 
 ReadableFeeder = Annotated[str, Depends(readable_feeder)]

@@ -7,7 +7,14 @@ from typing import Annotated
 from fastapi import APIRouter, Query, status
 
 from api.auth import ALL_FEEDERS
-from api.deps import AdminPrincipal, ReadableFeeder, ReadPrincipal, ServiceDep, WritableFeeder
+from api.deps import (
+    AdminPrincipal,
+    ReadableFeeder,
+    ReadPrincipal,
+    ServiceDep,
+    WritableFeeder,
+    check_feeder_access,
+)
 from api.problems import problem_responses
 from api.schemas import FeederCreate, FeederPage, FeederPublic, FeederUpdate
 
@@ -21,7 +28,8 @@ router = APIRouter(prefix="/v1/feeders", tags=["feeders"])
     summary="Register a feeder",
     responses=problem_responses(400, 401, 403, 409, 413, 422),
 )
-def create_feeder(body: FeederCreate, _: AdminPrincipal, service: ServiceDep) -> FeederPublic:
+def create_feeder(body: FeederCreate, principal: AdminPrincipal, service: ServiceDep) -> FeederPublic:
+    check_feeder_access(principal, body.feeder_id)
     return service.create_feeder(body)
 
 

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from tests.api.conftest import Env
+from api.auth import create_api_key
+from tests.api.conftest import Env, feeder_config
 
 
 def _series(env: Env) -> int:
@@ -26,3 +27,17 @@ def test_invented_methods_and_paths_add_no_series(env):
     assert 'method="other",route="unmatched",status="404"' in text
     assert "M7X" not in text and "BREW" not in text and "nothing-" not in text
 
+
+def test_bound_admin_key_creates_only_its_feeders(feeder):
+    c = feeder.client
+    _, bound = create_api_key(feeder.app.state.service.factory, "admin", ["f3", "f9"], "bound admin")
+    h = feeder.h(bound)
+    r = c.post("/v1/feeders", json=feeder_config("f3"), headers=h)
+    assert r.status_code == 201, r.text
+    assert c.post("/v1/feeders", json=feeder_config("f3"), headers=h).status_code == 409
+    for fid in ("f1", "f4"):  # f1 exists (another tenant's), f4 does not: the same answer
+        r = c.post("/v1/feeders", json=feeder_config(fid), headers=h)
+        assert r.status_code == 403, r.text
+        assert r.json()["detail"] == f"this token is not bound to feeder {fid!r}"
+    ids = [f["feeder_id"] for f in c.get("/v1/feeders", headers=feeder.h()).json()["items"]]
+    assert ids == ["f1", "f2", "f3"]
