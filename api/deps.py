@@ -1,4 +1,5 @@
-"""FastAPI dependencies as ``Annotated`` aliases: settings, service, solver, metrics and authorisation.
+"""FastAPI dependencies as ``Annotated`` aliases: settings, service, solver, metrics, storage health and
+authorisation.
 
 Authorisation: a bearer token (see :mod:`api.auth`) with scope ``read``, ``write`` or ``admin`` (ordered),
 bound to feeders. A token not bound to the feeder in the path (or, when registering a feeder, in the body)
@@ -19,6 +20,7 @@ from api.schemas import Identifier
 from api.service import Service
 from api.settings import Settings
 from api.solver_runner import SolveFn, SolverRunner, default_solve
+from api.store.health import StorageHealth
 
 
 def get_settings(request: Request) -> Settings:
@@ -37,6 +39,10 @@ def get_metrics(request: Request) -> Metrics:
     return request.app.state.metrics
 
 
+def get_storage(request: Request) -> StorageHealth:
+    return request.app.state.storage
+
+
 def get_solve_fn() -> SolveFn:
     """The solver entry point; tests override this dependency with stubs."""
     return default_solve
@@ -47,6 +53,7 @@ ServiceDep = Annotated[Service, Depends(get_service)]
 RunnerDep = Annotated[SolverRunner, Depends(get_runner)]
 MetricsDep = Annotated[Metrics, Depends(get_metrics)]
 SolveFnDep = Annotated[SolveFn, Depends(get_solve_fn)]
+StorageDep = Annotated[StorageHealth, Depends(get_storage)]
 
 _bearer = HTTPBearer(auto_error=False, description="API key created with `pvdr api-key create`.")
 

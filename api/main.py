@@ -1,7 +1,8 @@
 """The app factory: ``create_app(settings)`` wires settings, database, solver pool, routes and middleware.
 
-Every error leaves as RFC 9457 problem+json. Middleware (pure ASGI): a body size limit (413 before the
-body reaches any route) and request ids + access logs + request metrics.
+Every error leaves as RFC 9457 problem+json, storage failures (:mod:`api.store.health`) as 503 with
+``Retry-After``. Middleware (pure ASGI): a body size limit (413 before the body reaches any route) and
+request ids + access logs + request metrics.
 """
 
 from __future__ import annotations
@@ -18,17 +19,19 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.utils import get_openapi
+from sqlalchemy.exc import DatabaseError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api import db
 from api.observability import UNMATCHED_ROUTE, Metrics, configure_logging, method_label, request_id_var
-from api.problems import PROBLEM_MEDIA_TYPE, ServiceError, pointer, problem_response
+from api.problems import PROBLEM_MEDIA_TYPE, ServiceError, pointer, problem_response, problem_responses
 from api.routes import control, feeders, health, prices
 from api.schemas import Problem
 from api.service import Service
 from api.settings import Settings
 from api.solver_runner import SolverRunner
+from api.store.health import RETRY_AFTER_S, StorageHealth, is_storage_failure
 
 API_TITLE = "pvdr controller service"
 API_VERSION = "1.0.0"
@@ -94,6 +97,7 @@ class RequestContext:
             await self.app(scope, receive, send)
             return
         headers = dict(scope.get("headers") or [])
+        path = scope.get("path", "")
         rid_raw = headers.get(b"x-request-id", b"").decode("latin-1")
         rid = rid_raw if rid_raw and len(rid_raw) <= 64 and rid_raw.isprintable() else uuid.uuid4().hex
         token = request_id_var.set(rid)
@@ -124,7 +128,7 @@ class RequestContext:
                 "request",
                 extra={
                     "method": method,
-                    "path": scope.get("path", ""),
+                    "path": path,
                     "route": route_path,
                     "status": status_code,
                     "duration_ms": round(elapsed * 1000.0, 2),
@@ -144,7 +148,7 @@ def _validation_issues(exc: RequestValidationError) -> list[tuple[str, str]]:
     return issues
 
 
-def _install_error_handlers(app: FastAPI, logger: logging.Logger) -> None:
+def _install_error_handlers(app: FastAPI, logger: logging.Logger, storage: StorageHealth) -> None:
     @app.exception_handler(RequestValidationError)
     async def on_validation(request: Request, exc: RequestValidationError) -> Any:
         issues = _validation_issues(exc)
@@ -169,6 +173,22 @@ def _install_error_handlers(app: FastAPI, logger: logging.Logger) -> None:
     @app.exception_handler(ServiceError)
     async def on_service(request: Request, exc: ServiceError) -> Any:
         return problem_response(exc.status, exc.title, exc.detail, exc.issues, instance=request.url.path)
+
+    @app.exception_handler(DatabaseError)
+    @app.exception_handler(OSError)
+    async def on_storage(request: Request, exc: Exception) -> Any:
+        if not is_storage_failure(exc):
+            return await on_unexpected(request, exc)
+        failure = storage.record(exc)
+        request.app.state.metrics.errors.labels(kind="storage").inc()
+        logger.error("storage failure", exc_info=exc, extra={"reason": failure.reason})
+        return problem_response(
+            503,
+            "Service unavailable",
+            f"storage failure; retry in {RETRY_AFTER_S} s",
+            instance=request.url.path,
+            headers={"Retry-After": str(RETRY_AFTER_S)},
+        )
 
     @app.exception_handler(Exception)
     async def on_unexpected(request: Request, exc: Exception) -> Any:
@@ -204,6 +224,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     factory = db.make_sessionmaker(engine)
     runner = SolverRunner(settings.solver_executor, settings.solver_workers)
     metrics = Metrics()
+    storage = StorageHealth()
 
     @asynccontextmanager
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
@@ -233,9 +254,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.runner = runner
     app.state.metrics = metrics
-    for r in (health.router, feeders.router, prices.router, control.router):
-        app.include_router(r)
-    _install_error_handlers(app, logger)
+    app.state.storage = storage
+    app.include_router(health.router)
+    for r in (feeders.router, prices.router, control.router):
+        app.include_router(r, responses=problem_responses(503))
+    _install_error_handlers(app, logger, storage)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(RequestContext, metrics=metrics, logger=logger)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]

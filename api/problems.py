@@ -71,6 +71,7 @@ _DESCRIPTIONS = {
     409: "Conflict with stored state",
     413: "Request body too large",
     422: "Invalid input; `errors` holds a JSON Pointer and a message per bad field",
+    503: "Storage failure (database or disk); retry after `Retry-After` seconds",
 }
 
 

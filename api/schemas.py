@@ -367,3 +367,4 @@ class Readiness(ApiModel):
     status: Literal["ready", "not_ready"]
     database: Literal["ok", "error"]
     solver_pool: Literal["ok", "error"]
+    database_detail: str | None = None  # why the database is not ok

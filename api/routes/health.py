@@ -6,9 +6,8 @@ from typing import Literal
 
 from fastapi import APIRouter, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
-from sqlalchemy import text
 
-from api.deps import MetricsDep, ReadPrincipal, RunnerDep, ServiceDep
+from api.deps import MetricsDep, ReadPrincipal, RunnerDep, ServiceDep, StorageDep
 from api.problems import problem_responses
 from api.schemas import Health, Readiness
 
@@ -23,21 +22,21 @@ async def healthz() -> Health:
 @router.get(
     "/readyz",
     response_model=Readiness,
-    summary="Readiness: database reachable, solver pool up",
+    summary="Readiness: database writable, solver pool up",
     responses={503: {"model": Readiness, "description": "Not ready"}, **problem_responses(401, 403)},
 )
-def readyz(_: ReadPrincipal, service: ServiceDep, runner: RunnerDep, response: Response) -> Readiness:
-    try:
-        with service.factory() as session:
-            session.execute(text("SELECT 1"))
-        db: Literal["ok", "error"] = "ok"
-    except Exception:  # noqa: BLE001 - readiness reports any database failure
-        db = "error"
+def readyz(
+    _: ReadPrincipal, service: ServiceDep, storage: StorageDep, runner: RunnerDep, response: Response
+) -> Readiness:
+    db_problem = storage.problem(service.factory)
+    db: Literal["ok", "error"] = "ok" if db_problem is None else "error"
     pool: Literal["ok", "error"] = "ok" if runner.healthy() else "error"
     ready = db == "ok" and pool == "ok"
     if not ready:
         response.status_code = 503
-    return Readiness(status="ready" if ready else "not_ready", database=db, solver_pool=pool)
+    return Readiness(
+        status="ready" if ready else "not_ready", database=db, solver_pool=pool, database_detail=db_problem
+    )
 
 
 @router.get(

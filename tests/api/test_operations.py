@@ -2,8 +2,21 @@
 
 from __future__ import annotations
 
+import errno
+import sqlite3
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import httpx
+import pytest
+from sqlalchemy import event
+from sqlalchemy.engine import Engine
+from sqlalchemy.exc import DatabaseError, IntegrityError, OperationalError
+
 from api.auth import create_api_key
-from tests.api.conftest import Env, feeder_config
+from api.store.health import RETRY_AFTER_S, describe, is_storage_failure
+from api.store.prices import PriceStore
+from tests.api.conftest import DAY, PRICES, Env, feeder_config
 
 
 def _series(env: Env) -> int:
@@ -41,3 +54,88 @@ def test_bound_admin_key_creates_only_its_feeders(feeder):
         assert r.json()["detail"] == f"this token is not bound to feeder {fid!r}"
     ids = [f["feeder_id"] for f in c.get("/v1/feeders", headers=feeder.h()).json()["items"]]
     assert ids == ["f1", "f2", "f3"]
+
+
+@contextmanager
+def _query_only(engine: Engine) -> Iterator[None]:
+    """Every connection of ``engine`` refuses writes (SQLite ``PRAGMA query_only``) inside the block."""
+
+    def on_connect(dbapi_conn, _record):  # type: ignore[no-untyped-def]
+        dbapi_conn.execute("PRAGMA query_only = ON")
+
+    event.listen(engine, "connect", on_connect)
+    engine.dispose()
+    try:
+        yield
+    finally:
+        event.remove(engine, "connect", on_connect)
+        engine.dispose()
+
+
+def _assert_storage_503(r: httpx.Response) -> None:
+    assert r.status_code == 503, r.text
+    assert r.headers["content-type"].startswith("application/problem+json")
+    assert r.headers["retry-after"] == str(RETRY_AFTER_S)
+    assert r.json()["title"] == "Service unavailable"
+
+
+def test_read_only_database_is_503_and_not_ready(feeder):
+    c, h = feeder.client, feeder.h()
+    prices = {"price_eur_per_mwh": PRICES}
+    with _query_only(feeder.app.state.engine):
+        _assert_storage_503(c.put(f"/v1/feeders/f1/prices/{DAY.isoformat()}", json=prices, headers=h))
+        _assert_storage_503(c.post("/v1/feeders", json=feeder_config("f5"), headers=h))
+        assert c.get("/v1/feeders/f1", headers=h).status_code == 200  # reads still work
+        r = c.get("/readyz", headers=h)
+        assert r.status_code == 503
+        ready = r.json()
+        assert ready["status"] == "not_ready" and ready["database"] == "error"
+        assert "readonly database" in ready["database_detail"]
+    assert 'pvdr_errors_total{kind="storage"} 2.0' in c.get("/metrics", headers=h).text
+    r = c.get("/readyz", headers=h)  # writable again, but the failure is recent
+    assert r.status_code == 503 and "storage failure at " in r.json()["database_detail"]
+    feeder.app.state.storage.hold_s = 0.0
+    assert c.get("/readyz", headers=h).json() == {
+        "status": "ready",
+        "database": "ok",
+        "solver_pool": "ok",
+        "database_detail": None,
+    }
+    assert c.post("/v1/feeders", json=feeder_config("f5"), headers=h).status_code == 201
+
+
+def test_disk_full_on_write_is_503_and_not_ready(feeder, monkeypatch):
+    def disk_full(*_args: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(PriceStore, "put", disk_full)
+    r = feeder.client.put(
+        f"/v1/feeders/f1/prices/{DAY.isoformat()}", json={"price_eur_per_mwh": PRICES}, headers=feeder.h()
+    )
+    _assert_storage_503(r)
+    ready = feeder.client.get("/readyz", headers=feeder.h())
+    assert ready.status_code == 503
+    assert ready.json()["database_detail"].endswith("OSError: No space left on device")
+
+
+@pytest.mark.parametrize(
+    ("exc", "storage"),
+    [
+        (OperationalError("COMMIT", {}, sqlite3.OperationalError("database or disk is full")), True),
+        (DatabaseError("SELECT 1", {}, sqlite3.DatabaseError("database disk image is malformed")), True),
+        (OSError(errno.EIO, "Input/output error"), True),
+        (IntegrityError("INSERT", {}, sqlite3.IntegrityError("UNIQUE constraint failed")), False),
+        (ConnectionResetError(), False),
+        (TimeoutError(), False),
+        (RuntimeError("bug"), False),
+    ],
+)
+def test_storage_failures_are_told_apart(exc, storage):
+    assert is_storage_failure(exc) is storage
+
+
+def test_storage_failure_reason_has_no_sql():
+    exc = OperationalError(
+        "INSERT INTO prices VALUES (?)", ("secret",), sqlite3.OperationalError("disk I/O error")
+    )
+    assert describe(exc) == "OperationalError: disk I/O error"
