@@ -1,8 +1,9 @@
 """The app factory: ``create_app(settings)`` wires settings, database, solver pool, routes and middleware.
 
-Every error leaves as RFC 9457 problem+json, storage failures (:mod:`api.store.health`) as 503 with
-``Retry-After``. Middleware (pure ASGI): a body size limit (413 before the body reaches any route) and
-request ids + access logs + request metrics.
+Every error leaves as RFC 9457 problem+json: storage failures (:mod:`api.store.health`) as 503 with
+``Retry-After``, unhandled errors as 500 on a connection that stays open. Middleware (pure ASGI): a body
+size limit (413 before the body reaches any route) and request ids + access logs + request metrics + the
+500 of an unhandled error (logged with its request id).
 """
 
 from __future__ import annotations
@@ -85,7 +86,12 @@ class BodySizeLimit:
 
 
 class RequestContext:
-    """Request id (``X-Request-ID``, generated when absent), access log and request metrics."""
+    """Request id (``X-Request-ID``, generated when absent), access log and request metrics.
+
+    An error no handler took is logged (with the request id) and answered 500 here, so the server keeps
+    the connection open; one raised after the response started is re-raised (the server then closes the
+    connection: the client sees a truncated answer, not a wrong one).
+    """
 
     def __init__(self, app: ASGIApp, metrics: Metrics, logger: logging.Logger):
         self.app = app
@@ -103,17 +109,24 @@ class RequestContext:
         token = request_id_var.set(rid)
         t0 = time.perf_counter()
         status_code = 500
+        started = False
 
         async def send_with_id(message: Message) -> None:
-            nonlocal status_code
+            nonlocal status_code, started
             if message["type"] == "http.response.start":
-                status_code = message["status"]
+                status_code, started = message["status"], True
                 message.setdefault("headers", [])
                 message["headers"] = [*message["headers"], (b"x-request-id", rid.encode("latin-1"))]
             await send(message)
 
         try:
             await self.app(scope, receive, send_with_id)
+        except Exception:
+            self.logger.exception("unhandled error")
+            if started:
+                raise
+            resp = problem_response(500, "Internal server error", "see the service log", instance=path)
+            await resp(scope, receive, send_with_id)
         finally:
             elapsed = time.perf_counter() - t0
             route = scope.get("route")
@@ -178,7 +191,7 @@ def _install_error_handlers(app: FastAPI, logger: logging.Logger, storage: Stora
     @app.exception_handler(OSError)
     async def on_storage(request: Request, exc: Exception) -> Any:
         if not is_storage_failure(exc):
-            return await on_unexpected(request, exc)
+            raise exc  # answered 500 by RequestContext
         failure = storage.record(exc)
         request.app.state.metrics.errors.labels(kind="storage").inc()
         logger.error("storage failure", exc_info=exc, extra={"reason": failure.reason})
@@ -188,13 +201,6 @@ def _install_error_handlers(app: FastAPI, logger: logging.Logger, storage: Stora
             f"storage failure; retry in {RETRY_AFTER_S} s",
             instance=request.url.path,
             headers={"Retry-After": str(RETRY_AFTER_S)},
-        )
-
-    @app.exception_handler(Exception)
-    async def on_unexpected(request: Request, exc: Exception) -> Any:
-        logger.error("unhandled error", exc_info=(type(exc), exc, exc.__traceback__))
-        return problem_response(
-            500, "Internal server error", "see the service log", instance=request.url.path
         )
 
 

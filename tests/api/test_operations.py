@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import errno
+import io
+import json
+import logging
 import sqlite3
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -14,6 +17,8 @@ from sqlalchemy.engine import Engine
 from sqlalchemy.exc import DatabaseError, IntegrityError, OperationalError
 
 from api.auth import create_api_key
+from api.observability import JsonFormatter
+from api.service import Service
 from api.store.health import RETRY_AFTER_S, describe, is_storage_failure
 from api.store.prices import PriceStore
 from tests.api.conftest import DAY, PRICES, Env, feeder_config
@@ -139,3 +144,34 @@ def test_storage_failure_reason_has_no_sql():
         "INSERT INTO prices VALUES (?)", ("secret",), sqlite3.OperationalError("disk I/O error")
     )
     assert describe(exc) == "OperationalError: disk I/O error"
+
+
+@contextmanager
+def _json_log_lines(logger_name: str) -> Iterator[list[dict]]:
+    """The records of ``logger_name`` inside the block, as the JSON objects the service writes."""
+    stream = io.StringIO()
+    handler = logging.StreamHandler(stream)
+    handler.setFormatter(JsonFormatter())
+    logger = logging.getLogger(logger_name)
+    logger.addHandler(handler)
+    lines: list[dict] = []
+    try:
+        yield lines
+    finally:
+        logger.removeHandler(handler)
+        lines.extend(json.loads(line) for line in stream.getvalue().splitlines())
+
+
+def test_unhandled_error_is_500_logged_with_its_request_id(feeder, monkeypatch):
+    def broken(*_args: object) -> None:
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(Service, "get_plan", broken)
+    with _json_log_lines("pvdr.api") as lines:
+        r = feeder.client.get("/v1/feeders/f1/plan", headers={**feeder.h(), "X-Request-ID": "rid-500"})
+    assert r.status_code == 500 and r.headers["x-request-id"] == "rid-500"
+    assert r.headers["content-type"].startswith("application/problem+json")
+    assert r.json()["detail"] == "see the service log"
+    errors = [line for line in lines if line["level"] == "ERROR"]
+    assert [e["msg"] for e in errors] == ["unhandled error"]
+    assert errors[0]["request_id"] == "rid-500" and "RuntimeError: boom" in errors[0]["exc"]
