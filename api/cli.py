@@ -37,10 +37,11 @@ def serve(
     import uvicorn
 
     from api.main import create_app
+    from api.observability import uvicorn_log_config
 
     settings = _settings(database_url, solver_executor=solver_executor, solver_workers=solver_workers)
     app = create_app(settings)
-    uvicorn.run(app, host=host, port=port, log_level="warning", access_log=False)
+    uvicorn.run(app, host=host, port=port, log_config=uvicorn_log_config(), access_log=False)
 
 
 def db_upgrade(database_url: DbOpt = None) -> None:

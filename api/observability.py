@@ -1,4 +1,8 @@
-"""Prometheus metrics (one registry per app) and structured JSON logs with request ids."""
+"""Prometheus metrics (one registry per app) and structured JSON logs with request ids.
+
+Every line the service writes is one JSON object: the ``pvdr.api`` logger (:func:`configure_logging`) and
+uvicorn's own loggers (:func:`uvicorn_log_config`, tracebacks included) share :class:`JsonFormatter`.
+"""
 
 from __future__ import annotations
 
@@ -89,3 +93,21 @@ def configure_logging(level: str) -> logging.Logger:
         logger.addHandler(handler)
         logger.propagate = False
     return logger
+
+
+def uvicorn_log_config(level: str = "WARNING") -> dict[str, object]:
+    """``logging.config.dictConfig`` of uvicorn's loggers (``log_config`` of ``uvicorn.run``): JSON lines
+    on stderr at ``level``."""
+    return {
+        "version": 1,
+        "disable_existing_loggers": False,
+        "formatters": {"json": {"()": JsonFormatter}},
+        "handlers": {
+            "json": {"class": "logging.StreamHandler", "formatter": "json", "stream": "ext://sys.stderr"}
+        },
+        "loggers": {
+            "uvicorn": {"handlers": ["json"], "level": level, "propagate": False},
+            "uvicorn.error": {"level": level},
+            "uvicorn.access": {"level": level},
+        },
+    }

@@ -6,9 +6,13 @@ import errno
 import io
 import json
 import logging
+import socket
 import sqlite3
+import sys
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 import httpx
 import pytest
@@ -16,12 +20,15 @@ from sqlalchemy import event
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import DatabaseError, IntegrityError, OperationalError
 
-from api.auth import create_api_key
+from api.auth import create_api_key, provision_key
+from api.launch import free_port, launch_service, stop_service, wait_healthy
 from api.observability import JsonFormatter
 from api.service import Service
 from api.store.health import RETRY_AFTER_S, describe, is_storage_failure
 from api.store.prices import PriceStore
 from tests.api.conftest import DAY, PRICES, Env, feeder_config
+
+PVDR = Path(sys.executable).with_name("pvdr")
 
 
 def _series(env: Env) -> int:
@@ -175,3 +182,38 @@ def test_unhandled_error_is_500_logged_with_its_request_id(feeder, monkeypatch):
     errors = [line for line in lines if line["level"] == "ERROR"]
     assert [e["msg"] for e in errors] == ["unhandled error"]
     assert errors[0]["request_id"] == "rid-500" and "RuntimeError: boom" in errors[0]["exc"]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not PVDR.exists(), reason="pvdr entry point not installed in this environment")
+def test_pooled_client_survives_a_500_and_the_log_stays_json(tmp_path):
+    db_path = tmp_path / "svc.sqlite"
+    url = f"sqlite:///{db_path}"
+    _, token = provision_key(url, "admin", ["*"])
+    port, log = free_port(), tmp_path / "server.log"
+    proc = launch_service(port, log, (), {"PVDR_DATABASE_URL": url, "PVDR_SOLVER_EXECUTOR": "thread"})
+    try:
+        wait_healthy(f"http://127.0.0.1:{port}", proc, timeout_s=60.0)
+        h = {"Authorization": f"Bearer {token}"}
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", headers=h, timeout=10.0) as http:
+            for fid in ("f1", "f2"):
+                assert http.post("/v1/feeders", json=feeder_config(fid)).status_code == 201
+            with sqlite3.connect(db_path) as raw:  # a stored row the service cannot read: a 500
+                raw.execute("UPDATE feeders SET config_json = '{' WHERE feeder_id = 'f2'")
+            ports = []
+            for path, status in [("/v1/feeders/f1", 200), ("/v1/feeders/f2", 500), ("/v1/feeders/f1", 200)]:
+                r = http.get(path, headers={"X-Request-ID": f"rid-{len(ports)}"})
+                assert r.status_code == status, r.text
+                assert r.headers.get("connection") != "close"
+                ports.append(r.extensions["network_stream"].get_extra_info("socket").getsockname()[1])
+                time.sleep(0.2)  # a server that drops the connection has closed it by now
+            assert ports[0] == ports[1] == ports[2]  # one connection, kept open after the 500
+        with socket.create_connection(("127.0.0.1", port)) as raw_sock:  # uvicorn logs a warning
+            raw_sock.sendall(b"NOT HTTP\r\n\r\n")
+            raw_sock.recv(1024)
+    finally:
+        stop_service(proc)
+    lines = [json.loads(line) for line in log.read_text().splitlines()]  # every line is JSON
+    errors = [line for line in lines if line["msg"] == "unhandled error"]
+    assert len(errors) == 1 and errors[0]["request_id"] == "rid-1" and "JSONDecodeError" in errors[0]["exc"]
+    assert any(line["logger"].startswith("uvicorn") and line["level"] == "WARNING" for line in lines)
