@@ -71,10 +71,6 @@ class StorageHealth:
             self._last = failure
         return failure
 
-    @property
-    def last(self) -> StorageFailure | None:
-        return self._last
-
     def problem(self, factory: sessionmaker[Session]) -> str | None:
         """``None`` when the database grants a write transaction and no failure is recent; else why not."""
         try:
