@@ -1,7 +1,9 @@
 """The app factory: ``create_app(settings)`` wires settings, database, solver pool, routes and middleware.
 
-Every error leaves as RFC 9457 problem+json. Middleware (pure ASGI): a body size limit (413 before the
-body reaches any route) and request ids + access logs + request metrics.
+Every error leaves as RFC 9457 problem+json: storage failures (:mod:`api.store.health`) as 503 with
+``Retry-After``, unhandled errors as 500 on a connection that stays open. Middleware (pure ASGI): a body
+size limit (413 before the body reaches any route) and request ids + access logs + request metrics + the
+500 of an unhandled error (logged with its request id).
 """
 
 from __future__ import annotations
@@ -18,18 +20,20 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.utils import get_openapi
+from sqlalchemy.exc import DatabaseError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api import db
-from api.observability import Metrics, configure_logging, request_id_var
-from api.problems import PROBLEM_MEDIA_TYPE, ServiceError, pointer, problem_response
+from api.observability import UNMATCHED_ROUTE, Metrics, configure_logging, method_label, request_id_var
+from api.problems import PROBLEM_MEDIA_TYPE, ServiceError, pointer, problem_response, problem_responses
 from api.routes import control, feeders, health, prices
 from api.schemas import Problem
 from api.service import Service
 from api.settings import Settings
 from api.solver_runner import SolverRunner
+from api.store.health import RETRY_AFTER_S, StorageHealth, is_storage_failure
 
 API_TITLE = "pvdr controller service"
 API_VERSION = "1.0.0"
@@ -83,7 +87,12 @@ class BodySizeLimit:
 
 
 class RequestContext:
-    """Request id (``X-Request-ID``, generated when absent), access log and request metrics."""
+    """Request id (``X-Request-ID``, generated when absent), access log and request metrics.
+
+    An error no handler took is logged (with the request id) and answered 500 here, so the server keeps
+    the connection open; one raised after the response started is re-raised (the server then closes the
+    connection: the client sees a truncated answer, not a wrong one).
+    """
 
     def __init__(self, app: ASGIApp, metrics: Metrics, logger: logging.Logger):
         self.app = app
@@ -95,36 +104,45 @@ class RequestContext:
             await self.app(scope, receive, send)
             return
         headers = dict(scope.get("headers") or [])
+        path = scope.get("path", "")
         rid_raw = headers.get(b"x-request-id", b"").decode("latin-1")
         rid = rid_raw if rid_raw and len(rid_raw) <= 64 and rid_raw.isprintable() else uuid.uuid4().hex
         token = request_id_var.set(rid)
         t0 = time.perf_counter()
         status_code = 500
+        started = False
 
         async def send_with_id(message: Message) -> None:
-            nonlocal status_code
+            nonlocal status_code, started
             if message["type"] == "http.response.start":
-                status_code = message["status"]
+                status_code, started = message["status"], True
                 message.setdefault("headers", [])
                 message["headers"] = [*message["headers"], (b"x-request-id", rid.encode("latin-1"))]
             await send(message)
 
         try:
             await self.app(scope, receive, send_with_id)
+        except Exception:
+            self.logger.exception("unhandled error")
+            if started:
+                raise
+            resp = problem_response(500, "Internal server error", "see the service log", instance=path)
+            await resp(scope, receive, send_with_id)
         finally:
             elapsed = time.perf_counter() - t0
             route = scope.get("route")
-            route_path = getattr(route, "path", "unmatched")
+            route_path = getattr(route, "path", UNMATCHED_ROUTE)
             method = scope.get("method", "")
-            self.metrics.requests.labels(method=method, route=route_path, status=str(status_code)).inc()
-            self.metrics.latency.labels(method=method, route=route_path).observe(elapsed)
+            label = method_label(method)
+            self.metrics.requests.labels(method=label, route=route_path, status=str(status_code)).inc()
+            self.metrics.latency.labels(method=label, route=route_path).observe(elapsed)
             if status_code >= 500:
                 self.metrics.errors.labels(kind="http_5xx").inc()
             self.logger.info(
                 "request",
                 extra={
                     "method": method,
-                    "path": scope.get("path", ""),
+                    "path": path,
                     "route": route_path,
                     "status": status_code,
                     "duration_ms": round(elapsed * 1000.0, 2),
@@ -179,7 +197,7 @@ def _allowed_methods(request: Request) -> str:
     )
 
 
-def _install_error_handlers(app: FastAPI, logger: logging.Logger) -> None:
+def _install_error_handlers(app: FastAPI, logger: logging.Logger, storage: StorageHealth) -> None:
     @app.exception_handler(RequestValidationError)
     async def on_validation(request: Request, exc: RequestValidationError) -> Any:
         body_problem = await _body_problem(request, exc)
@@ -211,11 +229,20 @@ def _install_error_handlers(app: FastAPI, logger: logging.Logger) -> None:
     async def on_service(request: Request, exc: ServiceError) -> Any:
         return problem_response(exc.status, exc.title, exc.detail, exc.issues, instance=request.url.path)
 
-    @app.exception_handler(Exception)
-    async def on_unexpected(request: Request, exc: Exception) -> Any:
-        logger.error("unhandled error", exc_info=(type(exc), exc, exc.__traceback__))
+    @app.exception_handler(DatabaseError)
+    @app.exception_handler(OSError)
+    async def on_storage(request: Request, exc: Exception) -> Any:
+        if not is_storage_failure(exc):
+            raise exc  # answered 500 by RequestContext
+        failure = storage.record(exc)
+        request.app.state.metrics.errors.labels(kind="storage").inc()
+        logger.error("storage failure", exc_info=exc, extra={"reason": failure.reason})
         return problem_response(
-            500, "Internal server error", "see the service log", instance=request.url.path
+            503,
+            "Service unavailable",
+            f"storage failure; retry in {RETRY_AFTER_S} s",
+            instance=request.url.path,
+            headers={"Retry-After": str(RETRY_AFTER_S)},
         )
 
 
@@ -245,6 +272,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     factory = db.make_sessionmaker(engine)
     runner = SolverRunner(settings.solver_executor, settings.solver_workers)
     metrics = Metrics()
+    storage = StorageHealth()
 
     @asynccontextmanager
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
@@ -274,9 +302,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.runner = runner
     app.state.metrics = metrics
-    for r in (health.router, feeders.router, prices.router, control.router):
-        app.include_router(r)
-    _install_error_handlers(app, logger)
+    app.state.storage = storage
+    app.include_router(health.router)
+    for r in (feeders.router, prices.router, control.router):
+        app.include_router(r, responses=problem_responses(503))
+    _install_error_handlers(app, logger, storage)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(RequestContext, metrics=metrics, logger=logger)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]

@@ -1,4 +1,8 @@
-"""Prometheus metrics (one registry per app) and structured JSON logs with request ids."""
+"""Prometheus metrics (one registry per app) and structured JSON logs with request ids.
+
+Every line the service writes is one JSON object: the ``pvdr.api`` logger (:func:`configure_logging`) and
+uvicorn's own loggers (:func:`uvicorn_log_config`, tracebacks included) share :class:`JsonFormatter`.
+"""
 
 from __future__ import annotations
 
@@ -13,9 +17,25 @@ request_id_var: contextvars.ContextVar[str] = contextvars.ContextVar("request_id
 
 _LATENCY_BUCKETS_S = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 
+#: HTTP methods that get their own ``method`` label; any other method is counted as ``OTHER_METHOD``.
+KNOWN_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"})
+OTHER_METHOD = "other"
+#: ``route`` label of requests that match no route (any unknown path).
+UNMATCHED_ROUTE = "unmatched"
+
+
+def method_label(method: str) -> str:
+    """The ``method`` label of a request: the method itself if it is a known one, else ``"other"``."""
+    return method if method in KNOWN_METHODS else OTHER_METHOD
+
 
 class Metrics:
-    """The service's metrics on a private registry (so several apps can live in one process)."""
+    """The service's metrics on a private registry (so several apps can live in one process).
+
+    Label values come from fixed sets (methods of :data:`KNOWN_METHODS` or ``"other"``, route
+    templates or ``"unmatched"``, the status codes the app answers with), so the number of series
+    is bounded whatever the requests.
+    """
 
     def __init__(self) -> None:
         self.registry = CollectorRegistry()
@@ -73,3 +93,21 @@ def configure_logging(level: str) -> logging.Logger:
         logger.addHandler(handler)
         logger.propagate = False
     return logger
+
+
+def uvicorn_log_config(level: str = "WARNING") -> dict[str, object]:
+    """``logging.config.dictConfig`` of uvicorn's loggers (``log_config`` of ``uvicorn.run``): JSON lines
+    on stderr at ``level``."""
+    return {
+        "version": 1,
+        "disable_existing_loggers": False,
+        "formatters": {"json": {"()": JsonFormatter}},
+        "handlers": {
+            "json": {"class": "logging.StreamHandler", "formatter": "json", "stream": "ext://sys.stderr"}
+        },
+        "loggers": {
+            "uvicorn": {"handlers": ["json"], "level": level, "propagate": False},
+            "uvicorn.error": {"level": level},
+            "uvicorn.access": {"level": level},
+        },
+    }

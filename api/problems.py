@@ -72,6 +72,7 @@ _DESCRIPTIONS = {
     413: "Request body too large",
     415: "Body not declared as application/json",
     422: "Invalid input; `errors` holds a JSON Pointer and a message per bad field",
+    503: "Storage failure (database or disk); retry after `Retry-After` seconds",
 }
 
 
