@@ -360,10 +360,17 @@ class CommandPage(Page):
 
 
 class Health(ApiModel):
-    status: Literal["ok"] = "ok"
+    """Liveness: ``error`` (503) when the solver pool has been down for longer than the service can mend."""
+
+    status: Literal["ok", "error"] = "ok"
 
 
 class Readiness(ApiModel):
+    """Readiness: ``solver_pool`` is ``ok`` when the pool can take work now."""
+
     status: Literal["ready", "not_ready"]
     database: Literal["ok", "error"]
     solver_pool: Literal["ok", "error"]
+    solver_pool_restarts: int = Field(
+        default=0, ge=0, description="Solver pools replaced because a worker died, since the start."
+    )

@@ -3,14 +3,21 @@
 The solver's time limit is set inside the worker from the wall-clock deadline left when the job actually
 starts (queueing time counts). If the wait itself runs out (a solver that ignores its limit, a saturated
 pool) the caller gets ``status="timeout"`` and falls back; the stray job finishes in the background.
+
+A process pool whose worker dies (killed by the kernel's OOM killer, a solver crash) is broken for good in
+:mod:`concurrent.futures`: the runner replaces it with a fresh, warmed pool, from a supervisor thread as
+soon as the break is seen and from :meth:`SolverRunner.run` when a job meets it. The jobs of the broken
+pool end with ``status="error"`` and their callers fall back.
 """
 
 from __future__ import annotations
 
 import asyncio
 import concurrent.futures as cf
+import logging
 import multiprocessing
 import os
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -23,6 +30,14 @@ SolveFn = Callable[[ControlProblem, SolverOptions], SolveResult]
 
 #: Below this time budget the solver is not started at all [s].
 MIN_SOLVER_TIME_S = 0.05
+
+#: How often the supervisor thread looks for a broken process pool [s].
+SUPERVISE_POLL_S = 0.2
+
+#: How long the pool may stay unable to take work before the service reports itself not live [s].
+LIVENESS_GRACE_S = 30.0
+
+_log = logging.getLogger("pvdr.api")
 
 
 def default_solve(problem: ControlProblem, options: SolverOptions) -> SolveResult:
@@ -79,53 +94,170 @@ class RunOutcome:
     error: str | None = None
 
 
-class SolverRunner:
-    """A pool of solver workers shared by all requests of one app."""
+def _broken(pool: cf.Executor) -> bool:
+    """Whether ``pool`` refuses work because one of its workers died."""
+    return bool(getattr(pool, "_broken", False))
 
-    def __init__(self, kind: str = "thread", workers: int = 2):
+
+class SolverRunner:
+    """A pool of solver workers shared by all requests of one app.
+
+    Parameters
+    ----------
+    kind : ``"process"`` (a spawn process pool, watched by a supervisor thread) or ``"thread"``.
+    workers : size of the pool [-].
+    liveness_grace_s : how long the pool may be unable to take work before :meth:`live` is ``False`` [s].
+    supervise_poll_s : how often the supervisor thread looks for a broken process pool [s].
+
+    Attributes
+    ----------
+    restarts : pools replaced because a worker died, since the runner was made [-].
+    """
+
+    def __init__(
+        self,
+        kind: str = "thread",
+        workers: int = 2,
+        liveness_grace_s: float = LIVENESS_GRACE_S,
+        supervise_poll_s: float = SUPERVISE_POLL_S,
+    ):
         self.kind = kind
         self.workers = workers
+        self.liveness_grace_s = liveness_grace_s
+        self.supervise_poll_s = supervise_poll_s
+        self.restarts = 0
         self._pool: cf.Executor | None = None
+        self._lock = threading.Lock()
+        self._supervisor: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._down_since: float | None = None  # time.monotonic() since the pool cannot be opened [s]
+
+    def _make_pool(self) -> cf.Executor:
+        """A new pool; a process pool has its workers spawned and warming up."""
+        if self.kind != "process":
+            return cf.ThreadPoolExecutor(max_workers=self.workers, thread_name_prefix="pvdr-solve")
+        pool = cf.ProcessPoolExecutor(
+            max_workers=self.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_worker,
+        )
+        try:
+            for _ in range(self.workers):
+                pool.submit(_warm)
+        except (OSError, cf.BrokenExecutor):
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        return pool
+
+    def _open(self) -> None:
+        """Open a pool (the caller holds the lock); on failure remember since when none could be opened."""
+        try:
+            self._pool = self._make_pool()
+        except (OSError, cf.BrokenExecutor) as exc:
+            if self._down_since is None:
+                self._down_since = time.monotonic()
+                _log.error("solver pool cannot be started: %s", exc)
+            return
+        self._down_since = None
+
+    def _replace(self, broken: cf.Executor) -> cf.Executor | None:
+        """Replace ``broken`` by a new pool unless that happened already; return the pool now open."""
+        with self._lock:
+            if self._pool is broken:
+                self._pool = None
+                broken.shutdown(wait=False, cancel_futures=True)
+                self.restarts += 1
+                _log.warning("solver worker died: solver pool replaced (%d so far)", self.restarts)
+                self._open()
+            return self._pool
+
+    def _supervise(self, stop: threading.Event) -> None:
+        """Replace a broken pool, or retry opening one, every ``supervise_poll_s`` until ``stop``."""
+        while not stop.wait(self.supervise_poll_s):
+            pool = self._pool
+            if pool is not None and _broken(pool):
+                self._replace(pool)
+            elif pool is None:
+                with self._lock:
+                    if self._pool is None and not stop.is_set():
+                        self._open()
 
     def start(self) -> None:
-        if self._pool is not None:
-            return
-        if self.kind == "process":
-            ctx = multiprocessing.get_context("spawn")
-            self._pool = cf.ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=ctx, initializer=_init_worker
-            )
-            for _ in range(self.workers):
-                self._pool.submit(_warm)
-        else:
-            self._pool = cf.ThreadPoolExecutor(max_workers=self.workers, thread_name_prefix="pvdr-solve")
+        """Open the pool and, for a process pool, start its supervisor; a no-op when running."""
+        with self._lock:
+            if self._pool is None:
+                self._open()
+            if self.kind == "process" and self._supervisor is None:
+                self._stop = threading.Event()
+                self._supervisor = threading.Thread(
+                    target=self._supervise, args=(self._stop,), name="pvdr-pool-supervisor", daemon=True
+                )
+                self._supervisor.start()
 
     def healthy(self) -> bool:
-        return self._pool is not None and not getattr(self._pool, "_broken", False)
+        """Whether the pool can take work now (open, and no worker of it died)."""
+        pool = self._pool
+        return pool is not None and not _broken(pool)
+
+    def live(self) -> bool:
+        """``False`` when no pool could be opened for longer than ``liveness_grace_s``, or the supervisor
+        thread of a started process pool has ended: states the runner does not leave by itself."""
+        if self._supervisor is not None and not self._supervisor.is_alive():
+            return False
+        down = self._down_since
+        return down is None or time.monotonic() - down <= self.liveness_grace_s
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            self._pool = None
+        self._stop.set()
+        with self._lock:
+            pool, self._pool = self._pool, None
+            self._supervisor = None
+            self._down_since = None
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+    def _submit(
+        self, solve_fn: SolveFn, problem: ControlProblem, options: SolverOptions, deadline_wall_s: float
+    ) -> tuple[cf.Executor, cf.Future[tuple[SolveResult | None, float, float]]]:
+        """Submit :func:`run_in_worker` to the open pool, replacing a pool found broken once.
+
+        Raises ``RuntimeError`` (no pool open), :class:`concurrent.futures.BrokenExecutor` or ``OSError``.
+        """
+        pool = self._pool
+        for attempt in (1, 2):
+            if pool is None:
+                raise RuntimeError("no solver pool is open")
+            try:
+                return pool, pool.submit(run_in_worker, solve_fn, problem, options, deadline_wall_s)
+            except (cf.BrokenExecutor, OSError):
+                if attempt == 2:
+                    raise
+                pool = self._replace(pool)
+        raise AssertionError("unreachable")
 
     async def run(
         self, solve_fn: SolveFn, problem: ControlProblem, options: SolverOptions, wait_s: float
     ) -> RunOutcome:
-        """Solve within ``wait_s`` [s] from now."""
+        """Solve within ``wait_s`` [s] from now; a failure of any kind is an outcome, never an exception."""
         if wait_s < MIN_SOLVER_TIME_S:
             return RunOutcome("skipped", None, 0.0, 0.0)
-        self.start()
-        assert self._pool is not None
         t0 = time.monotonic()
-        fut = self._pool.submit(run_in_worker, solve_fn, problem, options, time.time() + wait_s)
+        deadline_wall_s = time.time() + wait_s
+        self.start()
         try:
-            result, limit_s, elapsed_s = await asyncio.wait_for(asyncio.wrap_future(fut), timeout=wait_s)
+            pool, fut = self._submit(solve_fn, problem, options, deadline_wall_s)
+        except (cf.BrokenExecutor, OSError, RuntimeError) as exc:
+            return RunOutcome("error", None, wait_s, time.monotonic() - t0, f"solver pool unavailable: {exc}")
+        try:
+            result, limit_s, elapsed_s = await asyncio.wait_for(
+                asyncio.wrap_future(fut), timeout=max(0.0, wait_s - (time.monotonic() - t0))
+            )
         except TimeoutError:
             return RunOutcome("timeout", None, wait_s, time.monotonic() - t0)
-        except cf.BrokenExecutor as exc:  # a worker died (e.g. a solver crash): start a fresh pool
-            self.close()
-            self.start()
-            return RunOutcome("error", None, wait_s, time.monotonic() - t0, f"solver pool broken: {exc}")
+        except cf.BrokenExecutor as exc:  # its worker died (killed, solver crash): a new pool takes over
+            self._replace(pool)
+            error = f"solver worker died ({exc}); the solver pool was restarted"
+            return RunOutcome("error", None, wait_s, time.monotonic() - t0, error)
         except Exception as exc:  # noqa: BLE001 - any solver failure becomes a fallback, never a 500
             return RunOutcome("error", None, wait_s, time.monotonic() - t0, f"{type(exc).__name__}: {exc}")
         if result is None:

@@ -1,4 +1,4 @@
-"""Liveness (no auth), readiness and Prometheus metrics."""
+"""Liveness (no auth; 503 when the solver pool stays down), readiness and Prometheus metrics."""
 
 from __future__ import annotations
 
@@ -15,9 +15,17 @@ from api.schemas import Health, Readiness
 router = APIRouter(tags=["health"])
 
 
-@router.get("/healthz", response_model=Health, summary="Liveness: the process answers")
-async def healthz() -> Health:
-    return Health()
+@router.get(
+    "/healthz",
+    response_model=Health,
+    summary="Liveness: the process answers and its solver pool is not down for good",
+    responses={503: {"model": Health, "description": "Not live: restart the service"}},
+)
+async def healthz(runner: RunnerDep, response: Response) -> Health:
+    if runner.live():
+        return Health()
+    response.status_code = 503
+    return Health(status="error")
 
 
 @router.get(
@@ -37,7 +45,12 @@ def readyz(_: ReadPrincipal, service: ServiceDep, runner: RunnerDep, response: R
     ready = db == "ok" and pool == "ok"
     if not ready:
         response.status_code = 503
-    return Readiness(status="ready" if ready else "not_ready", database=db, solver_pool=pool)
+    return Readiness(
+        status="ready" if ready else "not_ready",
+        database=db,
+        solver_pool=pool,
+        solver_pool_restarts=runner.restarts,
+    )
 
 
 @router.get(

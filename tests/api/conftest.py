@@ -147,10 +147,9 @@ def env(tmp_path) -> Iterator[Env]:
         yield Env(app, client, admin, tokens)
 
 
-@pytest.fixture
-def feeder(env: Env) -> Env:
-    """``env`` with feeders f1 and f2 registered and the day's prices stored for both."""
-    for fid in ("f1", "f2"):
+def register_feeders(env: Env, feeder_ids: tuple[str, ...] = ("f1", "f2")) -> Env:
+    """Register the feeders ``feeder_ids`` and store the day's prices for each; ``env`` back."""
+    for fid in feeder_ids:
         r = env.client.post("/v1/feeders", json=feeder_config(fid), headers=env.h())
         assert r.status_code == 201, r.text
         r = env.client.put(
@@ -160,8 +159,26 @@ def feeder(env: Env) -> Env:
     return env
 
 
+@pytest.fixture
+def feeder(env: Env) -> Env:
+    """``env`` with feeders f1 and f2 registered and the day's prices stored for both."""
+    return register_feeders(env)
+
+
 def die(problem: ControlProblem, options: SolverOptions) -> SolveResult:
     """A solver whose worker process dies on the spot."""
     import os
 
     os._exit(3)
+
+
+def report_pid_then_stall(pid_path: str, problem: ControlProblem, options: SolverOptions) -> SolveResult:
+    """A solver that writes its process id to ``pid_path`` and then hangs for two minutes (bind the path
+    with :func:`functools.partial`; the result is picklable, so it runs in a process pool)."""
+    import os
+    import time
+    from pathlib import Path
+
+    Path(pid_path).write_text(str(os.getpid()))
+    time.sleep(120.0)
+    return quick_solve(problem, options)

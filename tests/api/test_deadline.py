@@ -169,8 +169,8 @@ def test_process_pool_solves_and_recovers_from_a_dead_worker(tmp_path):
         ok = asyncio.run(runner.run(quick_solve, _problem(), SolverOptions(), 30.0))
         assert ok.status == "ok" and ok.result.schedule is not None
         dead = asyncio.run(runner.run(die, _problem(), SolverOptions(), 30.0))
-        assert dead.status == "error" and "broken" in dead.error
+        assert dead.status == "error" and "solver worker died" in dead.error
         again = asyncio.run(runner.run(quick_solve, _problem(), SolverOptions(), 30.0))
-        assert again.status == "ok" and runner.healthy()
+        assert again.status == "ok" and runner.healthy() and runner.restarts == 1
     finally:
         runner.close()
