@@ -7,7 +7,9 @@ pool) the caller gets ``status="timeout"`` and falls back; the stray job finishe
 A process pool whose worker dies (killed by the kernel's OOM killer, a solver crash) is broken for good in
 :mod:`concurrent.futures`: the runner replaces it with a fresh, warmed pool, from a supervisor thread as
 soon as the break is seen and from :meth:`SolverRunner.run` when a job meets it. The jobs of the broken
-pool end with ``status="error"`` and their callers fall back.
+pool end with ``status="error"`` and their callers fall back. Each worker watches the service process
+that started it and exits when that process is gone, so no solver outlives the service, also when the
+service is SIGKILLed.
 """
 
 from __future__ import annotations
@@ -31,6 +33,12 @@ SolveFn = Callable[[ControlProblem, SolverOptions], SolveResult]
 #: Below this time budget the solver is not started at all [s].
 MIN_SOLVER_TIME_S = 0.05
 
+#: How often a worker checks that the service process that started it still runs [s].
+PARENT_POLL_S = 0.5
+
+#: Exit code of a worker that ends because the service process is gone [-].
+ORPHAN_EXIT_CODE = 70
+
 #: How often the supervisor thread looks for a broken process pool [s].
 SUPERVISE_POLL_S = 0.2
 
@@ -51,7 +59,26 @@ def default_solve(problem: ControlProblem, options: SolverOptions) -> SolveResul
 WORKER_NICENESS = 5
 
 
-def _init_worker() -> None:
+def watch_parent(parent_pid: int, poll_s: float = PARENT_POLL_S) -> threading.Thread:
+    """Start a daemon thread that ends this process once ``parent_pid`` is no longer its parent.
+
+    A process whose parent dies is re-parented (to init or a subreaper), so ``os.getppid()`` changes
+    however the parent ended, SIGKILL included. The check runs every ``poll_s`` [s]; the exit is
+    ``os._exit(ORPHAN_EXIT_CODE)``, without cleanup, as the parent that would collect results is gone.
+    """
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(ORPHAN_EXIT_CODE)
+
+    thread = threading.Thread(target=watch, name="pvdr-parent-watch", daemon=True)
+    thread.start()
+    return thread
+
+
+def _init_worker(parent_pid: int) -> None:
+    watch_parent(parent_pid)
     try:
         os.nice(WORKER_NICENESS)
     except OSError:  # not permitted on this platform: run at normal priority
@@ -140,6 +167,7 @@ class SolverRunner:
             max_workers=self.workers,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_init_worker,
+            initargs=(os.getpid(),),
         )
         try:
             for _ in range(self.workers):

@@ -18,17 +18,24 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import httpx
 import psutil
 import pytest
 from fastapi.testclient import TestClient
 
-from api.auth import create_api_key
+from api.auth import create_api_key, provision_key
+from api.client import ControllerClient
 from api.deps import get_solve_fn
+from api.launch import free_port, kill_service, launch_service, wait_healthy
 from api.main import create_app
+from api.schemas import ControlRequestCreate, FeederCreate
 from api.solver_runner import SolverRunner
 from tests.api.conftest import (
+    DAY,
+    PRICES,
     Env,
     control_body,
+    feeder_config,
     make_settings,
     quick_solve,
     register_feeders,
@@ -172,3 +179,39 @@ def test_liveness_fails_while_no_pool_can_be_opened_and_recovers_after(tmp_path,
         _until(lambda: env.client.get("/healthz").status_code == 200, "healthz reports the pool back")
         _until(lambda: _readiness(env)[0] == 200, "readyz reports the pool back")
         assert _control(env, 9)["decision_source"] == "optimal"
+
+
+def _gone(proc: psutil.Process) -> bool:
+    try:
+        return not proc.is_running() or proc.status() == psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return True
+
+
+@pytest.mark.skipif(not PVDR.exists(), reason="pvdr entry point not installed in this environment")
+def test_solver_workers_end_with_a_sigkilled_service(tmp_path):
+    url = f"sqlite:///{tmp_path / 'svc.sqlite'}"
+    _, token = provision_key(url, "admin", ["*"])
+    port = free_port()
+    log = tmp_path / "server.log"
+    env = {"PVDR_DATABASE_URL": url, "PVDR_SOLVER_EXECUTOR": "process", "PVDR_SOLVER_WORKERS": "2"}
+    proc = launch_service(port, log, (), env)
+    children: list[psutil.Process] = []
+    try:
+        wait_healthy(f"http://127.0.0.1:{port}", proc, timeout_s=WAIT_S)
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=WAIT_S) as http:
+            client = ControllerClient(http, token)
+            client.register_feeder(FeederCreate.model_validate(feeder_config("f1")))
+            client.put_prices("f1", DAY, PRICES)
+            body = control_body(8) | {"deadline_s": DEADLINE_S}
+            client.control("f1", ControlRequestCreate.model_validate(body))
+        children = psutil.Process(proc.pid).children(recursive=True)
+        assert children, "the service started no solver worker"
+        os.kill(proc.pid, signal.SIGKILL)  # the service alone, as the OOM killer would
+        proc.wait(WAIT_S)
+        _until(lambda: all(_gone(c) for c in children), "every solver worker ended", timeout_s=30.0)
+    finally:
+        kill_service(proc)
+        for child in children:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                child.kill()
