@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import datetime as dt
 import math
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from api.auth import create_api_key
+from api.auth import create_api_key, provision_key
 from api.deps import get_solve_fn
+from api.launch import free_port
 from api.main import create_app
 from api.settings import Settings
 from controller.fallback import safe_rule, schedule_costs
@@ -163,6 +166,20 @@ def register_feeders(env: Env, feeder_ids: tuple[str, ...] = ("f1", "f2")) -> En
 def feeder(env: Env) -> Env:
     """``env`` with feeders f1 and f2 registered and the day's prices stored for both."""
     return register_feeders(env)
+
+
+#: The ``pvdr`` entry point next to this interpreter; tests that start ``pvdr serve`` need it.
+PVDR = Path(sys.executable).with_name("pvdr")
+needs_pvdr = pytest.mark.skipif(
+    not PVDR.exists(), reason="pvdr entry point not installed in this environment"
+)
+
+
+def service_files(tmp_path: Path) -> tuple[str, str, int, Path]:
+    """What a ``pvdr serve`` subprocess needs: ``(database URL, admin token in it, free port, log file)``."""
+    url = f"sqlite:///{tmp_path / 'svc.sqlite'}"
+    _, token = provision_key(url, "admin", ["*"])
+    return url, token, free_port(), tmp_path / "server.log"
 
 
 def die(problem: ControlProblem, options: SolverOptions) -> SolveResult:

@@ -12,7 +12,6 @@ import contextlib
 import functools
 import os
 import signal
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -23,10 +22,10 @@ import psutil
 import pytest
 from fastapi.testclient import TestClient
 
-from api.auth import create_api_key, provision_key
+from api.auth import create_api_key
 from api.client import ControllerClient
 from api.deps import get_solve_fn
-from api.launch import free_port, kill_service, launch_service, wait_healthy
+from api.launch import kill_service, launch_service, wait_healthy
 from api.main import create_app
 from api.schemas import ControlRequestCreate, FeederCreate
 from api.solver_runner import SolverRunner
@@ -37,9 +36,11 @@ from tests.api.conftest import (
     control_body,
     feeder_config,
     make_settings,
+    needs_pvdr,
     quick_solve,
     register_feeders,
     report_pid_then_stall,
+    service_files,
 )
 
 pytestmark = pytest.mark.slow
@@ -49,7 +50,6 @@ URL = "/v1/feeders/f1/control-requests"
 DEADLINE_S = 30.0
 #: How long a poll waits for a state the service reaches by itself [s].
 WAIT_S = 60.0
-PVDR = Path(sys.executable).with_name("pvdr")
 
 
 def _until(cond: Callable[[], bool], what: str, timeout_s: float = WAIT_S) -> None:
@@ -188,12 +188,9 @@ def _gone(proc: psutil.Process) -> bool:
         return True
 
 
-@pytest.mark.skipif(not PVDR.exists(), reason="pvdr entry point not installed in this environment")
+@needs_pvdr
 def test_solver_workers_end_with_a_sigkilled_service(tmp_path):
-    url = f"sqlite:///{tmp_path / 'svc.sqlite'}"
-    _, token = provision_key(url, "admin", ["*"])
-    port = free_port()
-    log = tmp_path / "server.log"
+    url, token, port, log = service_files(tmp_path)
     env = {"PVDR_DATABASE_URL": url, "PVDR_SOLVER_EXECUTOR": "process", "PVDR_SOLVER_WORKERS": "2"}
     proc = launch_service(port, log, (), env)
     children: list[psutil.Process] = []

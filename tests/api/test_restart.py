@@ -3,20 +3,16 @@
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import httpx
 import pytest
 
-from api.auth import provision_key
 from api.client import ControllerClient
 from api.errors import ConflictError
 from api.launch import free_port, kill_service, launch_service, wait_healthy
 from api.schemas import ControlRequestCreate, FeederCreate
-from tests.api.conftest import DAY, PRICES, control_body, feeder_config
-
-PVDR = Path(sys.executable).with_name("pvdr")
+from tests.api.conftest import DAY, PRICES, control_body, feeder_config, needs_pvdr, service_files
 
 
 def _start(url: str, port: int, log: Path) -> subprocess.Popen[bytes]:
@@ -31,12 +27,9 @@ def _start(url: str, port: int, log: Path) -> subprocess.Popen[bytes]:
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not PVDR.exists(), reason="pvdr entry point not installed in this environment")
+@needs_pvdr
 def test_sigkill_between_two_hours_resumes_from_stored_state(tmp_path):
-    url = f"sqlite:///{tmp_path / 'svc.sqlite'}"
-    _, token = provision_key(url, "admin", ["*"])
-    port = free_port()
-    log = tmp_path / "server.log"
+    url, token, port, log = service_files(tmp_path)
     proc = _start(url, port, log)
     try:
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0) as http:
