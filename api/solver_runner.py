@@ -138,7 +138,8 @@ class SolverRunner:
 
     Attributes
     ----------
-    restarts : pools replaced because a worker died, since the runner was made [-].
+    restarts : broken pools replaced (a worker died, or none could be spawned), since the runner was made
+        [-].
     """
 
     def __init__(
@@ -195,7 +196,7 @@ class SolverRunner:
                 self._pool = None
                 broken.shutdown(wait=False, cancel_futures=True)
                 self.restarts += 1
-                _log.warning("solver worker died: solver pool replaced (%d so far)", self.restarts)
+                _log.warning("solver pool broken (a worker died): replaced (%d so far)", self.restarts)
                 self._open()
             return self._pool
 
@@ -236,6 +237,7 @@ class SolverRunner:
         return down is None or time.monotonic() - down <= self.liveness_grace_s
 
     def close(self) -> None:
+        """Stop the supervisor and shut the pool down without waiting for running jobs."""
         self._stop.set()
         with self._lock:
             pool, self._pool = self._pool, None
@@ -283,8 +285,10 @@ class SolverRunner:
         except TimeoutError:
             return RunOutcome("timeout", None, wait_s, time.monotonic() - t0)
         except cf.BrokenExecutor as exc:  # its worker died (killed, solver crash): a new pool takes over
-            self._replace(pool)
-            error = f"solver worker died ({exc}); the solver pool was restarted"
+            replaced = self._replace(pool) is not None
+            error = f"solver worker died ({exc}); " + (
+                "the solver pool was restarted" if replaced else "no new solver pool could be started"
+            )
             return RunOutcome("error", None, wait_s, time.monotonic() - t0, error)
         except Exception as exc:  # noqa: BLE001 - any solver failure becomes a fallback, never a 500
             return RunOutcome("error", None, wait_s, time.monotonic() - t0, f"{type(exc).__name__}: {exc}")
