@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import datetime as dt
 import math
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from api.auth import create_api_key
+from api.auth import create_api_key, provision_key
 from api.deps import get_solve_fn
+from api.launch import free_port
 from api.main import create_app
 from api.settings import Settings
 from controller.fallback import safe_rule, schedule_costs
@@ -147,10 +150,9 @@ def env(tmp_path) -> Iterator[Env]:
         yield Env(app, client, admin, tokens)
 
 
-@pytest.fixture
-def feeder(env: Env) -> Env:
-    """``env`` with feeders f1 and f2 registered and the day's prices stored for both."""
-    for fid in ("f1", "f2"):
+def register_feeders(env: Env, feeder_ids: tuple[str, ...] = ("f1", "f2")) -> Env:
+    """Register the feeders ``feeder_ids`` and store the day's prices for each; ``env`` back."""
+    for fid in feeder_ids:
         r = env.client.post("/v1/feeders", json=feeder_config(fid), headers=env.h())
         assert r.status_code == 201, r.text
         r = env.client.put(
@@ -160,8 +162,40 @@ def feeder(env: Env) -> Env:
     return env
 
 
+@pytest.fixture
+def feeder(env: Env) -> Env:
+    """``env`` with feeders f1 and f2 registered and the day's prices stored for both."""
+    return register_feeders(env)
+
+
+#: The ``pvdr`` entry point next to this interpreter; tests that start ``pvdr serve`` need it.
+PVDR = Path(sys.executable).with_name("pvdr")
+needs_pvdr = pytest.mark.skipif(
+    not PVDR.exists(), reason="pvdr entry point not installed in this environment"
+)
+
+
+def service_files(tmp_path: Path) -> tuple[str, str, int, Path]:
+    """What a ``pvdr serve`` subprocess needs: ``(database URL, admin token in it, free port, log file)``."""
+    url = f"sqlite:///{tmp_path / 'svc.sqlite'}"
+    _, token = provision_key(url, "admin", ["*"])
+    return url, token, free_port(), tmp_path / "server.log"
+
+
 def die(problem: ControlProblem, options: SolverOptions) -> SolveResult:
     """A solver whose worker process dies on the spot."""
     import os
 
     os._exit(3)
+
+
+def report_pid_then_stall(pid_path: str, problem: ControlProblem, options: SolverOptions) -> SolveResult:
+    """A solver that writes its process id to ``pid_path`` and then hangs for two minutes (bind the path
+    with :func:`functools.partial`; the result is picklable, so it runs in a process pool)."""
+    import os
+    import time
+    from pathlib import Path
+
+    Path(pid_path).write_text(str(os.getpid()))
+    time.sleep(120.0)
+    return quick_solve(problem, options)

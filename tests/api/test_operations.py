@@ -112,6 +112,7 @@ def test_read_only_database_is_503_and_not_ready(feeder):
         "database": "ok",
         "solver_pool": "ok",
         "database_detail": None,
+        "solver_pool_restarts": 0,
     }
     assert c.post("/v1/feeders", json=feeder_config("f5"), headers=h).status_code == 201
 
