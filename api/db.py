@@ -117,6 +117,8 @@ class ApiKeyRow(Base):
     feeders_json: Mapped[str] = mapped_column(Text)
     created_at: Mapped[dt.datetime] = mapped_column(UtcDateTime)
     revoked: Mapped[bool] = mapped_column(Boolean, default=False)
+    expires_at: Mapped[dt.datetime | None] = mapped_column(UtcDateTime, nullable=True)  # None: never
+    revoked_at: Mapped[dt.datetime | None] = mapped_column(UtcDateTime, nullable=True)
 
 
 def make_engine(url: str) -> Engine:
