@@ -447,3 +447,45 @@ class Readiness(ApiModel):
     database: Literal["ok", "error"]
     solver_pool: Literal["ok", "error"]
     database_detail: str | None = None  # why the database is not ok
+
+
+# ---------------------------------------------------------------------------------------------- API keys
+#: Scopes of an API key, ordered: each includes the ones before it.
+Scope = Literal["read", "write", "admin"]
+#: A feeder id a key is bound to, or ``*`` (every feeder).
+KeyFeeder = Annotated[str, Field(pattern=r"^(\*|[A-Za-z0-9][A-Za-z0-9_.-]{0,63})$", examples=["feeder-1"])]
+
+
+class ApiKeyCreate(ApiModel):
+    """A new API key: its scope, the feeders it is bound to, a label and an optional expiry."""
+
+    scope: Scope
+    feeders: list[KeyFeeder] = Field(min_length=1, max_length=1000)
+    name: str = Field(default="", max_length=200)
+    expires_at: Timestamp | None = Field(
+        default=None,
+        description=f"When the key stops working (in the future, {TIME_RANGE_TEXT}); none: never.",
+    )
+
+
+class ApiKeyPublic(ApiModel):
+    """A stored API key as the API shows it: never its token or the token's digest."""
+
+    key_id: str
+    scope: Scope
+    feeders: list[KeyFeeder]
+    name: str
+    created_at: AwareDatetime
+    expires_at: AwareDatetime | None = None
+    revoked: bool
+    revoked_at: AwareDatetime | None = None
+
+
+class ApiKeyCreated(ApiKeyPublic):
+    """A key just created, with its bearer token: shown this once, never stored."""
+
+    token: str
+
+
+class ApiKeyPage(Page):
+    items: list[ApiKeyPublic]
