@@ -28,7 +28,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from api import db
 from api.observability import UNMATCHED_ROUTE, Metrics, configure_logging, method_label, request_id_var
 from api.problems import PROBLEM_MEDIA_TYPE, ServiceError, pointer, problem_response, problem_responses
-from api.routes import control, feeders, health, prices
+from api.routes import control, feeders, health, keys, prices
 from api.schemas import Problem
 from api.service import Service
 from api.settings import Settings
@@ -304,7 +304,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.metrics = metrics
     app.state.storage = storage
     app.include_router(health.router)
-    for r in (feeders.router, prices.router, control.router):
+    for r in (feeders.router, prices.router, control.router, keys.router):
         app.include_router(r, responses=problem_responses(503))
     _install_error_handlers(app, logger, storage)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)

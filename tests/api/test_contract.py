@@ -137,3 +137,21 @@ def test_client_sends_rfc3339_with_offsets():
     client.list_commands("f1", start=dt.datetime(2026, 6, 1, 8, tzinfo=dt.UTC))
     assert sent[0].url.params["start"] == "2026-06-01T08:00:00+00:00"
     contract.check_request(sent[0])
+
+
+def test_api_key_routes_within_the_contract(checked):
+    env, seen = checked
+    c, h = env.client, env.h()
+    created = c.post(
+        "/v1/api-keys",
+        json={"scope": "write", "feeders": ["f1"], "name": "ops", "expires_at": "2100-01-01T00:00:00Z"},
+        headers=h,
+    )
+    assert created.status_code == 201
+    assert c.get("/v1/api-keys", params={"limit": 2}, headers=h).json()["next_offset"] == 2
+    key_id = created.json()["key_id"]
+    assert c.post(f"/v1/api-keys/{key_id}/revoke", headers=h).json()["revoked"] is True
+    assert c.post("/v1/api-keys/0123456789abcdef/revoke", headers=h).status_code == 404
+    bound = env.h(env.tokens["f1_write"])
+    assert c.get("/v1/api-keys", headers=bound).status_code == 403
+    assert seen["responses"] == seen["requests"] == 5
