@@ -29,6 +29,7 @@ from api import db
 from api.observability import UNMATCHED_ROUTE, Metrics, configure_logging, method_label, request_id_var
 from api.problems import PROBLEM_MEDIA_TYPE, ServiceError, pointer, problem_response, problem_responses
 from api.routes import control, feeders, health, prices
+from api.routes.contract import SCOPE_EXTENSION
 from api.schemas import Problem
 from api.service import Service
 from api.settings import Settings
@@ -246,6 +247,33 @@ def _install_error_handlers(app: FastAPI, logger: logging.Logger, storage: Stora
         )
 
 
+_BEARER_TEXT = (
+    "API key `pvdr_<key_id>_<secret>` (created with `pvdr api-key create`), sent as "
+    "`Authorization: Bearer <token>`. A key has one scope, `read < write < admin` (a higher scope "
+    "includes the lower ones), and is bound to feeder ids (`*`: every feeder). Each operation names the "
+    "scope it needs in its security requirement and in `x-required-scope`."
+)
+_TAGS = [
+    {"name": "health", "description": "Liveness, readiness and metrics."},
+    {"name": "feeders", "description": "Register, read, list and replace feeder configurations."},
+    {"name": "prices", "description": "The day's hourly spot prices of a feeder [EUR/MWh]."},
+    {"name": "control", "description": "Hourly control requests, the current plan, the command audit log."},
+]
+
+
+def _document_security(doc: dict[str, Any]) -> None:
+    """Each operation's bearer requirement names its scope (``x-required-scope``); tags described."""
+    schemes = doc.setdefault("components", {}).setdefault("securitySchemes", {})
+    for name, scheme in schemes.items():
+        if scheme.get("scheme") == "bearer":
+            scheme["description"] = _BEARER_TEXT
+            for ops in doc.get("paths", {}).values():
+                for op in ops.values():
+                    if SCOPE_EXTENSION in op:
+                        op["security"] = [{name: [op[SCOPE_EXTENSION]]}]
+    doc["tags"] = _TAGS
+
+
 def _openapi(app: FastAPI) -> dict[str, Any]:
     """OpenAPI 3.1 with the problem+json schema in place of FastAPI's default validation error."""
     if app.openapi_schema:
@@ -258,6 +286,7 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
     comps["Problem"] = problem_schema
     for name in ("HTTPValidationError", "ValidationError"):
         comps.pop(name, None)
+    _document_security(doc)
     app.openapi_schema = doc
     return doc
 
@@ -290,6 +319,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Hourly MPC dispatch of electric water heaters and PV curtailment for LV feeders "
         "(Li, Borsche & Andersson). Errors are RFC 9457 problem+json.",
         lifespan=lifespan,
+        generate_unique_id_function=lambda route: route.name,
     )
     app.state.settings = settings
     app.state.engine = engine

@@ -8,6 +8,7 @@ field names, no NaN or infinite numbers anywhere, unknown fields rejected. Model
 from __future__ import annotations
 
 import datetime as dt
+import math
 import re
 from typing import Annotated, Literal
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
@@ -22,6 +23,7 @@ from pydantic import (
     ValidationInfo,
     field_validator,
 )
+from pydantic.json_schema import JsonDict, JsonValue
 
 #: Controller step [min] (the paper's 10 minutes), steps per day and per hour.
 STEP_MIN = 10
@@ -29,6 +31,10 @@ STEPS_PER_DAY = 144
 STEPS_PER_HOUR = 6
 
 Identifier = Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$", examples=["feeder-1"])]
+#: The id of an EWH group, of a PV group, of either (an :data:`Identifier`, unique across a feeder's groups).
+EwhGroupId = Annotated[Identifier, Field(examples=["ewh-1"])]
+PvGroupId = Annotated[Identifier, Field(examples=["pv-1"])]
+GroupId = Annotated[Identifier, Field(examples=["ewh-1", "pv-1"])]
 
 #: Bounds of the physical inputs: generous for any LV feeder, small enough for the solvers' arithmetic.
 #: Any power of a group or of the feeder [kW] lies in [-P_ABS_MAX_KW, P_ABS_MAX_KW].
@@ -123,6 +129,180 @@ def iso_duration(minutes: int) -> str:
     return "PT" + (f"{h}H" if h else "") + (f"{m}M" if m or not h else "")
 
 
+# ---------------------------------------------------------------------------------------------- examples
+# One consistent day of feeder-1 (Europe/Zurich, standard time UTC+01:00): the OpenAPI examples, each of
+# which the service accepts in this order (register, prices, the 08:00 request).
+EXAMPLE_DAY = "2026-06-01"
+#: Length rule of a series to midnight: ``steps_per_day - steps_per_hour * h`` values at hour ``h`` (the
+#: local standard-time hour of ``interval_start``), as an OpenAPI extension for clients.
+HORIZON_LENGTH_RULE: JsonDict = {
+    "steps_per_day": STEPS_PER_DAY,
+    "steps_per_hour": STEPS_PER_HOUR,
+    "hour_of": "interval_start",
+}
+HORIZON_TEXT = (
+    f"exactly {STEPS_PER_DAY} - {STEPS_PER_HOUR}h values, one per 10-minute step from interval_start to "
+    "the feeder's local standard-time midnight, h being the local standard-time hour of interval_start "
+    "(144 at 00:00, 96 at 08:00, 6 at 23:00); any other length is 422"
+)
+
+
+def _day_shape(steps: range, first: int, last: int) -> list[float]:
+    """A half sine over the steps ``first`` .. ``last`` of the day, 0 outside [-]."""
+    return [
+        max(0.0, math.sin(math.pi * (k - first) / (last - first))) if first <= k <= last else 0.0
+        for k in steps
+    ]
+
+
+def _draw_profile_kwh(scale: float) -> list[JsonValue]:
+    """Hot-water draw of a group per step [kWh]: morning (06:00-09:00) and evening (18:00-21:00) peaks."""
+    return [round(scale * (0.4 if 36 <= k < 54 else 0.3 if 108 <= k < 126 else 0.05), 3) for k in range(144)]
+
+
+EXAMPLE_FEEDER_CONFIG: JsonDict = {
+    "name": "Dorfstrasse substation, LV feeder 1",
+    "timezone": "Europe/Zurich",
+    "p_min_kw": -60.0,
+    "p_max_kw": 220.0,
+    "c_shed_eur_per_kwh": 0.342,
+    "c_sw_eur": 0.01,
+    "ewh_groups": [
+        {
+            "group_id": "ewh-1",
+            "members": [3, 7, 12],
+            "p_rated_kw": 13.5,
+            "soc_max_kwh": 30.0,
+            "draw_profile_kwh": _draw_profile_kwh(1.0),
+        },
+        {
+            "group_id": "ewh-2",
+            "members": [4, 9, 15],
+            "p_rated_kw": 9.0,
+            "soc_max_kwh": 20.0,
+            "draw_profile_kwh": _draw_profile_kwh(0.7),
+            "soc_terminal_min_kwh": 4.0,
+        },
+    ],
+    "pv_groups": [
+        {"group_id": "pv-1", "members": [3, 4, 7, 9], "p_rated_kw": 40.0, "control": "ramp"},
+        {"group_id": "pv-2", "members": [12, 15], "p_rated_kw": 25.0, "control": "on_off"},
+    ],
+}
+EXAMPLE_FEEDER: JsonDict = {"feeder_id": "feeder-1", **EXAMPLE_FEEDER_CONFIG}
+EXAMPLE_PRICES: JsonDict = {
+    "resolution": "PT1H",
+    "price_eur_per_mwh": [
+        78.2, 72.5, 69.8, 68.1, 70.4, 79.9, 96.3, 112.7, 98.4, 71.2, 42.5, 18.3,
+        6.9, 4.1, 12.6, 35.8, 68.9, 104.2, 131.5, 142.8, 121.4, 101.7, 92.3, 84.6,
+    ],
+}  # fmt: skip
+_STEPS_FROM_8 = range(8 * STEPS_PER_HOUR, STEPS_PER_DAY)
+EXAMPLE_CONTROL_REQUEST: JsonDict = {
+    "interval_start": f"{EXAMPLE_DAY}T08:00:00+01:00",
+    "resolution": "PT10M",
+    "p_transformer_measured_kw": 18.4,
+    "ewh_states": [{"group_id": "ewh-1", "soc_kwh": 17.5}, {"group_id": "ewh-2", "soc_kwh": 11.2}],
+    "pv_forecasts": [
+        {"group_id": g, "p_kw": [round(0.9 * p_kw * x, 2) for x in _day_shape(_STEPS_FROM_8, 36, 120)]}
+        for g, p_kw in (("pv-1", 40.0), ("pv-2", 25.0))
+    ],
+    "p_load_forecast_kw": [round(12.0 + 6.0 * x, 2) for x in _day_shape(_STEPS_FROM_8, 96, 138)],
+    "deadline_s": 10.0,
+    "objective": "dr",
+}
+
+_OFF6: list[JsonValue] = [False] * 6
+_NULL6: list[JsonValue] = [None] * 6
+_HOUR_23: JsonDict = {"start": f"{EXAMPLE_DAY}T23:00:00+01:00", "duration": "PT1H"}
+#: The answer to the 23:00 request of the example day (ewh-2 below its terminal SoC heats in the last
+#: two steps; no PV at night).
+EXAMPLE_PLAN: JsonDict = {
+    "feeder_id": "feeder-1",
+    "control_request_id": "46f7d150be1849e19e55b416da0b8dd3",
+    "interval_period": _HOUR_23,
+    "resolution": "PT10M",
+    "start_step": 138,
+    "n_steps": 6,
+    "ewh": [
+        {
+            "group_id": "ewh-1",
+            "on_before": False,
+            "on": _OFF6,
+            "soc_kwh": [21.3, 21.25, 21.2, 21.15, 21.1, 21.05, 21.0],
+        },
+        {
+            "group_id": "ewh-2",
+            "on_before": False,
+            "on": [False, False, False, False, True, True],
+            "soc_kwh": [2.1, 2.065, 2.03, 1.995, 1.96, 3.425, 4.89],
+        },
+    ],
+    "pv": [
+        {"group_id": "pv-1", "control": "ramp", "shed_kw": [0.0] * 6, "setpoint_kw": _NULL6},
+        {"group_id": "pv-2", "control": "on_off", "shed_kw": [0.0] * 6, "setpoint_kw": _NULL6},
+    ],
+    "p_transformer_kw": [12.0, 12.0, 12.0, 12.0, 21.0, 21.0],
+}
+EXAMPLE_CONTROL_RESPONSE: JsonDict = {
+    "control_request_id": EXAMPLE_PLAN["control_request_id"],
+    "feeder_id": "feeder-1",
+    "interval_start": _HOUR_23["start"],
+    "created_at": f"{EXAMPLE_DAY}T22:00:00.437Z",
+    "commands": {
+        "interval_period": _HOUR_23,
+        "resolution": "PT10M",
+        "ewh": [
+            {"group_id": "ewh-1", "on": _OFF6},
+            {"group_id": "ewh-2", "on": [False, False, False, False, True, True]},
+        ],
+        "pv": [
+            {"group_id": "pv-1", "control": "ramp", "setpoint_kw": _NULL6, "off": _OFF6},
+            {"group_id": "pv-2", "control": "on_off", "setpoint_kw": _NULL6, "off": _OFF6},
+        ],
+    },
+    "plan": EXAMPLE_PLAN,
+    "diagnostics": {
+        "status": "optimal",
+        "decision_source": "optimal",
+        "fallback_used": False,
+        "termination": "dp: transformer limits not binding",
+        "route": "fast",
+        "mip_gap": 0.0,
+        "objective_eur": 0.2638,
+        "spot_cost_eur": 0.2538,
+        "shed_cost_eur": 0.0,
+        "switching_cost_eur": 0.01,
+        "slack_penalty_eur": 0.0,
+        "solve_time_s": 0.436,
+        "solver_time_limit_s": 6.133,
+        "deadline_s": 10.0,
+        "violations": [],
+        "warnings": [],
+    },
+}
+_STORED_AT = f"{EXAMPLE_DAY}T04:12:09Z"
+EXAMPLE_FEEDER_PUBLIC: JsonDict = {
+    **EXAMPLE_FEEDER,
+    "config_version": 1,
+    "created_at": _STORED_AT,
+    "updated_at": _STORED_AT,
+}
+EXAMPLE_COMMAND_RECORD: JsonDict = {
+    "command_id": 1297,
+    "feeder_id": "feeder-1",
+    "control_request_id": EXAMPLE_PLAN["control_request_id"],
+    "issued_at": EXAMPLE_CONTROL_RESPONSE["created_at"],
+    "interval_period": {"start": f"{EXAMPLE_DAY}T23:40:00+01:00", "duration": "PT10M"},
+    "group_kind": "ewh",
+    "group_id": "ewh-2",
+    "ewh_on": True,
+    "pv_setpoint_kw": None,
+    "pv_off": None,
+    "decision_source": "optimal",
+}
+
+
 # ---------------------------------------------------------------------------------------------- problems
 class ProblemIssue(ApiModel):
     """One bad field: where (JSON Pointer into the request, RFC 6901) and what is wrong."""
@@ -148,7 +328,7 @@ class Problem(ApiModel):
 class EwhGroupConfig(ApiModel):
     """One controllable EWH group (one on/off signal for all members, paper III.B)."""
 
-    group_id: Identifier
+    group_id: EwhGroupId
     members: list[MemberIndex] = Field(default_factory=list, max_length=10_000)
     p_rated_kw: PosKw = Field(description="Summed rated electric power of the members [kW].")
     soc_max_kwh: PosKwh = Field(description="Summed storage capacity [kWh].")
@@ -165,7 +345,7 @@ class EwhGroupConfig(ApiModel):
 class PvGroupConfig(ApiModel):
     """One PV group: ``ramp`` (individually controlled, continuous) or ``on_off`` (switched whole)."""
 
-    group_id: Identifier
+    group_id: PvGroupId
     members: list[MemberIndex] = Field(default_factory=list, max_length=10_000)
     p_rated_kw: NonNegKw = Field(description="Summed rated power of the members [kWp].")
     control: PvControlKind = "ramp"
@@ -180,8 +360,16 @@ class FeederConfig(ApiModel):
         max_length=64,
         description="IANA time zone; the controller day is the zone's standard-time day (always 144 steps).",
     )
-    p_min_kw: Kw = Field(description="Transformer backflow limit of eq. (1), usually negative [kW].")
-    p_max_kw: Kw = Field(description="Transformer peak limit of eq. (1) [kW].")
+    p_min_kw: Kw = Field(
+        description="Transformer backflow limit of eq. (1), usually negative [kW]; must be < p_max_kw (422 "
+        "at #/p_max_kw otherwise).",
+        json_schema_extra={"x-rule": "p_min_kw < p_max_kw"},
+    )
+    p_max_kw: Kw = Field(
+        description="Transformer peak limit of eq. (1) [kW]; must be > p_min_kw (422 at #/p_max_kw "
+        "otherwise).",
+        json_schema_extra={"x-rule": "p_min_kw < p_max_kw"},
+    )
     c_shed_eur_per_kwh: float = Field(
         default=0.342, strict=True, ge=0.0, le=C_SHED_MAX_EUR_PER_KWH, description="Cost of shed PV [EUR/kWh]"
     )
@@ -192,8 +380,18 @@ class FeederConfig(ApiModel):
         le=C_SW_MAX_EUR,
         description="Penalty per switching action of one group [EUR].",
     )
-    ewh_groups: list[EwhGroupConfig] = Field(min_length=1, max_length=1000)
-    pv_groups: list[PvGroupConfig] = Field(default_factory=list, max_length=1000)
+    ewh_groups: list[EwhGroupConfig] = Field(
+        min_length=1,
+        max_length=1000,
+        description="The EWH groups (at least one); group ids are unique across EWH and PV groups.",
+        json_schema_extra={"x-rule": "group_id unique across ewh_groups and pv_groups"},
+    )
+    pv_groups: list[PvGroupConfig] = Field(
+        default_factory=list,
+        max_length=1000,
+        description="The PV groups; group ids are unique across EWH and PV groups.",
+        json_schema_extra={"x-rule": "group_id unique across ewh_groups and pv_groups"},
+    )
 
     @field_validator("timezone")
     @classmethod
@@ -234,14 +432,24 @@ class FeederConfig(ApiModel):
 
 
 class FeederCreate(FeederConfig):
+    """A feeder to register: its id and configuration."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [EXAMPLE_FEEDER]})
+
     feeder_id: Identifier
 
 
 class FeederUpdate(FeederConfig):
     """Full replacement of a feeder's configuration (PUT)."""
 
+    model_config = ConfigDict(json_schema_extra={"examples": [{**EXAMPLE_FEEDER_CONFIG, "c_sw_eur": 0.02}]})
+
 
 class FeederPublic(FeederConfig):
+    """A registered feeder: its id, configuration and version."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [EXAMPLE_FEEDER_PUBLIC]})
+
     feeder_id: Identifier
     config_version: int = Field(ge=1, description="Incremented by every update.")
     created_at: AwareDatetime
@@ -256,6 +464,14 @@ class Page(ApiModel):
 
 
 class FeederPage(Page):
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {"items": [EXAMPLE_FEEDER_PUBLIC], "total": 1, "limit": 100, "offset": 0, "next_offset": None}
+            ]
+        }
+    )
+
     items: list[FeederPublic]
 
 
@@ -263,11 +479,25 @@ class FeederPage(Page):
 class PricesPut(ApiModel):
     """The day's hourly spot prices (24 values, local standard-time hours 0..23)."""
 
+    model_config = ConfigDict(json_schema_extra={"examples": [EXAMPLE_PRICES]})
+
     resolution: Literal["PT1H"] = "PT1H"
-    price_eur_per_mwh: list[PriceEurPerMwh] = Field(min_length=24, max_length=24)
+    price_eur_per_mwh: list[PriceEurPerMwh] = Field(
+        min_length=24,
+        max_length=24,
+        description="Spot price of each hour 0..23 of the feeder's local standard-time day [EUR/MWh].",
+    )
 
 
 class PricesPublic(PricesPut):
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {**EXAMPLE_PRICES, "feeder_id": "feeder-1", "date": EXAMPLE_DAY, "updated_at": _STORED_AT}
+            ]
+        }
+    )
+
     feeder_id: Identifier
     date: dt.date
     updated_at: AwareDatetime
@@ -282,36 +512,73 @@ class IntervalPeriod(ApiModel):
 
 
 class EwhState(ApiModel):
-    group_id: Identifier
-    soc_kwh: NonNegKwh = Field(description="Measured summed SoC at the start of the hour [kWh].")
+    group_id: EwhGroupId
+    soc_kwh: NonNegKwh = Field(
+        description="Measured summed SoC at the start of the hour [kWh]; at most the group's soc_max_kwh "
+        "(422 otherwise).",
+        json_schema_extra={"x-rule": "soc_kwh <= soc_max_kwh of the group"},
+    )
 
 
 class PvForecast(ApiModel):
-    group_id: Identifier
-    p_kw: HorizonKw = Field(description="Available PV power per 10-minute step to midnight [kW].")
+    group_id: PvGroupId
+    p_kw: HorizonKw = Field(
+        description=f"Available PV power per 10-minute step [kW]: {HORIZON_TEXT}.",
+        json_schema_extra={"x-length": HORIZON_LENGTH_RULE},
+    )
 
 
 class DrawForecast(ApiModel):
-    group_id: Identifier
-    draw_kwh: HorizonKwh = Field(description="Hot-water draw per 10-minute step to midnight [kWh].")
+    group_id: EwhGroupId
+    draw_kwh: HorizonKwh = Field(
+        description=f"Hot-water draw per 10-minute step [kWh]: {HORIZON_TEXT}.",
+        json_schema_extra={"x-length": HORIZON_LENGTH_RULE},
+    )
 
 
 class ControlRequestCreate(ApiModel):
     """The hourly control request: measurements at the start of the hour and forecasts to midnight."""
 
+    model_config = ConfigDict(json_schema_extra={"examples": [EXAMPLE_CONTROL_REQUEST]})
+
     interval_start: FullHour = Field(
-        description=f"Start of the hour to be commanded (a full hour with offset), {TIME_RANGE_TEXT}."
+        description="Start of the hour to be commanded: RFC 3339 with offset, a full hour of the feeder's "
+        "local standard time (the zone's offset without DST, e.g. 2026-06-01T08:00:00+01:00 or "
+        "2026-06-01T07:00:00Z for Europe/Zurich); a full UTC hour that is not a full local standard-time "
+        f"hour (+05:30 zones) is 422. Valid {TIME_RANGE_TEXT}. Its local standard-time date selects "
+        "the day's prices and its hour h the length 144 - 6h of every series.",
+        json_schema_extra={"x-rule": "full hour of the feeder's local standard time"},
     )
     resolution: Literal["PT10M"] = "PT10M"
     p_transformer_measured_kw: Kw = Field(description="Mean transformer power over the last hour [kW].")
-    ewh_states: list[EwhState] = Field(max_length=1000)
-    pv_forecasts: list[PvForecast] = Field(default_factory=list, max_length=1000)
-    p_load_forecast_kw: HorizonKw = Field(description="Passive-load forecast per step to midnight [kW].")
+    ewh_states: list[EwhState] = Field(
+        max_length=1000,
+        description="The measured SoC of every EWH group of the feeder, each group once (a missing, "
+        "unknown or repeated group is 422).",
+        json_schema_extra={"x-rule": "every EWH group of the feeder exactly once"},
+    )
+    pv_forecasts: list[PvForecast] = Field(
+        default_factory=list,
+        max_length=1000,
+        description="The forecast of every PV group of the feeder, each group once (a missing, unknown or "
+        "repeated group is 422).",
+        json_schema_extra={"x-rule": "every PV group of the feeder exactly once"},
+    )
+    p_load_forecast_kw: HorizonKw = Field(
+        description=f"Passive-load forecast per 10-minute step [kW]: {HORIZON_TEXT}.",
+        json_schema_extra={"x-length": HORIZON_LENGTH_RULE},
+    )
     ewh_draw_forecasts: list[DrawForecast] | None = Field(
-        default=None, max_length=1000, description="Default: the feeder's configured draw profiles."
+        default=None,
+        max_length=1000,
+        description="Draw forecasts of some or all EWH groups (an unknown group is 422); a group not listed "
+        "draws its configured profile from the hour on.",
     )
     deadline_s: PosSeconds | None = Field(
-        default=None, description="Answer deadline [s]; default the service's."
+        default=None,
+        description="Answer deadline [s]; default the service's PVDR_DEADLINE_DEFAULT_S (5 s); at most its "
+        "PVDR_DEADLINE_MAX_S (60 s unless configured otherwise; 422 above). Not part of the content hash.",
+        json_schema_extra={"x-maximum-setting": "PVDR_DEADLINE_MAX_S"},
     )
     objective: Literal["dr", "no_dr"] = Field(
         default="dr",
@@ -321,12 +588,12 @@ class ControlRequestCreate(ApiModel):
 
 
 class EwhCommand(ApiModel):
-    group_id: Identifier
+    group_id: EwhGroupId
     on: list[bool] = Field(description="On/off per 10-minute step of the commanded hour.")
 
 
 class PvCommand(ApiModel):
-    group_id: Identifier
+    group_id: PvGroupId
     control: PvControlKind
     setpoint_kw: list[float | None] = Field(
         description="Maximum output per step [kW]; null = not curtailed, 0 for a group switched off."
@@ -342,14 +609,14 @@ class CommandSet(ApiModel):
 
 
 class EwhPlan(ApiModel):
-    group_id: Identifier
+    group_id: EwhGroupId
     on_before: bool = Field(description="State during the step before the horizon (from the stored plan).")
     on: list[bool]
     soc_kwh: list[float] = Field(description="Planned SoC at the start of each step and at midnight [kWh].")
 
 
 class PvPlan(ApiModel):
-    group_id: Identifier
+    group_id: PvGroupId
     control: PvControlKind
     shed_kw: list[float]
     setpoint_kw: list[float | None]
@@ -357,6 +624,8 @@ class PvPlan(ApiModel):
 
 class PlanPublic(ApiModel):
     """The whole plan to midnight produced by one control request."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [EXAMPLE_PLAN]})
 
     feeder_id: Identifier
     control_request_id: str
@@ -408,6 +677,10 @@ class Diagnostics(ApiModel):
 
 
 class ControlResponse(ApiModel):
+    """The answer to a control request: the hour's commands, the plan to midnight, diagnostics."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [EXAMPLE_CONTROL_RESPONSE]})
+
     control_request_id: str
     feeder_id: Identifier
     interval_start: AwareDatetime
@@ -421,13 +694,15 @@ class ControlResponse(ApiModel):
 class CommandRecord(ApiModel):
     """One command issued for one group and one 10-minute step."""
 
+    model_config = ConfigDict(json_schema_extra={"examples": [EXAMPLE_COMMAND_RECORD]})
+
     command_id: int
     feeder_id: Identifier
     control_request_id: str
     issued_at: AwareDatetime
     interval_period: IntervalPeriod
     group_kind: GroupKind
-    group_id: Identifier
+    group_id: GroupId
     ewh_on: bool | None = None
     pv_setpoint_kw: float | None = None
     pv_off: bool | None = None
@@ -435,6 +710,20 @@ class CommandRecord(ApiModel):
 
 
 class CommandPage(Page):
+    model_config = ConfigDict(
+        json_schema_extra={
+            "examples": [
+                {
+                    "items": [EXAMPLE_COMMAND_RECORD],
+                    "total": 48,
+                    "limit": 1,
+                    "offset": 47,
+                    "next_offset": None,
+                }
+            ]
+        }
+    )
+
     items: list[CommandRecord]
 
 

@@ -15,18 +15,46 @@ from api.deps import (
     WritableFeeder,
     check_feeder_access,
 )
-from api.problems import problem_responses
+from api.routes.contract import FEEDER_403, FEEDER_PATH_422, operation
 from api.schemas import FeederCreate, FeederPage, FeederPublic, FeederUpdate
 
 router = APIRouter(prefix="/v1/feeders", tags=["feeders"])
+
+_CONFIG_422 = (
+    "Invalid configuration: a field of the wrong type or out of its bounds, an unknown field, an unknown "
+    "IANA `timezone`, `p_min_kw >= p_max_kw`, a `draw_profile_kwh` not of 144 values, no EWH group, or a "
+    "group id repeated across `ewh_groups` and `pv_groups`."
+)
+_CONFIG_TEXT = (
+    "EWH groups (members, summed `p_rated_kw` and `soc_max_kwh`, a 144-value `draw_profile_kwh` per "
+    "10-minute step of the local standard-time day), PV groups (`ramp` or `on_off`), the transformer "
+    "limits `p_min_kw < p_max_kw`, the cost parameters and the IANA `timezone` whose standard time "
+    "defines the controller day."
+)
 
 
 @router.post(
     "",
     status_code=status.HTTP_201_CREATED,
     response_model=FeederPublic,
-    summary="Register a feeder",
-    responses=problem_responses(400, 401, 403, 409, 413, 415, 422),
+    **operation(
+        "Register a feeder",
+        f"Registers the feeder `feeder_id` of the body with its controller configuration: {_CONFIG_TEXT} "
+        "The answer (201) is the stored feeder at `config_version` 1. The admin token must be bound to "
+        "the body's `feeder_id` (or to every feeder, `*`).",
+        "admin",
+        {
+            400: "",
+            403: "The token lacks the `admin` scope, or is not bound to the body's `feeder_id` (403 whether "
+            "or not that feeder exists, never 409).",
+            409: "A feeder with this `feeder_id` is already registered (replace its configuration with "
+            "`PUT /v1/feeders/{feeder_id}`).",
+            413: "",
+            415: "",
+            422: _CONFIG_422,
+            503: "",
+        },
+    ),
 )
 def create_feeder(body: FeederCreate, principal: AdminPrincipal, service: ServiceDep) -> FeederPublic:
     check_feeder_access(principal, body.feeder_id)
@@ -36,8 +64,13 @@ def create_feeder(body: FeederCreate, principal: AdminPrincipal, service: Servic
 @router.get(
     "",
     response_model=FeederPage,
-    summary="List the feeders of the token",
-    responses=problem_responses(401, 403, 422),
+    **operation(
+        "List the feeders of the token",
+        "The registered feeders the token is bound to (every feeder for `*`), by feeder id, `limit` per "
+        "page from `offset`; `next_offset` is the next page's offset, `null` on the last page.",
+        "read",
+        {422: "`limit` outside 1..1000 or `offset` outside 0..1e9.", 503: ""},
+    ),
 )
 def list_feeders(
     principal: ReadPrincipal,
@@ -52,8 +85,12 @@ def list_feeders(
 @router.get(
     "/{feeder_id}",
     response_model=FeederPublic,
-    summary="A feeder's configuration",
-    responses=problem_responses(401, 403, 404, 422),
+    **operation(
+        "A feeder's configuration",
+        "The feeder's stored configuration with its `config_version` and creation and update times.",
+        "read",
+        {403: FEEDER_403, 404: "No feeder with this id is registered.", 422: FEEDER_PATH_422, 503: ""},
+    ),
 )
 def get_feeder(feeder_id: ReadableFeeder, service: ServiceDep) -> FeederPublic:
     return service.get_feeder(feeder_id)
@@ -62,8 +99,22 @@ def get_feeder(feeder_id: ReadableFeeder, service: ServiceDep) -> FeederPublic:
 @router.put(
     "/{feeder_id}",
     response_model=FeederPublic,
-    summary="Replace a feeder's configuration",
-    responses=problem_responses(400, 401, 403, 404, 413, 415, 422),
+    **operation(
+        "Replace a feeder's configuration",
+        f"Replaces the whole configuration ({_CONFIG_TEXT}) and increments `config_version`. Answers "
+        "stored before keep their configuration; the next control request is solved with the new one, and "
+        "a plan of an older configuration is not used as fallback.",
+        "write",
+        {
+            400: "",
+            403: FEEDER_403,
+            404: "No feeder with this id is registered (register it with `POST /v1/feeders`).",
+            413: "",
+            415: "",
+            422: f"{FEEDER_PATH_422} {_CONFIG_422}",
+            503: "",
+        },
+    ),
 )
 def update_feeder(feeder_id: WritableFeeder, body: FeederUpdate, service: ServiceDep) -> FeederPublic:
     return service.update_feeder(feeder_id, body)

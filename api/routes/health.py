@@ -8,13 +8,19 @@ from fastapi import APIRouter, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
 from api.deps import MetricsDep, ReadPrincipal, RunnerDep, ServiceDep, StorageDep
-from api.problems import problem_responses
+from api.routes.contract import operation
 from api.schemas import Health, Readiness
 
 router = APIRouter(tags=["health"])
 
 
-@router.get("/healthz", response_model=Health, summary="Liveness: the process answers")
+@router.get(
+    "/healthz",
+    response_model=Health,
+    **operation(
+        "Liveness: the process answers", "Answers 200 while the process runs; no token needed.", None, {}
+    ),
+)
 async def healthz() -> Health:
     return Health()
 
@@ -22,8 +28,14 @@ async def healthz() -> Health:
 @router.get(
     "/readyz",
     response_model=Readiness,
-    summary="Readiness: database writable, solver pool up",
-    responses={503: {"model": Readiness, "description": "Not ready"}, **problem_responses(401, 403)},
+    **operation(
+        "Readiness: database writable, solver pool up",
+        "200 `ready` when the database grants a write transaction and had no storage failure in the last "
+        "10 s and the solver pool is up; 503 `not_ready` otherwise, `database_detail` saying why.",
+        "read",
+        {},
+        responses={503: {"model": Readiness, "description": "Not ready: the database or the solver pool"}},
+    ),
 )
 def readyz(
     _: ReadPrincipal, service: ServiceDep, storage: StorageDep, runner: RunnerDep, response: Response
@@ -41,12 +53,15 @@ def readyz(
 
 @router.get(
     "/metrics",
-    summary="Prometheus metrics",
     response_class=Response,
-    responses={
-        200: {"content": {"text/plain": {"schema": {"type": "string"}}}},
-        **problem_responses(401, 403),
-    },
+    **operation(
+        "Prometheus metrics",
+        "The service's metrics in the Prometheus text format (request counts and latencies by route, "
+        "solve times, decisions, fallbacks, errors by kind).",
+        "read",
+        {},
+        responses={200: {"content": {"text/plain": {"schema": {"type": "string"}}}}},
+    ),
 )
 def metrics(_: ReadPrincipal, m: MetricsDep) -> Response:
     return Response(generate_latest(m.registry), media_type=CONTENT_TYPE_LATEST)
