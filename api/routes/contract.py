@@ -46,11 +46,31 @@ COMMON_CAUSES = {
 }
 
 
+#: The ``detail`` of each status's problem+json example.
+_EXAMPLE_DETAIL = {
+    400: "the body is not valid JSON: EOF while parsing an object at character 17",
+    401: "a bearer token is required",
+    403: "this token is not bound to feeder 'feeder-1'",
+    404: "feeder 'feeder-1' is not registered",
+    409: "interval_start 2026-06-01T06:00:00+00:00 is older than the last answered hour "
+    "2026-06-01T07:00:00+00:00",
+    413: "request body exceeds 1048576 bytes",
+    415: "the body must be application/json, got text/plain",
+    422: "1 field(s) do not fit feeder 'feeder-1'",
+    503: "storage failure; retry in 10 s",
+}
+_EXAMPLE_ISSUE = {
+    "pointer": "#/p_load_forecast_kw",
+    "detail": "95 values do not reach midnight (2026-06-02T00:00:00+01:00) from 2026-06-01T08:00:00+01:00: "
+    "expected 96 10-minute steps",
+}
+
+
 def _problem(status: int, causes: str) -> dict[str, Any]:
-    title = HTTPStatus(status).phrase
-    example: dict[str, Any] = {"type": "about:blank", "title": title, "status": status, "errors": []}
-    if status == 422:
-        example["errors"] = [{"pointer": "#/p_load_forecast_kw", "detail": "expected 96 10-minute steps"}]
+    example: dict[str, Any] = {"type": "about:blank", "title": HTTPStatus(status).phrase, "status": status}
+    if status in _EXAMPLE_DETAIL:
+        example["detail"] = _EXAMPLE_DETAIL[status]
+    example["errors"] = [_EXAMPLE_ISSUE] if status == 422 else []
     entry: dict[str, Any] = {
         "description": causes,
         "content": {
