@@ -1,0 +1,134 @@
+"""What api/openapi.json tells a client: every operation described with its scope and error causes,
+every example valid and accepted, the documented scopes the enforced ones, the rules in the schema."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+from api.auth import SCOPES, create_api_key
+from tests.api import contract
+from tests.api.doc_client import DocumentClient
+
+
+def _examples(node: Any, where: str = "#") -> Iterator[tuple[str, Any, dict]]:
+    """``(where, example, schema)`` of every example in the document: schema ``examples`` lists, media
+    type and parameter ``example`` and ``examples`` maps."""
+    if isinstance(node, dict):
+        if isinstance(node.get("examples"), list):
+            for i, ex in enumerate(node["examples"]):
+                yield f"{where}/examples/{i}", ex, node
+        if "schema" in node and "example" in node:
+            yield f"{where}/example", node["example"], node["schema"]
+        if "schema" in node and isinstance(node.get("examples"), dict):
+            for name, ex in node["examples"].items():
+                yield f"{where}/examples/{name}", ex["value"], node["schema"]
+        for key, sub in node.items():
+            yield from _examples(sub, f"{where}/{key}")
+    elif isinstance(node, list):
+        for i, sub in enumerate(node):
+            yield from _examples(sub, f"{where}/{i}")
+
+
+def _operations() -> Iterator[tuple[str, str, dict]]:
+    for path, item in contract.document()["paths"].items():
+        for method, op in item.items():
+            yield method, path, op
+
+
+def test_every_example_in_the_document_is_valid():
+    found = list(_examples(contract.document()))
+    assert len(found) >= 20
+    for where, example, schema in found:
+        errors = list(contract._validator(schema).iter_errors(example))
+        assert not errors, f"{where}: {errors[0].message}"
+    names = {w.split("/")[3] for w, _, _ in found if w.startswith("#/components/schemas/")}
+    assert {"FeederCreate", "FeederUpdate", "PricesPut", "ControlRequestCreate", "ControlResponse"} <= names
+
+
+def test_every_operation_names_its_scope_and_error_causes():
+    scheme = contract.document()["components"]["securitySchemes"]["HTTPBearer"]
+    assert scheme["scheme"] == "bearer" and "read < write < admin" in scheme["description"]
+    for method, path, op in _operations():
+        name = f"{method.upper()} {path}"
+        assert op["summary"] and op["description"] and op["operationId"], name
+        scope = op.get("x-required-scope")
+        if path == "/healthz":
+            assert scope is None and "security" not in op
+            continue
+        assert scope in SCOPES, name
+        assert op["security"] == [{"HTTPBearer": [scope]}], name
+        assert f"**Required scope:** `{scope}`" in op["description"], name
+        assert {"401", "403"} <= set(op["responses"]), name
+        for code, resp in op["responses"].items():
+            if code.startswith("4") or (code == "503" and path.startswith("/v1/")):
+                media = resp["content"]["application/problem+json"]
+                assert media["schema"] == {"$ref": "#/components/schemas/Problem"}, (name, code)
+                assert len(resp["description"]) > 20, (name, code)
+        if path.startswith("/v1/"):
+            assert "Retry-After" in op["responses"]["503"]["headers"], name
+    control = contract.document()["paths"]["/v1/feeders/{feeder_id}/control-requests"]["post"]
+    causes = control["responses"]["409"]["description"]
+    for cause in ("Idempotency-Key", "already answered", "older than", "concurrent"):
+        assert cause in causes
+    assert "Idempotent-Replayed" in control["responses"]["200"]["headers"]
+
+
+def test_the_time_length_and_cross_field_rules_are_in_the_schema():
+    schemas = contract.document()["components"]["schemas"]
+    req = schemas["ControlRequestCreate"]["properties"]
+    rule = {"steps_per_day": 144, "steps_per_hour": 6, "hour_of": "interval_start"}
+    pv, draw = schemas["PvForecast"]["properties"]["p_kw"], schemas["DrawForecast"]["properties"]["draw_kwh"]
+    for prop in (req["p_load_forecast_kw"], pv, draw):
+        assert prop["x-length"] == rule and "144 - 6h" in prop["description"]
+    assert "full hour of the feeder's local standard time" in req["interval_start"]["description"]
+    assert "every EWH group" in req["ewh_states"]["x-rule"]
+    assert "every PV group" in req["pv_forecasts"]["x-rule"]
+    assert "PVDR_DEADLINE_MAX_S" in req["deadline_s"]["description"]
+    assert "soc_max_kwh" in schemas["EwhState"]["properties"]["soc_kwh"]["x-rule"]
+    for cfg in ("FeederCreate", "FeederUpdate", "FeederPublic"):
+        assert schemas[cfg]["properties"]["p_min_kw"]["x-rule"] == "p_min_kw < p_max_kw"
+
+
+@pytest.fixture
+def doc(env) -> DocumentClient:
+    """A document client over ``env`` with a token of each scope bound to the example feeder."""
+    factory = env.app.state.service.factory
+    fid = contract.document()["components"]["schemas"]["FeederCreate"]["examples"][0]["feeder_id"]
+    tokens = {scope: create_api_key(factory, scope, [fid])[1] for scope in SCOPES}
+    return DocumentClient(env.client, contract.document(), tokens)
+
+
+def _path_params(doc: DocumentClient, operation_id: str) -> dict[str, str]:
+    _, _, op = doc.ops[operation_id]
+    return {p["name"]: p["schema"]["examples"][0] for p in op.get("parameters", []) if p["in"] == "path"}
+
+
+def _body(doc: DocumentClient, operation_id: str) -> Any:
+    return doc.body_example(operation_id) if "requestBody" in doc.ops[operation_id][2] else None
+
+
+def test_the_request_examples_are_accepted(doc):
+    for operation_id in ("create_feeder", "update_feeder", "put_prices", "create_control_request"):
+        r = doc.call(operation_id, _path_params(doc, operation_id), _body(doc, operation_id))
+        assert r.status_code == doc.success_status(operation_id), (operation_id, r.text)
+    assert doc.call("get_plan", {"feeder_id": "feeder-1"}).json()["n_steps"] == 96
+
+
+def test_the_documented_scope_is_the_enforced_one(doc):
+    doc.call("create_feeder", body=doc.body_example("create_feeder"))
+    for operation_id, (method, path, op) in doc.ops.items():
+        scope = op.get("x-required-scope")
+        if scope is None:
+            continue
+        params, body = _path_params(doc, operation_id), _body(doc, operation_id)
+        below = SCOPES[: SCOPES.index(scope)]
+        for weaker in below:
+            r = DocumentClient(doc.http, doc.doc, {scope: doc.tokens[weaker]}).call(
+                operation_id, params, body
+            )
+            assert r.status_code == 403, (method, path, weaker)
+        r = doc.call(operation_id, params, body)
+        assert r.status_code not in (401, 403), (method, path, scope, r.text)
