@@ -163,8 +163,8 @@ def _draw_profile_kwh(scale: float) -> list[JsonValue]:
 EXAMPLE_FEEDER_CONFIG: JsonDict = {
     "name": "Dorfstrasse substation, LV feeder 1",
     "timezone": "Europe/Zurich",
-    "p_min_kw": -60.0,
-    "p_max_kw": 220.0,
+    "p_min_kw": -75.0,
+    "p_max_kw": 250.0,
     "c_shed_eur_per_kwh": 0.342,
     "c_sw_eur": 0.01,
     "ewh_groups": [

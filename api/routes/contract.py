@@ -38,7 +38,7 @@ FEEDER_PATH_422 = "`feeder_id` in the path does not match `^[A-Za-z0-9][A-Za-z0-
 COMMON_CAUSES = {
     400: "The body is not JSON or not UTF-8 (`errors[0].pointer` is `#`).",
     401: "No bearer token, or a malformed, unknown or revoked one.",
-    413: "The body exceeds the service's `PVDR_MAX_BODY_BYTES` (1 MB unless configured otherwise).",
+    413: "The body exceeds `PVDR_MAX_BODY_BYTES` (1 000 000 bytes unless configured otherwise).",
     415: "The body is not declared as `application/json` (or `application/<x>+json`).",
     422: "Each bad field is in `errors` with its JSON Pointer (`#/query/<name>`, `#/path/<name>` for "
     "parameters); nothing is stored.",
@@ -54,7 +54,7 @@ _EXAMPLE_DETAIL = {
     404: "feeder 'feeder-1' is not registered",
     409: "interval_start 2026-06-01T06:00:00+00:00 is older than the last answered hour "
     "2026-06-01T07:00:00+00:00",
-    413: "request body exceeds 1048576 bytes",
+    413: "request body exceeds 1000000 bytes",
     415: "the body must be application/json, got text/plain",
     422: "1 field(s) do not fit feeder 'feeder-1'",
     503: "storage failure; retry in 10 s",

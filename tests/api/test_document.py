@@ -9,6 +9,7 @@ from typing import Any
 import pytest
 
 from api.auth import SCOPES, create_api_key
+from api.deps import get_solve_fn
 from tests.api import contract
 from tests.api.doc_client import DocumentClient
 
@@ -132,3 +133,27 @@ def test_the_documented_scope_is_the_enforced_one(doc):
             assert r.status_code == 403, (method, path, weaker)
         r = doc.call(operation_id, params, body)
         assert r.status_code not in (401, 403), (method, path, scope, r.text)
+
+
+def test_the_answer_example_is_the_services_answer(doc):
+    """The ControlResponse example is what the service (default solver) answers at 23:00 of the example
+    day, after the 08:00 example request, up to ids, times and solve times."""
+    doc.http.app.dependency_overrides.pop(get_solve_fn)
+    for operation_id in ("create_feeder", "put_prices", "create_control_request"):
+        doc.call(operation_id, _path_params(doc, operation_id), _body(doc, operation_id))
+    example = doc.resolve({"$ref": "#/components/schemas/ControlResponse"})["examples"][0]
+    body = doc.body_example("create_control_request")
+    body.update(
+        interval_start=example["interval_start"],
+        p_transformer_measured_kw=14.2,
+        ewh_states=[{"group_id": e["group_id"], "soc_kwh": e["soc_kwh"][0]} for e in example["plan"]["ewh"]],
+        pv_forecasts=[{"group_id": p["group_id"], "p_kw": [0.0] * 6} for p in example["plan"]["pv"]],
+        p_load_forecast_kw=body["p_load_forecast_kw"][-6:],
+    )
+    got = doc.call("create_control_request", {"feeder_id": "feeder-1"}, body).json()
+    assert got["commands"] == example["commands"]
+    assert {**got["plan"], "control_request_id": ""} == {**example["plan"], "control_request_id": ""}
+    timing = ("solve_time_s", "solver_time_limit_s")
+    assert {k: v for k, v in got["diagnostics"].items() if k not in timing} == {
+        k: v for k, v in example["diagnostics"].items() if k not in timing
+    }
