@@ -82,6 +82,12 @@ def _problem(status: int, causes: str) -> dict[str, Any]:
     return entry
 
 
+def link(operation_id: str, description: str, **parameters: str) -> dict[str, Any]:
+    """An OpenAPI link from an answer to the operation ``operation_id``; ``parameters`` map its parameter
+    names to runtime expressions such as ``$response.body#/feeder_id``."""
+    return {"operationId": operation_id, "description": description, "parameters": parameters}
+
+
 def operation(
     summary: str,
     description: str,

@@ -17,7 +17,7 @@ from api.deps import (
     SolveFnDep,
     WritableFeeder,
 )
-from api.routes.contract import FEEDER_403, FEEDER_PATH_422, operation
+from api.routes.contract import FEEDER_403, FEEDER_PATH_422, link, operation
 from api.schemas import (
     TIME_RANGE_TEXT,
     CommandPage,
@@ -34,6 +34,15 @@ _REPLAYED = {
         "description": "`true`: the stored answer of an earlier identical request, nothing solved",
         "schema": {"type": "string", "enum": ["true"]},
     }
+}
+_ANSWER_LINKS = {
+    "GetPlan": link("get_plan", "The current plan", feeder_id="$response.body#/feeder_id"),
+    "ListCommands": link(
+        "list_commands",
+        "The commands issued from this hour on",
+        feeder_id="$response.body#/feeder_id",
+        start="$response.body#/interval_start",
+    ),
 }
 _CONTROL_TEXT = """\
 The request of one hour: the measurements at `interval_start` and the forecasts from it to midnight.
@@ -91,8 +100,12 @@ error status. A day without stored prices is answered by the fallback chain with
                 "model": ControlResponse,
                 "description": "Repeat of an answered request (same content hash): the stored answer",
                 "headers": _REPLAYED,
+                "links": _ANSWER_LINKS,
             },
-            201: {"description": "Answered: the hour's commands, the plan to midnight, diagnostics"},
+            201: {
+                "description": "Answered: the hour's commands, the plan to midnight, diagnostics",
+                "links": _ANSWER_LINKS,
+            },
         },
     ),
 )

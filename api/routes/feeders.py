@@ -15,11 +15,12 @@ from api.deps import (
     WritableFeeder,
     check_feeder_access,
 )
-from api.routes.contract import FEEDER_403, FEEDER_PATH_422, operation
+from api.routes.contract import FEEDER_403, FEEDER_PATH_422, link, operation
 from api.schemas import FeederCreate, FeederPage, FeederPublic, FeederUpdate
 
 router = APIRouter(prefix="/v1/feeders", tags=["feeders"])
 
+_FEEDER_ID = "$response.body#/feeder_id"
 _CONFIG_422 = (
     "Invalid configuration: a field of the wrong type or out of its bounds, an unknown field, an unknown "
     "IANA `timezone`, `p_min_kw >= p_max_kw`, a `draw_profile_kwh` not of 144 values, no EWH group, or a "
@@ -53,6 +54,18 @@ _CONFIG_TEXT = (
             415: "",
             422: _CONFIG_422,
             503: "",
+        },
+        responses={
+            201: {
+                "description": "Registered: the stored feeder at config_version 1",
+                "links": {
+                    "GetFeeder": link("get_feeder", "Read the configuration", feeder_id=_FEEDER_ID),
+                    "PutPrices": link("put_prices", "Store a day's prices", feeder_id=_FEEDER_ID),
+                    "CreateControlRequest": link(
+                        "create_control_request", "Send the hourly request", feeder_id=_FEEDER_ID
+                    ),
+                },
+            }
         },
     ),
 )

@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Path
 
 from api.deps import ReadableFeeder, ServiceDep, WritableFeeder
-from api.routes.contract import FEEDER_403, FEEDER_PATH_422, operation
+from api.routes.contract import FEEDER_403, FEEDER_PATH_422, link, operation
 from api.schemas import IsoDate, PricesPublic, PricesPut
 
 router = APIRouter(prefix="/v1/feeders/{feeder_id}/prices", tags=["prices"])
@@ -40,6 +40,19 @@ _DATE_422 = "`date` not YYYY-MM-DD or outside 1970-01-01..2199-12-31."
             415: "",
             422: f"{FEEDER_PATH_422} {_DATE_422} Not 24 prices, or a price outside -1e4..1e5 EUR/MWh.",
             503: "",
+        },
+        responses={
+            200: {
+                "description": "Stored: the day's prices",
+                "links": {
+                    "GetPrices": link(
+                        "get_prices",
+                        "Read them back",
+                        feeder_id="$response.body#/feeder_id",
+                        date="$response.body#/date",
+                    )
+                },
+            }
         },
     ),
 )

@@ -70,6 +70,17 @@ class DocumentClient:
         codes = sorted(int(c) for c in self.ops[operation_id][2]["responses"] if c.startswith("2"))
         return codes[-1] if 201 in codes else codes[0]
 
+    def link(self, operation_id: str, response: httpx.Response, name: str) -> tuple[str, dict[str, str]]:
+        """The target operation of the answer's link ``name`` and its parameters taken from the answer."""
+        target = self.ops[operation_id][2]["responses"][str(response.status_code)]["links"][name]
+        params = {}
+        for param, expression in target["parameters"].items():
+            value = response.json()
+            for part in expression.removeprefix("$response.body#/").split("/"):
+                value = value[part]
+            params[param] = value
+        return target["operationId"], params
+
     def call(
         self,
         operation_id: str,
@@ -139,11 +150,13 @@ def run_day(client: DocumentClient) -> dict[str, Any]:
     the last hour, provoke a 409 and read the plan; what happened, for the caller to check."""
     feeder = client.body_example("create_feeder")
     fid = feeder["feeder_id"]
-    r = client.call("create_feeder", body=feeder)
-    assert r.status_code == client.success_status("create_feeder"), r.text
+    created = client.call("create_feeder", body=feeder)
+    assert created.status_code == client.success_status("create_feeder"), created.text
     day = client.parameter_example("put_prices", "date")
-    r = client.call("put_prices", {"feeder_id": fid, "date": day}, client.body_example("put_prices"))
-    assert r.status_code == client.success_status("put_prices"), r.text
+    op, params = client.link("create_feeder", created, "PutPrices")
+    r = client.call(op, {**params, "date": day}, client.body_example(op))
+    assert r.status_code == client.success_status(op), r.text
+    op, control_params = client.link("create_feeder", created, "CreateControlRequest")
 
     example = client.body_example("create_control_request")
     fields = series_fields(client, client.body_schema("create_control_request"))
@@ -162,16 +175,16 @@ def run_day(client: DocumentClient) -> dict[str, Any]:
         rule = fields["p_load_forecast_kw"]
         fit(body, fields, rule["steps_per_day"] - rule["steps_per_hour"] * hour)
         key = {"Idempotency-Key": f"{fid}@{body['interval_start']}"}
-        r = client.call("create_control_request", {"feeder_id": fid}, body, key)
-        assert r.status_code == client.success_status("create_control_request"), r.text
+        r = client.call(op, control_params, body, key)
+        assert r.status_code == client.success_status(op), r.text
         answers.append((body, r.json()))
 
     last_body = answers[-1][0]
-    replay = client.call("create_control_request", {"feeder_id": fid}, last_body, key)
+    replay = client.call(op, control_params, last_body, key)
     header = next(iter(client.ops["create_control_request"][2]["responses"]["200"]["headers"]))
     changed = {**last_body, "p_transformer_measured_kw": last_body["p_transformer_measured_kw"] + 1.0}
-    conflict = client.call("create_control_request", {"feeder_id": fid}, changed, key)
-    plan = client.call("get_plan", {"feeder_id": fid})
+    conflict = client.call(op, control_params, changed, key)
+    plan = client.call(*client.link(op, r, "GetPlan"))
     return {
         "answers": answers,
         "replay": (replay.status_code, replay.headers.get(header), replay.json()),

@@ -157,3 +157,19 @@ def test_the_answer_example_is_the_services_answer(doc):
     assert {k: v for k, v in got["diagnostics"].items() if k not in timing} == {
         k: v for k, v in example["diagnostics"].items() if k not in timing
     }
+
+
+def test_every_link_names_an_operation_and_its_parameters():
+    ops = {op["operationId"]: op for _, _, op in _operations()}
+    schemas = contract.document()["components"]["schemas"]
+    n = 0
+    for method, path, op in _operations():
+        for code, resp in op["responses"].items():
+            for name, target in resp.get("links", {}).items():
+                params = {p["name"] for p in ops[target["operationId"]].get("parameters", [])}
+                body = schemas[resp["content"]["application/json"]["schema"]["$ref"].rsplit("/", 1)[-1]]
+                for param, expression in target["parameters"].items():
+                    assert param in params, (method, path, code, name, param)
+                    assert expression.removeprefix("$response.body#/") in body["properties"], expression
+                n += 1
+    assert n >= 6
