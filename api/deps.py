@@ -67,7 +67,9 @@ def get_principal(
     with service.factory() as session:
         principal = authenticate(session, credentials.credentials)
     if principal is None:
-        raise HTTPException(status.HTTP_401_UNAUTHORIZED, "invalid or revoked token", headers=challenge)
+        raise HTTPException(
+            status.HTTP_401_UNAUTHORIZED, "invalid, revoked or expired token", headers=challenge
+        )
     return principal
 
 

@@ -6,7 +6,7 @@
     ├── TransportError                    no HTTP answer (connection refused, reset, timeout), after retries
     ├── ResponseFormatError               an answer that is not the documented JSON
     └── ApiError                          an RFC 9457 problem answer (.status, .title, .detail, .issues)
-        ├── AuthenticationError           401: missing, invalid or revoked token
+        ├── AuthenticationError           401: missing, invalid, revoked or expired token
         ├── PermissionDeniedError         403: scope too small or token not bound to the feeder
         ├── NotFoundError                 404: unknown feeder, no plan yet, no prices
         ├── ConflictError                 409: older hour, conflicting repeat, feeder exists

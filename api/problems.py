@@ -65,7 +65,7 @@ def problem_response(
 
 _DESCRIPTIONS = {
     400: "Body that cannot be parsed (not JSON, not UTF-8)",
-    401: "Missing, invalid or revoked bearer token",
+    401: "Missing, invalid, revoked or expired bearer token",
     403: "Token lacks the scope or is not bound to the feeder",
     404: "Unknown feeder or resource",
     409: "Conflict with stored state",
