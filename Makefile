@@ -59,7 +59,7 @@ lock: $(STAMP)
 	test -x $(VENV)/uv/bin/uv || ($(PYTHON) -m venv $(VENV)/uv && $(VENV)/uv/bin/pip install -q uv)
 	$(UV_COMPILE) --extra dev -o requirements/dev.lock
 	$(UV_COMPILE) --extra reproduce -c requirements/dev.lock -o requirements/simulator.lock
-	$(UV_COMPILE) -c requirements/dev.lock -o requirements/controller.lock
+	$(UV_COMPILE) --extra postgres -c requirements/dev.lock -o requirements/controller.lock
 
 clean:
 	rm -rf $(VENV) build *.egg-info
