@@ -1,11 +1,19 @@
-"""Fixtures of the service tests: an app on a temporary SQLite file, tokens, a feeder and request builders."""
+"""Fixtures of the service tests: an app on a temporary database, tokens, a feeder and request builders.
+
+The database is a temporary SQLite file unless a test is parametrised with :data:`BOTH_BACKENDS`, which
+runs it once more on a fresh database of a throwaway PostgreSQL cluster (:mod:`tests.api.pg`, started once
+per session). Without PostgreSQL those runs skip, except in CI (``CI`` set), where they fail.
+"""
 
 from __future__ import annotations
 
 import datetime as dt
 import math
+import os
+import subprocess
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,11 +21,13 @@ from fastapi.testclient import TestClient
 
 from api.auth import create_api_key
 from api.deps import get_solve_fn
+from api.launch import free_port, kill_service, launch_service, wait_healthy
 from api.main import create_app
 from api.settings import Settings
 from controller.fallback import safe_rule, schedule_costs
 from controller.problem import ControlProblem, SolverOptions
 from controller.result import SolveResult, SolveStatus
+from tests.api import pg
 
 TZ = dt.timezone(dt.timedelta(hours=1))  # Europe/Zurich standard time
 DAY = dt.date(2026, 6, 1)
@@ -132,9 +142,45 @@ def make_settings(tmp_path, **kw) -> Settings:
     return Settings(**base)
 
 
+#: Parametrise a test (or a module's ``pytestmark``) over the storage backends.
+BOTH_BACKENDS = pytest.mark.parametrize("backend", ["sqlite", "postgresql"], indirect=True)
+
+
+@pytest.fixture(scope="session")
+def pg_cluster() -> Iterator[pg.Cluster]:
+    """The session's PostgreSQL cluster; skipped where none is installed (a failure in CI)."""
+    bindir = pg.find_bindir()
+    try:
+        import psycopg  # noqa: F401
+    except ImportError:
+        bindir = None
+    if bindir is None:
+        why = "no PostgreSQL (initdb) on PATH or in /usr/lib/postgresql/*/bin, or no psycopg"
+        if os.environ.get("CI"):
+            pytest.fail(f"CI needs PostgreSQL: {why}")
+        pytest.skip(f"PostgreSQL tests skipped: {why}")
+    cluster = pg.Cluster.start(bindir)
+    yield cluster
+    cluster.stop()
+
+
 @pytest.fixture
-def env(tmp_path) -> Iterator[Env]:
-    app = create_app(make_settings(tmp_path))
+def backend(request) -> str:
+    """``"sqlite"`` unless parametrised (:data:`BOTH_BACKENDS`)."""
+    return getattr(request, "param", "sqlite")
+
+
+@pytest.fixture
+def database_url(backend, tmp_path, request) -> str:
+    """A fresh, empty database of ``backend``: an SQLite file in ``tmp_path`` or a PostgreSQL database."""
+    if backend == "postgresql":
+        return request.getfixturevalue("pg_cluster").create_database()
+    return f"sqlite:///{tmp_path / 'svc.sqlite'}"
+
+
+@pytest.fixture
+def env(tmp_path, database_url) -> Iterator[Env]:
+    app = create_app(make_settings(tmp_path, database_url=database_url))
     app.dependency_overrides[get_solve_fn] = lambda: quick_solve
     factory = app.state.service.factory
     _, admin = create_api_key(factory, "admin", ["*"], "admin")
@@ -158,6 +204,22 @@ def feeder(env: Env) -> Env:
         )
         assert r.status_code == 200, r.text
     return env
+
+
+def start_service(url: str, log: Path) -> tuple[subprocess.Popen[bytes], str]:
+    """``pvdr serve`` on database ``url`` (thread solver, 5 s deadline) on a free port, once healthy.
+
+    Returns ``(process, base URL)``; the service's output is appended to ``log``.
+    """
+    port = free_port()
+    env = {"PVDR_DATABASE_URL": url, "PVDR_SOLVER_EXECUTOR": "thread", "PVDR_DEADLINE_DEFAULT_S": "5"}
+    proc = launch_service(port, log, (), env)
+    try:
+        wait_healthy(f"http://127.0.0.1:{port}", proc, timeout_s=60.0)
+    except RuntimeError as exc:
+        kill_service(proc)
+        raise AssertionError(f"{exc}: {log.read_text()[-2000:]}") from None
+    return proc, f"http://127.0.0.1:{port}"
 
 
 def die(problem: ControlProblem, options: SolverOptions) -> SolveResult:

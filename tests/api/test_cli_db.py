@@ -10,6 +10,7 @@ from typer.testing import CliRunner
 from api import db
 from api.auth import authenticate
 from api.cli import register
+from tests.api.conftest import BOTH_BACKENDS
 
 
 def _app() -> typer.Typer:
@@ -23,8 +24,9 @@ def _app() -> typer.Typer:
     return app
 
 
-def test_api_key_create_prints_a_working_token(tmp_path):
-    url = f"sqlite:///{tmp_path / 'k.sqlite'}"
+@BOTH_BACKENDS
+def test_api_key_create_prints_a_working_token(database_url):
+    url = database_url
     runner = CliRunner()
     res = runner.invoke(
         _app(), ["api-key", "create", "--feeder", "f1", "--scope", "write", "--database-url", url]
@@ -44,8 +46,9 @@ def test_api_key_create_prints_a_working_token(tmp_path):
     engine.dispose()
 
 
-def test_migrations_match_the_tables(tmp_path):
-    engine = db.make_engine(f"sqlite:///{tmp_path / 'm.sqlite'}")
+@BOTH_BACKENDS
+def test_migrations_match_the_tables(database_url):
+    engine = db.make_engine(database_url)
     db.upgrade(engine)
     with engine.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn), db.Base.metadata)

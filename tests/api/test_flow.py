@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.api.conftest import DAY, at_hour, control_body
+from tests.api.conftest import BOTH_BACKENDS, DAY, at_hour, control_body
 
 
 def test_control_request_answers_with_commands_plan_and_diagnostics(feeder):
@@ -48,6 +48,7 @@ def test_plan_and_commands_audit_log(feeder):
     assert all(item["interval_period"]["duration"] == "PT10M" for item in window["items"])
 
 
+@BOTH_BACKENDS
 def test_repeat_returns_stored_answer_without_solving(feeder):
     calls = []
     from api.deps import get_solve_fn
@@ -71,6 +72,7 @@ def test_repeat_returns_stored_answer_without_solving(feeder):
     assert len(calls) == 1
 
 
+@BOTH_BACKENDS
 def test_idempotency_key_and_conflicts(feeder):
     c, h = feeder.client, feeder.h(feeder.tokens["f1_write"])
     k = {**h, "Idempotency-Key": "abc-1"}
@@ -175,6 +177,7 @@ def test_in_memory_database_is_shared_across_threads():
         assert client.get_plan("f1") == answer.plan
 
 
+@BOTH_BACKENDS
 def test_concurrent_twins_store_one_answer(feeder):
     import threading
     import time

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
 import sys
 from pathlib import Path
 
@@ -12,42 +11,30 @@ import pytest
 from api.auth import provision_key
 from api.client import ControllerClient
 from api.errors import ConflictError
-from api.launch import free_port, kill_service, launch_service, wait_healthy
+from api.launch import kill_service
 from api.schemas import ControlRequestCreate, FeederCreate
-from tests.api.conftest import DAY, PRICES, control_body, feeder_config
+from tests.api.conftest import BOTH_BACKENDS, DAY, PRICES, control_body, feeder_config, start_service
 
 PVDR = Path(sys.executable).with_name("pvdr")
 
 
-def _start(url: str, port: int, log: Path) -> subprocess.Popen[bytes]:
-    env = {"PVDR_DATABASE_URL": url, "PVDR_SOLVER_EXECUTOR": "thread", "PVDR_DEADLINE_DEFAULT_S": "5"}
-    proc = launch_service(port, log, (), env)
-    try:
-        wait_healthy(f"http://127.0.0.1:{port}", proc, timeout_s=60.0)
-    except RuntimeError as exc:
-        kill_service(proc)
-        raise AssertionError(f"{exc}: {log.read_text()[-2000:]}") from None
-    return proc
-
-
 @pytest.mark.slow
 @pytest.mark.skipif(not PVDR.exists(), reason="pvdr entry point not installed in this environment")
-def test_sigkill_between_two_hours_resumes_from_stored_state(tmp_path):
-    url = f"sqlite:///{tmp_path / 'svc.sqlite'}"
+@BOTH_BACKENDS
+def test_sigkill_between_two_hours_resumes_from_stored_state(tmp_path, database_url):
+    url = database_url
     _, token = provision_key(url, "admin", ["*"])
-    port = free_port()
     log = tmp_path / "server.log"
-    proc = _start(url, port, log)
+    proc, base_url = start_service(url, log)
     try:
-        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0) as http:
+        with httpx.Client(base_url=base_url, timeout=30.0) as http:
             client = ControllerClient(http, token)
             client.register_feeder(FeederCreate.model_validate(feeder_config("f1")))
             client.put_prices("f1", DAY, PRICES)
             first = client.control("f1", ControlRequestCreate.model_validate(control_body(8, soc_kwh=2.0)))
         kill_service(proc)
-        port = free_port()
-        proc = _start(url, port, log)
-        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0) as http:
+        proc, base_url = start_service(url, log)
+        with httpx.Client(base_url=base_url, timeout=30.0) as http:
             client = ControllerClient(http, token)
             assert client.get_plan("f1") == first.plan
             again = client.control("f1", ControlRequestCreate.model_validate(control_body(8, soc_kwh=2.0)))

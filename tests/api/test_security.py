@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 
 from api.db import ApiKeyRow
-from tests.api.conftest import control_body, feeder_config
+from tests.api.conftest import BOTH_BACKENDS, control_body, feeder_config
 
 
 def test_every_route_but_healthz_needs_a_token(feeder):
@@ -44,6 +44,7 @@ def test_scopes(feeder):
     assert c.post("/v1/feeders", json=feeder_config("f7"), headers=write).status_code == 403
 
 
+@BOTH_BACKENDS
 def test_feeder_isolation(feeder):
     c = feeder.client
     f2 = feeder.h(feeder.tokens["f2_write"])

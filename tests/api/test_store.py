@@ -1,4 +1,4 @@
-"""api.store: each resource's storage inside the caller's session (in-memory SQLite)."""
+"""api.store: each resource's storage inside the caller's session (SQLite and PostgreSQL)."""
 
 from __future__ import annotations
 
@@ -13,15 +13,17 @@ from api.store.commands import CommandStore, command_record, command_steps
 from api.store.control_requests import ControlRequestStore
 from api.store.feeders import FeederStore, feeder_public
 from api.store.prices import PriceStore
-from tests.api.conftest import DAY, PRICES, at_hour, feeder_config
+from tests.api.conftest import BOTH_BACKENDS, DAY, PRICES, at_hour, feeder_config
 from tests.api.helpers import answer
 
 T0 = dt.datetime(2026, 6, 1, 6, tzinfo=dt.UTC)
 
+pytestmark = BOTH_BACKENDS
+
 
 @pytest.fixture
-def session():
-    engine = db.make_engine("sqlite://")
+def session(database_url):
+    engine = db.make_engine(database_url)
     db.upgrade(engine)
     with db.make_sessionmaker(engine)() as session:
         yield session
