@@ -1,8 +1,16 @@
 """Persistence: SQLAlchemy 2 tables (never the API models), the engine, and alembic migrations.
 
 The schema is owned by the alembic migrations in ``api/migrations`` (configured programmatically, no
-``alembic.ini`` needed); :func:`upgrade` applies them. SQLite files get WAL journaling and a busy timeout
-so that the solver threads and the request handlers can share one database.
+``alembic.ini`` needed); :func:`upgrade` applies them. Two backends:
+
+- SQLite files get WAL journaling and a busy timeout so that the solver threads and the request handlers
+  of one process can share one database (one service process per file);
+- PostgreSQL (``postgresql+psycopg://``, psycopg 3; ``postgresql://`` and ``postgres://`` mean the same)
+  serves any number of service processes on one database. Concurrent writers of one answer are told apart
+  by the unique constraints of ``control_requests``; migrations started by several processes at once run
+  one after the other under an advisory lock.
+
+Timestamps are stored as naive UTC on both (:class:`UtcDateTime`), so the server's time zone never matters.
 """
 
 from __future__ import annotations
@@ -12,6 +20,7 @@ from pathlib import Path
 
 from sqlalchemy import (
     Boolean,
+    Connection,
     DateTime,
     Float,
     ForeignKey,
@@ -23,12 +32,19 @@ from sqlalchemy import (
     UniqueConstraint,
     create_engine,
     event,
+    text,
 )
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, sessionmaker
 from sqlalchemy.pool import StaticPool
 
 MIGRATIONS_DIR = Path(__file__).with_name("migrations")
+
+#: Key of the PostgreSQL advisory lock that serialises migrations of one database.
+MIGRATION_LOCK_KEY = 0x7076_6472_6D69_6772  # "pvdrmigr"
+
+#: URL schemes that name PostgreSQL without a driver; they get psycopg 3.
+_POSTGRES_SCHEMES = ("postgresql://", "postgres://")
 
 
 class UtcDateTime(TypeDecorator[dt.datetime]):
@@ -119,8 +135,17 @@ class ApiKeyRow(Base):
     revoked: Mapped[bool] = mapped_column(Boolean, default=False)
 
 
+def normalise_url(url: str) -> str:
+    """``url`` with a PostgreSQL URL without a driver (``postgresql://``, ``postgres://``) on psycopg 3."""
+    for scheme in _POSTGRES_SCHEMES:
+        if url.startswith(scheme):
+            return "postgresql+psycopg://" + url.removeprefix(scheme)
+    return url
+
+
 def make_engine(url: str) -> Engine:
     """An engine for ``url``; SQLite gets WAL, a busy timeout and foreign keys."""
+    url = normalise_url(url)
     if url.startswith("sqlite"):
         kw: dict[str, object] = {}
         if url in ("sqlite://", "sqlite:///:memory:") or "mode=memory" in url:
@@ -151,5 +176,15 @@ def upgrade(engine: Engine, revision: str = "head") -> None:
     cfg = Config()
     cfg.set_main_option("script_location", str(MIGRATIONS_DIR))
     with engine.begin() as conn:
+        _lock_migrations(conn)
         cfg.attributes["connection"] = conn
         command.upgrade(cfg, revision)
+
+
+def _lock_migrations(conn: Connection) -> None:
+    """On PostgreSQL, wait for any other process migrating the database (the lock ends with the transaction).
+
+    The next one then finds the schema at head and changes nothing.
+    """
+    if conn.dialect.name == "postgresql":
+        conn.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": MIGRATION_LOCK_KEY})

@@ -12,6 +12,7 @@ the solver nor changes stored state.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import json
 import threading
@@ -99,7 +100,12 @@ class Service:
         self.deadline_max_s = deadline_max_s
         self.route: SolverRoute = route
         # SQLite allows one writer: serialising writes here avoids its busy-wait back-off under load.
-        self._write_lock = threading.Lock()
+        # Elsewhere the database's unique constraints settle races, also between service processes.
+        bind = factory.kw.get("bind")
+        sqlite = bind is not None and bind.dialect.name == "sqlite"
+        self._write_lock: contextlib.AbstractContextManager[object] = (
+            threading.Lock() if sqlite else contextlib.nullcontext()
+        )
 
     # ------------------------------------------------------------------------------------------ feeders
     def create_feeder(self, body: s.FeederCreate) -> s.FeederPublic:
@@ -224,7 +230,12 @@ class Service:
     def store_control(
         self, prep: PreparedControl, answer: s.ControlResponse
     ) -> tuple[s.ControlResponse, bool]:
-        """Store the answer and its commands; ``(answer, replayed)``: a concurrent twin may have won."""
+        """Store the answer and its commands; ``(answer, replayed)``: a concurrent twin may have won.
+
+        The twin may be in another service process: the loser's insert fails on a unique constraint of
+        ``control_requests`` (hour or Idempotency-Key), its transaction is rolled back whole, and it
+        answers with the winner's stored answer.
+        """
         row = ControlRequestRow(
             control_request_id=answer.control_request_id,
             feeder_id=prep.feeder_id,

@@ -31,9 +31,12 @@ class FeederStore:
     def __init__(self, session: Session) -> None:
         self.session = session
 
-    def require(self, feeder_id: str) -> FeederRow:
-        """The feeder's row; :class:`api.problems.NotFound` if it is not registered."""
-        row = self.session.get(FeederRow, feeder_id)
+    def require(self, feeder_id: str, for_update: bool = False) -> FeederRow:
+        """The feeder's row; :class:`api.problems.NotFound` if it is not registered.
+
+        ``for_update`` locks the row until the transaction ends (PostgreSQL; SQLite has one writer anyway).
+        """
+        row = self.session.get(FeederRow, feeder_id, with_for_update=for_update)
         if row is None:
             raise NotFound(f"feeder {feeder_id!r} is not registered")
         return row
@@ -53,8 +56,8 @@ class FeederStore:
         return row
 
     def replace(self, feeder_id: str, body: s.FeederUpdate, now: dt.datetime) -> FeederRow:
-        """Replace the feeder's configuration and increment its version."""
-        row = self.require(feeder_id)
+        """Replace the feeder's configuration and increment its version (concurrent updates queue up)."""
+        row = self.require(feeder_id, for_update=True)
         row.config_json = json.dumps(body.model_dump(mode="json"))
         row.config_version += 1
         row.updated_at = now

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+from typing import cast
 
+from sqlalchemy import Table
+from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
 from api.db import PriceRow
@@ -18,16 +21,13 @@ class PriceStore:
         self.session = session
 
     def put(self, feeder_id: str, day: dt.date, price_eur_per_mwh: list[float], now: dt.datetime) -> None:
-        """Store (insert or replace) the day's prices [EUR/MWh]."""
-        row = self.session.get(PriceRow, (feeder_id, day.isoformat()))
-        data = json.dumps(price_eur_per_mwh)
-        if row is None:
-            self.session.add(
-                PriceRow(feeder_id=feeder_id, day=day.isoformat(), price_json=data, updated_at=now)
-            )
-        else:
-            row.price_json = data
-            row.updated_at = now
+        """Store (insert or replace, in one statement) the day's prices [EUR/MWh]."""
+        dialect = postgresql if self.session.get_bind().dialect.name == "postgresql" else sqlite
+        values = {"price_json": json.dumps(price_eur_per_mwh), "updated_at": now}
+        stmt = dialect.insert(cast(Table, PriceRow.__table__)).values(
+            feeder_id=feeder_id, day=day.isoformat(), **values
+        )
+        self.session.execute(stmt.on_conflict_do_update(index_elements=["feeder_id", "day"], set_=values))
 
     def require(self, feeder_id: str, day: dt.date) -> PriceRow:
         """The day's row; :class:`api.problems.NotFound` if none is stored."""
