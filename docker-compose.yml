@@ -8,6 +8,12 @@
 #
 # The controller's SQLite database (feeders, prices, plans, API keys) lives on the named volume
 # `controller-data`, so it survives restarts and `docker compose down` (not `down -v`).
+#
+# Profile `postgres`: the controller on PostgreSQL 15 (volume `postgres-data`), any number of replicas.
+# `migrate` applies the migrations once; the replicas start after it and do not migrate themselves.
+#
+#   docker compose --profile postgres up -d --scale controller-pg=2 controller-pg   # host ports 8001-8004
+#   docker compose --profile postgres run --rm controller-pg pvdr api-key create --admin
 name: pvdr
 
 services:
@@ -61,6 +67,58 @@ services:
         condition: service_healthy
     restart: "no"
 
+  postgres:
+    image: postgres:15
+    profiles: ["postgres"]
+    environment:
+      POSTGRES_USER: pvdr
+      POSTGRES_PASSWORD: "${PVDR_POSTGRES_PASSWORD:-pvdr}"
+      POSTGRES_DB: pvdr
+    volumes:
+      - postgres-data:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD", "pg_isready", "-U", "pvdr", "-d", "pvdr"]
+      interval: 5s
+      timeout: 3s
+      retries: 12
+    restart: unless-stopped
+
+  migrate:
+    build:
+      context: .
+      target: controller
+    image: pvdr-controller:latest
+    profiles: ["postgres"]
+    command: ["pvdr", "db", "upgrade"]
+    environment:
+      PVDR_DATABASE_URL: &postgres-url "postgresql+psycopg://pvdr:${PVDR_POSTGRES_PASSWORD:-pvdr}@postgres:5432/pvdr"
+    depends_on:
+      postgres:
+        condition: service_healthy
+    restart: "no"
+
+  controller-pg:
+    build:
+      context: .
+      target: controller
+    image: pvdr-controller:latest
+    profiles: ["postgres"]
+    command: ["pvdr", "serve", "--host", "0.0.0.0", "--port", "8000"]
+    environment:
+      PVDR_DATABASE_URL: *postgres-url
+      PVDR_AUTO_MIGRATE: "false"
+      PVDR_LOG_LEVEL: "INFO"
+      PVDR_DEADLINE_DEFAULT_S: "30"
+      PVDR_SOLVER_EXECUTOR: "thread"
+      PVDR_SOLVER_WORKERS: "1"
+    ports:
+      - "127.0.0.1:8001-8004:8000"
+    depends_on:
+      migrate:
+        condition: service_completed_successfully
+    restart: unless-stopped
+
 volumes:
   controller-data:
   simulator-results:
+  postgres-data:

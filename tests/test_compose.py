@@ -76,8 +76,15 @@ def _option(argv: list[str], opt: str) -> str:
     return argv[argv.index(opt) + 1]
 
 
+def _profile(compose: dict, name: str | None) -> set[str]:
+    """Services of profile ``name`` (``None``: those that start without any profile)."""
+    profiles = {s: set(svc.get("profiles", ())) for s, svc in compose["services"].items()}
+    return {s for s, p in profiles.items() if (name in p if name is not None else not p)}
+
+
 def test_services(compose):
-    assert set(compose["services"]) == {"controller", "simulator"}
+    assert _profile(compose, None) == {"controller", "simulator"}
+    assert _profile(compose, "postgres") == {"postgres", "migrate", "controller-pg"}
     cmds = _commands(compose)
     assert cmds["controller"][:2] == ["pvdr", "serve"]
     assert cmds["simulator"][:2] == ["pvdr", "simulate"]
@@ -119,6 +126,46 @@ def test_controller_settings_and_volume(compose):
     mounts = dict(v.split(":", 1)[::-1] for v in svc["volumes"])  # container path -> source
     mount = next(m for m in mounts if db_path.startswith(m.rstrip("/") + "/"))
     assert mounts[mount] in compose["volumes"], "the database is on a named volume"
+
+
+def _interpolated(value: str) -> str:
+    """``value`` with compose's ``${VAR:-default}`` replaced by the default."""
+    return re.sub(r"\$\{[A-Z_]+:-([^}]*)\}", r"\1", value)
+
+
+def test_postgres_profile(compose):
+    """The profile's replicas reach the postgres service, wait for the one-off migration, skip their own."""
+    from sqlalchemy.engine import make_url
+
+    services = compose["services"]
+    pg = services["postgres"]
+    assert pg["image"].startswith("postgres:15")
+    assert pg["healthcheck"]["test"][:2] == ["CMD", "pg_isready"]
+    assert any(
+        v.endswith(":/var/lib/postgresql/data") and v.split(":")[0] in compose["volumes"]
+        for v in pg["volumes"]
+    )
+    replica, migrate = services["controller-pg"], services["migrate"]
+    fields = {f"PVDR_{k.upper()}": k for k in Settings.model_fields}
+    assert set(replica["environment"]) <= set(fields)
+    settings = Settings(**{fields[k]: _interpolated(v) for k, v in replica["environment"].items()})
+    assert not settings.auto_migrate
+    url = make_url(settings.database_url)
+    assert (url.drivername, url.host, url.port) == ("postgresql+psycopg", "postgres", 5432)
+    pg_env = {k: _interpolated(v) for k, v in pg["environment"].items()}
+    assert (url.username, url.password, url.database) == (
+        pg_env["POSTGRES_USER"],
+        pg_env["POSTGRES_PASSWORD"],
+        pg_env["POSTGRES_DB"],
+    )
+    assert migrate["environment"]["PVDR_DATABASE_URL"] == replica["environment"]["PVDR_DATABASE_URL"]
+    assert _commands(compose)["migrate"] == ["pvdr", "db", "upgrade"]
+    assert migrate["depends_on"]["postgres"]["condition"] == "service_healthy"
+    assert replica["depends_on"]["migrate"]["condition"] == "service_completed_successfully"
+    for name in ("migrate", "controller-pg"):
+        assert services[name]["build"]["target"] == "controller"
+    # the controller image (requirements/controller.lock) holds the PostgreSQL driver
+    assert re.search(r"^psycopg==", (ROOT / "requirements" / "controller.lock").read_text(), re.M)
 
 
 def _stages(text: str) -> dict[str, str]:
