@@ -2,7 +2,8 @@
 
 The database is a temporary SQLite file unless a test is parametrised with :data:`BOTH_BACKENDS`, which
 runs it once more on a fresh database of a throwaway PostgreSQL cluster (:mod:`tests.api.pg`, started once
-per session). Without PostgreSQL those runs skip, except in CI (``CI`` set), where they fail.
+per session). Without PostgreSQL those runs are left out with one line in the summary, except in CI (``CI``
+set), where they fail.
 """
 
 from __future__ import annotations
@@ -148,20 +149,38 @@ BOTH_BACKENDS = pytest.mark.parametrize("backend", ["sqlite", "postgresql"], ind
 
 @pytest.fixture(scope="session")
 def pg_cluster() -> Iterator[pg.Cluster]:
-    """The session's PostgreSQL cluster; skipped where none is installed (a failure in CI)."""
+    """The session's PostgreSQL cluster (a failure in CI where none can be started)."""
+    why = pg.missing()
+    if why is not None:
+        pytest.fail(f"CI needs PostgreSQL: {why}" if os.environ.get("CI") else why)
     bindir = pg.find_bindir()
-    try:
-        import psycopg  # noqa: F401
-    except ImportError:
-        bindir = None
-    if bindir is None:
-        why = "no PostgreSQL (initdb) on PATH or in /usr/lib/postgresql/*/bin, or no psycopg"
-        if os.environ.get("CI"):
-            pytest.fail(f"CI needs PostgreSQL: {why}")
-        pytest.skip(f"PostgreSQL tests skipped: {why}")
+    assert bindir is not None
     cluster = pg.Cluster.start(bindir)
     yield cluster
     cluster.stop()
+
+
+_PG_SKIPPED = pytest.StashKey[tuple[int, str]]()
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Outside CI and without PostgreSQL, leave its tests out (one line in the summary says so)."""
+    why = pg.missing()
+    if why is None or os.environ.get("CI"):
+        return
+    on_pg = [
+        i for i in items if getattr(i, "callspec", None) and i.callspec.params.get("backend") == "postgresql"
+    ]
+    if on_pg:
+        items[:] = [i for i in items if i not in on_pg]
+        config.hook.pytest_deselected(items=on_pg)
+        config.stash[_PG_SKIPPED] = (len(on_pg), why)
+
+
+def pytest_terminal_summary(terminalreporter, config: pytest.Config) -> None:  # type: ignore[no-untyped-def]
+    if _PG_SKIPPED in config.stash:
+        n, why = config.stash[_PG_SKIPPED]
+        terminalreporter.write_line(f"PostgreSQL tests skipped ({n}): {why}", yellow=True)
 
 
 @pytest.fixture

@@ -32,6 +32,17 @@ def find_bindir() -> Path | None:
     return next((d for d in candidates if (d / "initdb").exists() and (d / "pg_ctl").exists()), None)
 
 
+def missing() -> str | None:
+    """Why no cluster can be started here (no PostgreSQL programs, no psycopg), ``None`` if one can."""
+    if find_bindir() is None:
+        return "no PostgreSQL (initdb) on PATH or in /usr/lib/postgresql/*/bin"
+    try:
+        import psycopg  # noqa: F401
+    except ImportError:
+        return "no psycopg (the extra postgres)"
+    return None
+
+
 def _run_as() -> tuple[list[str], int | None, int | None]:
     """Command prefix, uid and gid to run PostgreSQL's programs with (no prefix unless root)."""
     if os.geteuid() != 0:

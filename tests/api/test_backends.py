@@ -48,6 +48,10 @@ def twins(tmp_path, database_url) -> Iterator[tuple[list[TestClient], dict[str, 
     with TestClient(apps[0]) as a, TestClient(apps[1]) as b:
         assert a.post("/v1/feeders", json=feeder_config("f1"), headers=h).status_code == 201
         assert b.put(f"/v1/feeders/f1/prices/{DAY}", json={"price_eur_per_mwh": PRICES}, headers=h).is_success
+        # FastAPI builds each app's routes on first use, under warnings.catch_warnings (not thread-safe:
+        # two apps doing so at once can turn an ignored warning into an error); build them one at a time
+        for c in (a, b):
+            assert c.get("/v1/feeders/f1/plan", headers=h).status_code == 404
         yield [a, b], h
 
 
@@ -70,14 +74,16 @@ def test_the_same_request_at_two_instances_is_stored_once(twins):
 
 
 @POSTGRES_ONLY
-def test_concurrent_feeder_updates_lose_no_version(twins):
+def test_concurrent_feeder_and_price_updates_lose_nothing(twins):
     clients, h = twins
     cfg = feeder_config("f1")
     cfg.pop("feeder_id")
 
     def update(client: TestClient) -> None:
-        for _ in range(5):
+        for i in range(5):
             assert client.put("/v1/feeders/f1", json=cfg, headers=h).status_code == 200
+            prices = {"price_eur_per_mwh": [float(i)] * 24}
+            assert client.put(f"/v1/feeders/f1/prices/{DAY}", json=prices, headers=h).status_code == 200
 
     threads = [threading.Thread(target=update, args=(c,)) for c in clients for _ in range(2)]
     for t in threads:
@@ -85,6 +91,7 @@ def test_concurrent_feeder_updates_lose_no_version(twins):
     for t in threads:
         t.join(30.0)
     assert clients[1].get("/v1/feeders/f1", headers=h).json()["config_version"] == 1 + 4 * 5
+    assert clients[0].get(f"/v1/feeders/f1/prices/{DAY}", headers=h).json()["price_eur_per_mwh"] == [4.0] * 24
 
 
 @POSTGRES_ONLY
