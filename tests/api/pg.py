@@ -69,7 +69,8 @@ class Cluster:
     @classmethod
     def start(cls, bindir: Path) -> Cluster:
         prefix, uid, gid = _run_as()
-        root = Path(tempfile.mkdtemp(prefix="pvdr-pg-"))
+        # under /tmp as root: the user must reach the directory, and TMPDIR may be root's own
+        root = Path(tempfile.mkdtemp(prefix="pvdr-pg-", dir="/tmp" if uid is not None else None))
         if uid is not None and gid is not None:
             os.chown(root, uid, gid)
         cluster = cls(bindir, root, free_port(), prefix)
