@@ -17,7 +17,11 @@ from packaging.markers import Marker
 ROOT = Path(__file__).resolve().parents[1]
 LOCKS = {name: ROOT / "requirements" / f"{name}.lock" for name in ("controller", "simulator", "dev")}
 # which extras of pyproject.toml each lock resolves (the core dependencies are in all three)
-EXTRAS = {"controller": (), "simulator": ("sim", "reproduce"), "dev": ("sim", "reproduce", "dev")}
+EXTRAS = {
+    "controller": ("postgres",),
+    "simulator": ("sim", "reproduce"),
+    "dev": ("sim", "reproduce", "postgres", "dev"),
+}
 
 
 def _canonical(name: str) -> str:
