@@ -28,9 +28,9 @@ test: $(STAMP)
 	$(BIN)/mypy
 	$(BIN)/pytest -q
 
-## The tests not marked slow (no end-to-end reproduction, no multi-process runs), for quick edits.
+## The tests not marked slow (no end-to-end reproduction, no multi-process runs) on two cores, for quick edits.
 test-fast: $(STAMP)
-	$(BIN)/pytest -q -m "not slow"
+	$(BIN)/pytest -q -n 2 -m "not slow"
 
 ## Static types of the packages (pyproject.toml [tool.mypy]).
 typecheck: $(STAMP)
