@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, Path, Request, status
+from fastapi import Depends, HTTPException, Path, Query, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from api.auth import Principal, authenticate
@@ -54,6 +54,9 @@ RunnerDep = Annotated[SolverRunner, Depends(get_runner)]
 MetricsDep = Annotated[Metrics, Depends(get_metrics)]
 SolveFnDep = Annotated[SolveFn, Depends(get_solve_fn)]
 StorageDep = Annotated[StorageHealth, Depends(get_storage)]
+#: Paging of the list routes: items per page and the first item's offset.
+LimitQuery = Annotated[int, Query(ge=1, le=1000)]
+OffsetQuery = Annotated[int, Query(ge=0, le=1_000_000_000)]
 
 _bearer = HTTPBearer(auto_error=False, description="API key created with `pvdr api-key create`.")
 

@@ -9,7 +9,9 @@ from fastapi.concurrency import run_in_threadpool
 
 from api.answer import answer_control
 from api.deps import (
+    LimitQuery,
     MetricsDep,
+    OffsetQuery,
     ReadableFeeder,
     RunnerDep,
     ServiceDep,
@@ -200,7 +202,7 @@ def list_commands(
     service: ServiceDep,
     start: Annotated[Timestamp | None, Query(description=f"RFC 3339, inclusive; {TIME_RANGE_TEXT}")] = None,
     end: Annotated[Timestamp | None, Query(description=f"RFC 3339, exclusive; {TIME_RANGE_TEXT}")] = None,
-    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
+    limit: LimitQuery = 100,
+    offset: OffsetQuery = 0,
 ) -> CommandPage:
     return service.list_commands(feeder_id, start, end, limit, offset)

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Annotated
-
-from fastapi import APIRouter, Query, status
+from fastapi import APIRouter, status
 
 from api.auth import ALL_FEEDERS
 from api.deps import (
     AdminPrincipal,
+    LimitQuery,
+    OffsetQuery,
     ReadableFeeder,
     ReadPrincipal,
     ServiceDep,
@@ -88,8 +88,8 @@ def create_feeder(body: FeederCreate, principal: AdminPrincipal, service: Servic
 def list_feeders(
     principal: ReadPrincipal,
     service: ServiceDep,
-    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
+    limit: LimitQuery = 100,
+    offset: OffsetQuery = 0,
 ) -> FeederPage:
     allowed = None if ALL_FEEDERS in principal.feeders else principal.feeders
     return service.list_feeders(allowed, limit, offset)

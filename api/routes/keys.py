@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Path, Query, status
+from fastapi import APIRouter, HTTPException, Path, status
 
 from api.auth import ALL_FEEDERS, Principal, new_api_key
 from api.clock import now_utc
-from api.deps import AdminPrincipal, ServiceDep
+from api.deps import AdminPrincipal, LimitQuery, OffsetQuery, ServiceDep
 from api.problems import InvalidInput
 from api.routes.contract import operation
 from api.schemas import ApiKeyCreate, ApiKeyCreated, ApiKeyPage, ApiKeyPublic
@@ -46,8 +46,8 @@ def _check_binding(principal: Principal, feeders: list[str], what: str) -> None:
 def list_api_keys(
     principal: AdminPrincipal,
     service: ServiceDep,
-    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
+    limit: LimitQuery = 100,
+    offset: OffsetQuery = 0,
 ) -> ApiKeyPage:
     with service.factory() as session:
         rows = [r for r in ApiKeyStore(session).all() if principal.may_manage(key_feeders(r))]
