@@ -3,8 +3,9 @@
 Starts ``pvdr serve`` as a subprocess on a free loopback port with a fresh SQLite file, registers the
 feeders, stores the day's prices, then for every hour of a simulated day sends each feeder's control
 request concurrently and measures the latency of every answer. Prints ``requests``, ``errors``,
-``p50_ms``, ``p99_ms``, ``fallbacks`` (``--json``: one JSON object). Traffic goes to 127.0.0.1 only and
-the run is bounded (feeders x hours requests).
+``p50_ms``, ``p99_ms``, ``fallbacks``, ``decision_sources``, ``fallback_reasons`` (``status: termination``
+of each fallback answer) and ``optimal_share`` (``--json``: one JSON object). Traffic goes to 127.0.0.1
+only and the run is bounded (feeders x hours requests).
 
 Usage: ``python benchmarks/api_load.py --json [--feeders 50] [--hours 24] [--deadline-s 0.8] [--workers 2]``
 """
@@ -103,6 +104,7 @@ def main() -> int:
     latencies: list[float] = []
     errors = fallbacks = requests = 0
     sources: dict[str, int] = {}
+    reasons: dict[str, int] = {}  # "status: termination" of the fallback answers
     try:
         limits = httpx.Limits(max_connections=args.feeders + 10, max_keepalive_connections=args.feeders + 10)
         with httpx.Client(base_url=base, headers=headers, timeout=60.0, limits=limits) as http:
@@ -140,6 +142,9 @@ def main() -> int:
                         d = ans["diagnostics"]
                         sources[d["decision_source"]] = sources.get(d["decision_source"], 0) + 1
                         fallbacks += int(d["fallback_used"])
+                        if d["fallback_used"]:
+                            key = f"{d['status']}: {d['termination']}"
+                            reasons[key] = reasons.get(key, 0) + 1
                         # the plant follows the plan: SoC at the end of the commanded hour
                         for g, e in enumerate(ans["plan"]["ewh"]):
                             soc[i, g] = min(e["soc_kwh"][min(6, len(e["soc_kwh"]) - 1)], 100.0)
@@ -154,6 +159,8 @@ def main() -> int:
         "max_ms": round(float(lat.max()), 1),
         "fallbacks": fallbacks,
         "decision_sources": sources,
+        "fallback_reasons": reasons,
+        "optimal_share": round(sources.get("optimal", 0) / max(requests, 1), 4),
         "feeders": args.feeders,
         "hours": min(args.hours, 24),
         "deadline_s": args.deadline_s,
