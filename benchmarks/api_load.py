@@ -3,9 +3,10 @@
 Starts ``pvdr serve`` as a subprocess on a free loopback port with a fresh SQLite file, registers the
 feeders, stores the day's prices, then for every hour of a simulated day sends each feeder's control
 request concurrently and measures the latency of every answer. Prints ``requests``, ``errors``,
-``p50_ms``, ``p99_ms``, ``fallbacks``, ``decision_sources``, ``fallback_reasons`` (``status: termination``
-of each fallback answer) and ``optimal_share`` (``--json``: one JSON object). Traffic goes to 127.0.0.1
-only and the run is bounded (feeders x hours requests).
+``p50_ms``, ``p99_ms``, ``fallbacks``, ``decision_sources``, ``fallback_reasons`` (``status:
+termination`` of each fallback answer), ``optimal_share`` and ``healthz_p99_ms`` (``/healthz`` polled
+every 50 ms during the bursts) (``--json``: one JSON object). Traffic goes to 127.0.0.1 only and the run
+is bounded (feeders x hours requests).
 
 Usage: ``python benchmarks/api_load.py --json [--feeders 50] [--hours 24] [--deadline-s 0.8] [--workers 2]``
 """
@@ -20,6 +21,7 @@ import math
 import os
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -105,6 +107,7 @@ def main() -> int:
     errors = fallbacks = requests = 0
     sources: dict[str, int] = {}
     reasons: dict[str, int] = {}  # "status: termination" of the fallback answers
+    health_ms: list[float] = []
     try:
         limits = httpx.Limits(max_connections=args.feeders + 10, max_keepalive_connections=args.feeders + 10)
         with httpx.Client(base_url=base, headers=headers, timeout=60.0, limits=limits) as http:
@@ -129,6 +132,18 @@ def main() -> int:
                 ms = time.perf_counter() - t0
                 return ms, (r.json() if r.status_code in (200, 201) else None)
 
+            def probe_health(stop: threading.Event) -> None:
+                """GET /healthz every 50 ms on its own connection while the bursts run [ms]."""
+                with httpx.Client(base_url=base, timeout=30.0) as probe:
+                    while not stop.is_set():
+                        t0 = time.perf_counter()
+                        ok = probe.get("/healthz").status_code == 200
+                        health_ms.append((time.perf_counter() - t0) * 1000.0 if ok else math.inf)
+                        stop.wait(0.05)
+
+            stop = threading.Event()
+            prober = threading.Thread(target=probe_health, args=(stop,), daemon=True)
+            prober.start()
             with cf.ThreadPoolExecutor(max_workers=args.feeders) as pool:
                 for hour in range(min(args.hours, 24)):
                     futs = [pool.submit(one, i, hour) for i in range(args.feeders)]
@@ -148,8 +163,11 @@ def main() -> int:
                         # the plant follows the plan: SoC at the end of the commanded hour
                         for g, e in enumerate(ans["plan"]["ewh"]):
                             soc[i, g] = min(e["soc_kwh"][min(6, len(e["soc_kwh"]) - 1)], 100.0)
+            stop.set()
+            prober.join(30.0)
     finally:
         _service.stop(service)
+    health = np.asarray(health_ms) if health_ms else np.full(1, np.nan)
     lat = np.asarray(latencies) if latencies else np.zeros(1)
     out = {
         "requests": requests,
@@ -161,6 +179,9 @@ def main() -> int:
         "decision_sources": sources,
         "fallback_reasons": reasons,
         "optimal_share": round(sources.get("optimal", 0) / max(requests, 1), 4),
+        # /healthz latency while the bursts ran (inf = a non-200 answer)
+        "healthz_p99_ms": round(float(np.percentile(health, 99)), 1),
+        "healthz_probes": int(health.size),
         "feeders": args.feeders,
         "hours": min(args.hours, 24),
         "deadline_s": args.deadline_s,
