@@ -189,8 +189,9 @@ class Service:
             answers = ControlRequestStore(session)
             by_key = answers.by_key(feeder_id, idempotency_key) if idempotency_key is not None else None
             stored = by_key or answers.by_hour(feeder_id, start_utc)
+            series = None
             if stored is None or stored.request_sha256 != digest:  # misfits are 422 before any 409
-                check_request(feeder_id, body, feeder, local, horizon(local, feeder.timezone)[1])
+                series = check_request(feeder_id, body, feeder, local, horizon(local, feeder.timezone)[1])
             if by_key is not None and idempotency_key is not None:
                 check_key_reuse(by_key.request_sha256, digest, idempotency_key)
             elif stored is not None:
@@ -202,7 +203,7 @@ class Service:
             price_day = PriceStore(session).day_eur_per_mwh(feeder_id, local.date())
         check_order(row.interval_start if row is not None else None, start_utc)
         last = LastAnswer(json.loads(row.response_json), row.config_version) if row is not None else None
-        built = build_problem(body, feeder, price_day, last, self.route, deadline_s)
+        built = build_problem(body, feeder, price_day, last, self.route, deadline_s, series)
         prep.problem, prep.options, prep.prev_plan = built.problem, built.options, built.prev_plan
         prep.warnings = list(built.warnings)
         return prep

@@ -288,6 +288,7 @@ def build_problem(
     last: LastAnswer | None,
     route: SolverRoute,
     deadline_s: float,
+    series: RequestSeries | None = None,
 ) -> BuiltProblem:
     """Check ``body`` against ``feeder`` and convert it; raises :class:`api.problems.InvalidInput`.
 
@@ -297,10 +298,13 @@ def build_problem(
         (the problem gets zero prices and a warning that the solver was not run).
     last : the feeder's last stored answer (the heaters' state before the hour, the fallback plan).
     route : solver route; ``deadline_s`` becomes the solver's time limit [s].
+    series : what :func:`check_request` gave for ``body`` and ``feeder``, when the caller has checked
+        already; ``None``: checked here.
     """
     local = local_standard(body.interval_start, feeder.timezone)
     start_step, n = horizon(local, feeder.timezone)
-    series = check_request(feeder.feeder_id, body, feeder, local, n)
+    if series is None:
+        series = check_request(feeder.feeder_id, body, feeder, local, n)
     ewh_on_before = on_before(last, body.interval_start.astimezone(dt.UTC), len(feeder.ewh_groups))
     warnings: list[str] = []
     if price_day_eur_per_mwh is None:
