@@ -245,13 +245,14 @@ def service_files(tmp_path: Path) -> tuple[str, str, int, Path]:
     return url, token, free_port(), tmp_path / "server.log"
 
 
-def start_service(url: str, log: Path) -> tuple[subprocess.Popen[bytes], str]:
+def start_service(url: str, log: Path, **env: str) -> tuple[subprocess.Popen[bytes], str]:
     """``pvdr serve`` on database ``url`` (thread solver, 5 s deadline) on a free port, once healthy.
 
-    Returns ``(process, base URL)``; the service's output is appended to ``log``.
+    ``env`` holds further ``PVDR_*`` variables, over those defaults. Returns ``(process, base URL)``; the
+    service's output is appended to ``log``.
     """
     port = free_port()
-    env = {"PVDR_DATABASE_URL": url, "PVDR_SOLVER_EXECUTOR": "thread", "PVDR_DEADLINE_DEFAULT_S": "5"}
+    env = {"PVDR_DATABASE_URL": url, "PVDR_SOLVER_EXECUTOR": "thread", "PVDR_DEADLINE_DEFAULT_S": "5", **env}
     proc = launch_service(port, log, (), env)
     try:
         wait_healthy(f"http://127.0.0.1:{port}", proc, timeout_s=60.0)

@@ -8,11 +8,9 @@ import json
 import logging
 import socket
 import sqlite3
-import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from pathlib import Path
 
 import httpx
 import pytest
@@ -20,15 +18,13 @@ from sqlalchemy import event
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import DatabaseError, IntegrityError, OperationalError
 
-from api.auth import create_api_key, provision_key
-from api.launch import free_port, launch_service, stop_service, wait_healthy
+from api.auth import create_api_key
+from api.launch import stop_service
 from api.observability import JsonFormatter
 from api.service import Service
 from api.store.health import RETRY_AFTER_S, describe, is_storage_failure
 from api.store.prices import PriceStore
-from tests.api.conftest import DAY, PRICES, Env, feeder_config
-
-PVDR = Path(sys.executable).with_name("pvdr")
+from tests.api.conftest import DAY, PRICES, Env, feeder_config, needs_pvdr, service_files, start_service
 
 
 def _series(env: Env) -> int:
@@ -186,17 +182,15 @@ def test_unhandled_error_is_500_logged_with_its_request_id(feeder, monkeypatch):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not PVDR.exists(), reason="pvdr entry point not installed in this environment")
+@needs_pvdr
 def test_pooled_client_survives_a_500_and_the_log_stays_json(tmp_path):
+    url, token, _, log = service_files(tmp_path)
     db_path = tmp_path / "svc.sqlite"
-    url = f"sqlite:///{db_path}"
-    _, token = provision_key(url, "admin", ["*"])
-    port, log = free_port(), tmp_path / "server.log"
-    proc = launch_service(port, log, (), {"PVDR_DATABASE_URL": url, "PVDR_SOLVER_EXECUTOR": "thread"})
+    proc, base_url = start_service(url, log)
+    port = int(base_url.rsplit(":", 1)[1])
     try:
-        wait_healthy(f"http://127.0.0.1:{port}", proc, timeout_s=60.0)
         h = {"Authorization": f"Bearer {token}"}
-        with httpx.Client(base_url=f"http://127.0.0.1:{port}", headers=h, timeout=10.0) as http:
+        with httpx.Client(base_url=base_url, headers=h, timeout=10.0) as http:
             for fid in ("f1", "f2"):
                 assert http.post("/v1/feeders", json=feeder_config(fid)).status_code == 201
             with sqlite3.connect(db_path) as raw:  # a stored row the service cannot read: a 500

@@ -25,7 +25,7 @@ from fastapi.testclient import TestClient
 from api.auth import create_api_key
 from api.client import ControllerClient
 from api.deps import get_solve_fn
-from api.launch import kill_service, launch_service, wait_healthy
+from api.launch import kill_service
 from api.main import create_app
 from api.schemas import ControlRequestCreate, FeederCreate
 from api.solver_runner import SolverRunner
@@ -41,6 +41,7 @@ from tests.api.conftest import (
     register_feeders,
     report_pid_then_stall,
     service_files,
+    start_service,
 )
 
 pytestmark = pytest.mark.slow
@@ -196,13 +197,11 @@ def _gone(proc: psutil.Process) -> bool:
 
 @needs_pvdr
 def test_solver_workers_end_with_a_sigkilled_service(tmp_path):
-    url, token, port, log = service_files(tmp_path)
-    env = {"PVDR_DATABASE_URL": url, "PVDR_SOLVER_EXECUTOR": "process", "PVDR_SOLVER_WORKERS": "2"}
-    proc = launch_service(port, log, (), env)
+    url, token, _, log = service_files(tmp_path)
+    proc, base_url = start_service(url, log, PVDR_SOLVER_EXECUTOR="process", PVDR_SOLVER_WORKERS="2")
     children: list[psutil.Process] = []
     try:
-        wait_healthy(f"http://127.0.0.1:{port}", proc, timeout_s=WAIT_S)
-        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=WAIT_S) as http:
+        with httpx.Client(base_url=base_url, timeout=WAIT_S) as http:
             client = ControllerClient(http, token)
             client.register_feeder(FeederCreate.model_validate(feeder_config("f1")))
             client.put_prices("f1", DAY, PRICES)
