@@ -15,6 +15,8 @@ Soft limits (the problem as stated may be infeasible)
 -----------------------------------------------------
 * Transformer limits of eq. (1): slacks ``p_over_kw`` / ``p_under_kw`` >= 0 on every step, penalised with
   :data:`PENALTY_GRID_EUR_PER_KWH` per kWh (power x step length).
+* Soft grid rows (:class:`~controller.problem.GridLimitRow`): the same slacks per row and step, in the row's
+  unit, penalised with the row's ``penalty_eur_per_unit_h`` x step length; hard rows have none.
 * SoC lower bound of eq. (4) and terminal SoC of eq. (5): *hard* for every group that can meet them on its
   own (decided exactly from the count bounds, so a water heater is never traded against money while it can
   still be kept warm); otherwise soft, with shortfall variables penalised with
@@ -30,11 +32,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.problem import ControlProblem, PvControl
+from controller.grid_rows import RowArrays, no_rows, row_excess, row_values, row_violations, stack_rows
+from controller.problem import PENALTY_GRID_EUR_PER_KWH, ControlProblem, PvControl
 from controller.result import LimitViolation, Schedule, SolveResult, SolveStatus
 
-#: Penalty on a transformer-limit violation [EUR/kWh] (about 300 x the shedding penalty).
-PENALTY_GRID_EUR_PER_KWH = 100.0
 #: Penalty on SoC below zero, per kWh and per step boundary [EUR/kWh] (only for groups that cannot avoid it).
 PENALTY_SOC_EUR_PER_KWH = 1000.0
 #: Penalty on the terminal SoC below its minimum [EUR/kWh] (only for groups that cannot avoid it).
@@ -62,6 +63,7 @@ class Prepared:
     soc_soft, term_soft : (G,) bool, whether the group's SoC lower bound / terminal bound are soft.
     lo, hi : (G, N+1) int, bounds on the on-step count ``C[k]`` (see :func:`count_bounds`).
     ignore_grid : ``no_dr`` baseline.
+    rows : the grid rows (R = 0 with ``ignore_grid``).
     """
 
     n: int
@@ -90,6 +92,7 @@ class Prepared:
     c_shed_eur_per_kwh: float
     c_sw_eur: float
     ignore_grid: bool
+    rows: RowArrays
 
 
 def _propagate(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -221,6 +224,7 @@ def prepare(p: ControlProblem) -> Prepared:
         c_shed_eur_per_kwh=float(p.c_shed_eur_per_kwh),
         c_sw_eur=float(p.c_sw_eur),
         ignore_grid=bool(p.ignore_grid),
+        rows=no_rows(g, s, n) if p.ignore_grid else stack_rows(p.grid_rows, g, s, n),
     )
 
 
@@ -307,6 +311,12 @@ def evaluate(pp: Prepared, on: np.ndarray, shed_kw: np.ndarray) -> dict[str, obj
             viol.append(
                 LimitViolation(v.limit, i, v.max_violation, v.total, (pp.n - 1,)),
             )
+    rows = pp.rows
+    values = row_values(rows, pp.p_ewh_kw, on, pp.pv_kw, shed_kw)
+    r_over, r_under = row_excess(rows, values)
+    r_amount = (r_over + r_under)[rows.soft].sum(axis=1)
+    penalty += pp.dt_h * float(rows.penalty_eur_per_unit_h[rows.soft] @ r_amount)
+    viol.extend(row_violations(rows, values, pp.dt_h))
     schedule = Schedule(
         ewh_on=on,
         switch_on=s_on,
@@ -314,6 +324,7 @@ def evaluate(pp: Prepared, on: np.ndarray, shed_kw: np.ndarray) -> dict[str, obj
         pv_shed_kw=shed_kw,
         soc_kwh=soc,
         p_transformer_kw=p_tr,
+        grid_row_values=values,
     )
     return {
         "spot": spot,

@@ -11,11 +11,17 @@ Columns, in this order (G EWH groups, S PV groups, N steps; ``k`` is the step)::
     short[g, k]   SoC shortfall of soft groups [kWh]     cost PENALTY_SOC
     tshort[g]     terminal shortfall of soft groups      cost PENALTY_TERMINAL
     arc           state-graph arcs (``flow=True`` only; then no S_on, S_off, x, short, tshort)
+    rover, runder grid-row slacks, per soft row and step   cost penalty of the row * dt
+                  (only for a finite upper / lower limit)
 
 Rows, in this order: switching (eq. 7) or the state graphs, SoC dynamics (eq. 2-3), soft SoC bounds
-(eq. 4-5 with slack), transformer (eq. 1), rounding cuts. ``rounded=True`` replaces the SoC bounds by the
-reachable levels of :func:`controller.formulation.count_bounds`; ``rows_max`` / ``rows_min`` restrict eq. (1)
-to the steps that can bind (the fast route's screen). Both leave the optimum unchanged.
+(eq. 4-5 with slack), transformer (eq. 1), rounding cuts, grid rows (one per row and step, see
+:mod:`controller.grid_rows`). Without grid rows the last column and row blocks are empty, and the model
+is the one of eq. (1)-(7) alone. With grid rows the shedding columns must be per PV group and cover every
+step (``aggregate_ramp=False``, ``rows_min`` every step), since the rows weigh the groups differently.
+``rounded=True`` replaces the SoC bounds by the reachable levels of
+:func:`controller.formulation.count_bounds`; ``rows_max`` / ``rows_min`` restrict eq. (1) to the steps that
+can bind (the fast route's screen). Both leave the optimum unchanged.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from controller.formulation import (
     Prepared,
     soc_trajectory,
 )
+from controller.grid_rows import row_excess, row_values
 from controller.highs_adapter import INF, LinearProgram
 from controller.rounding_cuts import RoundingCuts, hull_class
 
@@ -47,6 +54,9 @@ class Layout:
     b, son, soff, x, shed, z, over, under, short, tshort, arc : first column of each block (see the
         module docstring); a block is empty when the next one starts at the same column.
     n_cols : number of columns.
+    rslack : first column of the grid-row slack block (``== n_cols`` when it is empty).
+    row_over, row_under : (R,) first column of each grid row's N over / under slacks, -1 where the row has
+        none (hard row, or an infinite limit).
     ramp_idx, onoff_idx : ramp and on_off PV groups.
     steps_min, steps_max : steps with eq. (1)'s lower / upper limit (shed and ``under`` columns are per
         ``steps_min`` step, ``over`` columns per ``steps_max`` step).
@@ -76,6 +86,9 @@ class Layout:
     n_ramp_cols: int
     rows_min: np.ndarray
     rows_max: np.ndarray
+    rslack: int = 0
+    row_over: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    row_under: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
 
 @dataclass
@@ -95,7 +108,10 @@ def layout(
     aggregate_ramp: bool,
     graph: StateGraph | None,
 ) -> Layout:
-    """Column blocks of the model of ``pp``; ``graph`` given means the state-graph form (``flow``)."""
+    """Column blocks of the model of ``pp``; ``graph`` given means the state-graph form (``flow``).
+
+    Raises ``ValueError`` when ``pp`` has grid rows and the shedding would be aggregated or screened.
+    """
     g, n = pp.g, pp.n
     flow = graph is not None
     if pp.ignore_grid:
@@ -103,6 +119,9 @@ def layout(
     rows_max = np.ones(n, dtype=bool) if rows_max is None else np.asarray(rows_max, dtype=bool)
     rows_min = np.ones(n, dtype=bool) if rows_min is None else np.asarray(rows_min, dtype=bool)
     steps_min, steps_max = np.flatnonzero(rows_min), np.flatnonzero(rows_max)
+    rw = pp.rows
+    if rw.n_rows and (steps_min.size < n or (aggregate_ramp and (~pp.pv_on_off).sum() > 1)):
+        raise ValueError("grid rows need one shedding column per PV group at every step")
     ramp_idx = np.flatnonzero(~pp.pv_on_off)
     n_ramp_cols = min(ramp_idx.size, 1) if aggregate_ramp else ramp_idx.size
     onoff_idx = np.flatnonzero(pp.pv_on_off)
@@ -114,12 +133,18 @@ def layout(
         gn, n_sw, n_sw, 0 if flow else gn, n_ramp_cols * nb, onoff_idx.size * nb, steps_max.size, nb,
         soft_idx.size * n, tsoft_idx.size, 0 if graph is None else graph.arc_src.size,
     ]  # fmt: skip
-    b, son, soff, x, shed, z, over, under, short, tshort, arc, n_cols = (
+    b, son, soff, x, shed, z, over, under, short, tshort, arc, rslack = (
         int(o) for o in np.cumsum([0, *sizes])
     )
+    has_over = rw.soft & np.isfinite(rw.upper)
+    has_under = rw.soft & np.isfinite(rw.lower)
+    starts = rslack + n * np.cumsum(np.ravel(np.column_stack([has_over, has_under]))) - n
+    row_over = np.where(has_over, starts[0::2], -1).astype(np.int64)
+    row_under = np.where(has_under, starts[1::2], -1).astype(np.int64)
+    n_cols = rslack + n * int(has_over.sum() + has_under.sum())
     return Layout(
         b, son, soff, x, shed, z, over, under, short, tshort, arc, n_cols, ramp_idx, onoff_idx, steps_min,
-        steps_max, soft_idx, tsoft_idx, n_ramp_cols, rows_min, rows_max,
+        steps_max, soft_idx, tsoft_idx, n_ramp_cols, rows_min, rows_max, rslack, row_over, row_under,
     )  # fmt: skip
 
 
@@ -193,6 +218,10 @@ def _pv_and_slack_columns(pp: Prepared, lay: Layout, cols: _Columns) -> None:
     cols.cost[lay.over : lay.short] = PENALTY_GRID_EUR_PER_KWH * dt
     cols.cost[lay.short : lay.tshort] = PENALTY_SOC_EUR_PER_KWH
     cols.cost[lay.tshort : lay.arc] = PENALTY_TERMINAL_EUR_PER_KWH
+    for r in range(pp.rows.n_rows):
+        for c0 in (lay.row_over[r], lay.row_under[r]):
+            if c0 >= 0:
+                cols.cost[c0 : c0 + pp.n] = pp.rows.penalty_eur_per_unit_h[r] * dt
 
 
 @dataclass
@@ -324,6 +353,29 @@ def _transformer_rows(pp: Prepared, lay: Layout, rows: _Rows) -> None:
     rows.close(lo, hi)
 
 
+def _grid_rows(pp: Prepared, lay: Layout, rows: _Rows) -> None:
+    """Grid rows, one per row and step: ``lower - c - b pv <= sum a P B - b shed + under - over
+    <= upper - c - b pv`` (``shed = P_PV z`` for on_off groups; slacks only on soft rows)."""
+    rw, n = pp.rows, pp.n
+    steps = np.arange(n)
+    for r in range(rw.n_rows):
+        rr = rows.next(n)
+        for ig in np.flatnonzero(rw.coef_ewh_per_kw[r]):
+            rows.add(rr, lay.b + ig * n + steps, np.full(n, rw.coef_ewh_per_kw[r, ig] * pp.p_ewh_kw[ig]))
+        for j, s in enumerate(lay.ramp_idx):
+            if rw.coef_pv_per_kw[r, s] != 0.0:
+                rows.add(rr, lay.shed + j * n + steps, np.full(n, -rw.coef_pv_per_kw[r, s]))
+        for j, s in enumerate(lay.onoff_idx):
+            if rw.coef_pv_per_kw[r, s] != 0.0:
+                rows.add(rr, lay.z + j * n + steps, -rw.coef_pv_per_kw[r, s] * pp.pv_kw[s])
+        if lay.row_over[r] >= 0:
+            rows.add(rr, lay.row_over[r] + steps, -np.ones(n))
+        if lay.row_under[r] >= 0:
+            rows.add(rr, lay.row_under[r] + steps, np.ones(n))
+        base = rw.constant[r] + rw.coef_pv_per_kw[r] @ pp.pv_kw if pp.s else rw.constant[r].copy()
+        rows.close(rw.lower[r] - base, rw.upper[r] - base)
+
+
 def _cut_block(
     pp: Prepared,
     lay: Layout,
@@ -440,6 +492,7 @@ def build(
     _transformer_rows(pp, lay, rows)
     if cuts is not None and cuts.size:
         _cut_rows(pp, lay, cuts, rows)
+    _grid_rows(pp, lay, rows)
     a = rows.matrix(lay.n_cols)
     row_lower = np.concatenate(rows.lower) if rows.lower else np.zeros(0)
     row_upper = np.concatenate(rows.upper) if rows.upper else np.zeros(0)
@@ -475,6 +528,14 @@ def start_vector(model: MilpModel, on: np.ndarray) -> np.ndarray:
     p_tr = base + shed_tot
     if lay.steps_max.size:
         x[lay.over : lay.over + lay.steps_max.size] = np.maximum(p_tr[lay.steps_max] - pp.p_max_kw, 0.0)
+    if pp.rows.n_rows:
+        over, under = row_excess(
+            pp.rows, row_values(pp.rows, pp.p_ewh_kw, on, pp.pv_kw, plan_of(model, x)[1])
+        )
+        for r in range(pp.rows.n_rows):
+            for c0, amount in ((lay.row_over[r], over[r]), (lay.row_under[r], under[r])):
+                if c0 >= 0:
+                    x[c0 : c0 + n] = amount
     return x
 
 

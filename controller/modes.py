@@ -115,9 +115,14 @@ class ModePolicy:
             dataclasses.replace(v, p_forecast_kw=np.asarray(v.p_forecast_kw, dtype=float)[k:])
             for v in day_problem.pv_groups
         )
+        rows = tuple(
+            dataclasses.replace(r, constant=np.asarray(r.constant, dtype=float)[k:])
+            for r in day_problem.grid_rows
+        )
         return dataclasses.replace(
             day_problem,
             start_step=k,
+            grid_rows=rows,
             price_eur_per_mwh=np.asarray(day_problem.price_eur_per_mwh, dtype=float)[k:],
             p_load_kw=np.asarray(day_problem.p_load_kw, dtype=float)[k:],
             ewh_groups=ewh,

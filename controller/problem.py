@@ -18,6 +18,9 @@ from controller.errors import ProblemValidationError, ValidationIssue
 DT_MIN_DEFAULT = 10.0
 #: Minutes in a (standard-time) day.
 MINUTES_PER_DAY = 1440
+#: Penalty on a transformer-limit violation [EUR/kWh] (about 300 x the shedding penalty); also the default
+#: penalty of a soft :class:`GridLimitRow` [EUR per row unit and hour].
+PENALTY_GRID_EUR_PER_KWH = 100.0
 
 
 class PvControl(StrEnum):
@@ -71,6 +74,43 @@ class PvGroup:
 
 
 @dataclass(frozen=True)
+class GridLimitRow:
+    """One linear grid limit per step, beside the transformer limits of eq. (1).
+
+    At every step ``k`` the row's value is::
+
+        value[k] = constant[k] + sum_g coef_ewh[g] * P_ewh[g] * B[g, k]
+                               + sum_s coef_pv[s] * (P_pv[s, k] - P_shed[s, k])
+
+    and ``lower <= value[k] <= upper`` is required. A feeder-head limit is a row in kW with the feeder's
+    uncontrolled load as ``constant``, ``coef_ewh = 1`` / ``coef_pv = -1`` for the groups on that feeder and
+    0 for the others; a voltage limit is a row in p.u. with linearised voltage sensitivities as coefficients.
+
+    Attributes
+    ----------
+    name : label in results and violations, e.g. ``"feeder 1 head"`` or ``"bus 20 voltage"``.
+    constant : part of the value that does not depend on the decisions, shape (N,) [row unit].
+    coef_ewh_per_kw : coefficient on each EWH group's electric power ``P_ewh[g] * B[g, k]``, shape (G,)
+        [row unit per kW].
+    coef_pv_per_kw : coefficient on each PV group's delivered power ``P_pv[s, k] - P_shed[s, k]``, shape (S,)
+        [row unit per kW].
+    lower, upper : limits of the value [row unit]; either may be infinite (``-inf`` / ``inf``).
+    soft : a violation is allowed at ``penalty_eur_per_unit_h`` per row unit and hour (like the transformer
+        limits); a hard row (``soft=False``) makes the problem infeasible instead.
+    penalty_eur_per_unit_h : penalty of a soft row's violation [EUR per row unit and hour].
+    """
+
+    name: str
+    constant: np.ndarray
+    coef_ewh_per_kw: np.ndarray
+    coef_pv_per_kw: np.ndarray
+    lower: float = -math.inf
+    upper: float = math.inf
+    soft: bool = True
+    penalty_eur_per_unit_h: float = PENALTY_GRID_EUR_PER_KWH
+
+
+@dataclass(frozen=True)
 class ControlProblem:
     """One solve: from step ``start_step`` of the day to midnight.
 
@@ -84,7 +124,9 @@ class ControlProblem:
     c_shed_eur_per_kwh : PV shedding penalty [EUR/kWh] (0.95 x 0.36 feed-in tariff).
     c_sw_eur : switching penalty per on or off action of one group [EUR].
     dt_min : step length [min].
-    ignore_grid : ``no_dr`` baseline: transformer limits and PV ignored (no shedding variables).
+    ignore_grid : ``no_dr`` baseline: transformer limits, grid rows and PV ignored (no shedding variables).
+    grid_rows : further linear grid limits (feeder heads, node voltages), see :class:`GridLimitRow`;
+        empty gives eq. (1)-(7) with the transformer limits only.
     """
 
     start_step: int
@@ -98,6 +140,7 @@ class ControlProblem:
     c_sw_eur: float = 0.0
     dt_min: float = DT_MIN_DEFAULT
     ignore_grid: bool = False
+    grid_rows: tuple[GridLimitRow, ...] = ()
 
     @property
     def n_steps(self) -> int:
@@ -203,7 +246,66 @@ def validate_problem(p: ControlProblem) -> list[ValidationIssue]:
         if not isinstance(pv.control, PvControl):
             issues.append(ValidationIssue(f"{f}.control", f"must be one of {[c.value for c in PvControl]}"))
     _check_arrays(issues, arrays, n)
+    _check_grid_rows(issues, p, n)
     return issues
+
+
+def _check_coef(issues: list[ValidationIssue], name: str, a: object, m: int, what: str) -> None:
+    """A finite 1-D coefficient array of length ``m`` (one per ``what``)."""
+    try:
+        arr = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        issues.append(ValidationIssue(name, f"must be a numeric 1-D array of length {m} (one per {what})"))
+        return
+    if arr.ndim != 1 or arr.shape[0] != m:
+        issues.append(ValidationIssue(name, f"must have shape ({m},) (one per {what}), got {arr.shape}"))
+    elif not np.all(np.isfinite(arr)):
+        issues.append(ValidationIssue(name, "contains NaN or infinite values"))
+
+
+def _check_grid_rows(issues: list[ValidationIssue], p: ControlProblem, n: int) -> None:
+    """Every issue of ``p.grid_rows``: shapes, NaN, bounds, penalty."""
+    if not isinstance(p.grid_rows, tuple):
+        issues.append(ValidationIssue("grid_rows", "must be a tuple of GridLimitRow"))
+        return
+    g, s = len(p.ewh_groups), len(p.pv_groups)
+    for r, row in enumerate(p.grid_rows):
+        f = f"grid_rows[{r}]"
+        if not isinstance(row, GridLimitRow):
+            issues.append(ValidationIssue(f, f"must be a GridLimitRow, got {type(row).__name__}"))
+            continue
+        if not isinstance(row.name, str) or not row.name:
+            issues.append(ValidationIssue(f"{f}.name", "must be a non-empty string"))
+        try:
+            const = np.asarray(row.constant, dtype=float)
+        except (TypeError, ValueError):
+            const = None
+        if const is None or const.ndim != 1 or const.shape[0] != n:
+            shape = None if const is None else const.shape
+            issues.append(
+                ValidationIssue(f"{f}.constant", f"must have shape ({n},) (the horizon), got {shape}")
+            )
+        elif not np.all(np.isfinite(const)):
+            issues.append(ValidationIssue(f"{f}.constant", "contains NaN or infinite values"))
+        _check_coef(issues, f"{f}.coef_ewh_per_kw", row.coef_ewh_per_kw, g, "EWH group")
+        _check_coef(issues, f"{f}.coef_pv_per_kw", row.coef_pv_per_kw, s, "PV group")
+        lo_ok = isinstance(row.lower, int | float | np.floating | np.integer) and not math.isnan(row.lower)
+        hi_ok = isinstance(row.upper, int | float | np.floating | np.integer) and not math.isnan(row.upper)
+        if not lo_ok:
+            issues.append(ValidationIssue(f"{f}.lower", f"must be a number or -inf, got {row.lower!r}"))
+        elif row.lower == math.inf:
+            issues.append(ValidationIssue(f"{f}.lower", "must not be +inf"))
+        if not hi_ok:
+            issues.append(ValidationIssue(f"{f}.upper", f"must be a number or inf, got {row.upper!r}"))
+        elif row.upper == -math.inf:
+            issues.append(ValidationIssue(f"{f}.upper", "must not be -inf"))
+        if lo_ok and hi_ok and row.lower > row.upper:
+            issues.append(
+                ValidationIssue(f"{f}.lower", f"must be <= upper ({row.upper:g}), got {row.lower:g}")
+            )
+        if not isinstance(row.soft, bool | np.bool_):
+            issues.append(ValidationIssue(f"{f}.soft", f"must be a bool, got {row.soft!r}"))
+        _check_scalar(issues, f"{f}.penalty_eur_per_unit_h", row.penalty_eur_per_unit_h)
 
 
 def assert_valid_problem(p: ControlProblem) -> None:

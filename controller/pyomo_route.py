@@ -19,7 +19,10 @@ c^spot_k                  ``pp.price_eur_per_kwh[k]`` EUR/kWh
 
 Additions to the paper, identical in every route (see :mod:`controller.formulation`): transformer slacks
 ``m.p_over`` / ``m.p_under``, SoC shortfalls ``m.short`` / ``m.tshort`` for the groups that cannot meet
-their limits, ``m.z`` for PV groups switched off whole (``P_shed = P_PV * z``).
+their limits, ``m.z`` for PV groups switched off whole (``P_shed = P_PV * z``), and the grid rows
+(:class:`~controller.problem.GridLimitRow`) ``m.grid_lo[r, k]`` / ``m.grid_hi[r, k]`` on the row value
+``c[r, k] + sum_i a[r, i] P_i B[i, k] + sum_s b[r, s] (P_PV[s, k] - P_shed[s, k])`` with the slacks
+``m.g_over`` / ``m.g_under`` of the soft rows.
 """
 
 from __future__ import annotations
@@ -64,6 +67,11 @@ def build_model(pp: Prepared) -> pe.ConcreteModel:
     m.p_under = pe.Var(m.K, domain=pe.NonNegativeReals)
     m.short = pe.Var(soft, m.K1, domain=pe.NonNegativeReals)
     m.tshort = pe.Var(tsoft, domain=pe.NonNegativeReals)
+    rw = pp.rows
+    m.R = pe.RangeSet(0, rw.n_rows - 1) if rw.n_rows else pe.Set(initialize=[])
+    soft_rows = [int(r) for r in np.flatnonzero(rw.soft)]
+    m.g_over = pe.Var(soft_rows, m.K, domain=pe.NonNegativeReals)
+    m.g_under = pe.Var(soft_rows, m.K, domain=pe.NonNegativeReals)
 
     def objective(m: pe.ConcreteModel) -> pe.Expression:
         spot = sum(pp.price_eur_per_kwh[k] * sum(pp.p_ewh_kw[i] * m.B[i, k] for i in m.I) * dt for k in m.K)
@@ -72,6 +80,10 @@ def build_model(pp: Prepared) -> pe.ConcreteModel:
         slack = PENALTY_GRID_EUR_PER_KWH * dt * sum(m.p_over[k] + m.p_under[k] for k in m.K)
         slack += PENALTY_SOC_EUR_PER_KWH * sum(m.short[i, k] for i in soft for k in range(1, n + 1))
         slack += PENALTY_TERMINAL_EUR_PER_KWH * sum(m.tshort[i] for i in tsoft)
+        slack += sum(
+            rw.penalty_eur_per_unit_h[r] * dt * sum(m.g_over[r, k] + m.g_under[r, k] for k in m.K)
+            for r in soft_rows
+        )
         return spot + shed + sw + slack
 
     m.obj = pe.Objective(rule=objective, sense=pe.minimize)
@@ -88,6 +100,29 @@ def build_model(pp: Prepared) -> pe.ConcreteModel:
         # eq. (1), softened by the transformer slacks
         m.eq1_min = pe.Constraint(m.K, rule=lambda m, k: p_transformer(m, k) + m.p_under[k] >= pp.p_min_kw)
         m.eq1_max = pe.Constraint(m.K, rule=lambda m, k: p_transformer(m, k) - m.p_over[k] <= pp.p_max_kw)
+
+    def row_value(m: pe.ConcreteModel, r: int, k: int) -> pe.Expression:
+        return (
+            rw.constant[r, k]
+            + sum(rw.coef_ewh_per_kw[r, i] * pp.p_ewh_kw[i] * m.B[i, k] for i in m.I)
+            + sum(rw.coef_pv_per_kw[r, s] * (pp.pv_kw[s, k] - m.P_shed[s, k]) for s in m.S)
+        )
+
+    def grid_lo(m: pe.ConcreteModel, r: int, k: int) -> pe.Expression:
+        if not np.isfinite(rw.lower[r]):
+            return pe.Constraint.Skip
+        under = m.g_under[r, k] if r in soft_rows else 0.0
+        return row_value(m, r, k) + under >= rw.lower[r]
+
+    def grid_hi(m: pe.ConcreteModel, r: int, k: int) -> pe.Expression:
+        if not np.isfinite(rw.upper[r]):
+            return pe.Constraint.Skip
+        over = m.g_over[r, k] if r in soft_rows else 0.0
+        return row_value(m, r, k) - over <= rw.upper[r]
+
+    # grid rows (empty when pp.ignore_grid)
+    m.grid_lo = pe.Constraint(m.R, m.K, rule=grid_lo)
+    m.grid_hi = pe.Constraint(m.R, m.K, rule=grid_hi)
     # eq. (2): SoC dynamics
     m.eq2 = pe.Constraint(
         m.I,

@@ -6,7 +6,7 @@ Infeasible or timed-out is a status, never an exception (linopy-style ``Status``
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import StrEnum
 
 import numpy as np
@@ -31,6 +31,8 @@ class Schedule:
     pv_shed_kw : (S, N) shed PV power per group and step [kW].
     soc_kwh : (G, N+1) SoC at the start of each step and at the end of the horizon [kWh].
     p_transformer_kw : (N,) planned transformer power P_load - P_PV + shed + EWH [kW].
+    grid_row_values : (R, N) planned value of every grid row of the problem
+        (:class:`~controller.problem.GridLimitRow`) [row unit]; (0, N) without rows.
     """
 
     ewh_on: np.ndarray
@@ -39,6 +41,7 @@ class Schedule:
     pv_shed_kw: np.ndarray
     soc_kwh: np.ndarray
     p_transformer_kw: np.ndarray
+    grid_row_values: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
 
 @dataclass(frozen=True)
@@ -47,11 +50,13 @@ class LimitViolation:
 
     Attributes
     ----------
-    limit : ``"p_max_kw"``, ``"p_min_kw"``, ``"soc_min_kwh"`` or ``"soc_terminal_min_kwh"``.
-    group : EWH group index for SoC limits, ``None`` for transformer limits.
-    max_violation : largest violation [kW or kWh].
-    total : summed violation [kWh] (power violations integrated over the steps).
+    limit : ``"p_max_kw"``, ``"p_min_kw"``, ``"soc_min_kwh"``, ``"soc_terminal_min_kwh"``, or
+        ``"grid_row_upper"`` / ``"grid_row_lower"`` for a grid row.
+    group : EWH group index for SoC limits, ``None`` otherwise.
+    max_violation : largest violation [kW, kWh, or the grid row's unit].
+    total : summed violation [kWh; row unit x h for a grid row] (integrated over the steps).
     steps : indices of the violating steps.
+    row : index into ``ControlProblem.grid_rows`` for a grid row, ``None`` otherwise.
     """
 
     limit: str
@@ -59,6 +64,7 @@ class LimitViolation:
     max_violation: float
     total: float
     steps: tuple[int, ...]
+    row: int | None = None
 
 
 @dataclass(frozen=True)
@@ -95,3 +101,8 @@ class SolveResult:
     @property
     def has_solution(self) -> bool:
         return self.schedule is not None
+
+    @property
+    def grid_row_values(self) -> np.ndarray | None:
+        """(R, N) planned value of every grid row [row unit], ``None`` without schedule."""
+        return None if self.schedule is None else self.schedule.grid_row_values
