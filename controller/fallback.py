@@ -11,14 +11,20 @@ Two fallbacks, in the order the service uses them after the solver's best incumb
 
 Both return a :class:`controller.result.Schedule` over the problem's horizon; :func:`schedule_costs` prices
 any schedule with the objective of eq. (1) so fallbacks report the same diagnostics as the solver.
+
+Grid rows (:class:`~controller.problem.GridLimitRow`): the rules steer by the transformer limits only; they
+do not enforce the rows. Each schedule carries the rows' planned values (``Schedule.grid_row_values``),
+and :func:`grid_row_violations` lists where they break a row, so a caller can see what a fallback does not
+guarantee. Neither rule guarantees the transformer limits either (a heater that must run still runs).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from controller.grid_rows import row_values, row_violations, stack_rows
 from controller.problem import ControlProblem, PvControl
-from controller.result import Schedule
+from controller.result import LimitViolation, Schedule
 
 #: Look-ahead of the SoC reserve of the safe rule [steps] (one hour at 10 minutes).
 RESERVE_STEPS = 6
@@ -134,6 +140,7 @@ def _simulate(
         nxt = sk + e_step * want - draw[:, k]
         soc[:, k + 1] = np.minimum(np.maximum(nxt, 0.0), a["soc_max"])
     prev = np.concatenate([a["on_before"][:, None], on[:, :-1]], axis=1)
+    rows = stack_rows(() if p.ignore_grid else p.grid_rows, g, s, n)
     return Schedule(
         ewh_on=on,
         switch_on=on & ~prev,
@@ -141,6 +148,7 @@ def _simulate(
         pv_shed_kw=shed,
         soc_kwh=soc,
         p_transformer_kw=p_tr,
+        grid_row_values=row_values(rows, a["p_ewh"], on, a["pv"], shed),
     )
 
 
@@ -179,6 +187,23 @@ def previous_plan_remainder(
     if on.ndim != 2 or on.shape[0] != g or offset < 0 or on.shape[1] - offset != problem.n_steps:
         return None
     return _simulate(problem, _arrays(problem), planned_on=on[:, offset:], absorb_surplus=False)
+
+
+def grid_row_violations(problem: ControlProblem, schedule: Schedule) -> tuple[LimitViolation, ...]:
+    """Where ``schedule`` breaks a grid row of ``problem`` (hard or soft), as the solver reports it.
+
+    Returns
+    -------
+    One :class:`LimitViolation` per row and broken side (``"grid_row_upper"`` / ``"grid_row_lower"``, with
+    ``row`` set; ``max_violation`` [row unit], ``total`` [row unit x h]); empty when every row holds
+    within 1e-6, or with ``ignore_grid``.
+    """
+    if problem.ignore_grid or not problem.grid_rows:
+        return ()
+    a = _arrays(problem)
+    rows = stack_rows(problem.grid_rows, a["p_ewh"].shape[0], a["pv"].shape[0], problem.n_steps)
+    values = row_values(rows, a["p_ewh"], schedule.ewh_on, a["pv"], schedule.pv_shed_kw)
+    return row_violations(rows, values, problem.dt_h)
 
 
 def schedule_costs(problem: ControlProblem, schedule: Schedule) -> dict[str, float]:

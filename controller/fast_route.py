@@ -16,6 +16,13 @@
    bind (:func:`controller.formulation.binding_steps`; the other rows are redundant), started from the best
    of the DP plan and the caller's start (e.g. the previous MPC plan shifted by one hour), each improved by
    exact best-response DP moves, and solved by HiGHS to the requested gap.
+
+With grid rows (:class:`~controller.problem.GridLimitRow`) only steps 1 and 2 are used as they stand: the
+DP plan is optimal when it meets eq. (1) *and* every grid row with nothing shed (the same relaxation
+argument). Otherwise the MILP with the rounded SoC bounds, every eq. (1) row and every grid row, one
+shedding column per PV group and step, and no rounding cuts, is solved by HiGHS (:func:`_solve_with_rows`).
+The screen, the aggregated shedding, the rounding cuts, column generation and the pruned state graph all
+assume eq. (1) as the only coupling row and are not used then.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from controller import dp
 from controller.colgen import solve_colgen
 from controller.flow import build_graph, prune
 from controller.formulation import Prepared, binding_steps, build_result
+from controller.grid_rows import row_excess, row_values
 from controller.highs_route import solve_model
 from controller.milp_model import build
 from controller.problem import SolverOptions
@@ -52,8 +60,28 @@ def _plan_ok(pp: Prepared, on: np.ndarray) -> bool:
     return bool(np.all(c >= pp.lo) and np.all(c <= pp.hi))
 
 
+def _rows_met(pp: Prepared, on: np.ndarray) -> bool:
+    """Whether the plan ``on`` (G, N) meets every grid row with nothing shed (tolerance :data:`P_TOL_KW`)."""
+    if not pp.rows.n_rows:
+        return True
+    values = row_values(pp.rows, pp.p_ewh_kw, on, pp.pv_kw, np.zeros((pp.s, pp.n)))
+    over, under = row_excess(pp.rows, values)
+    return bool(np.all(over <= P_TOL_KW) and np.all(under <= P_TOL_KW))
+
+
+def _solve_with_rows(pp: Prepared, options: SolverOptions, t0: float) -> SolveResult:
+    """The exact MILP with grid rows: rounded SoC bounds, every eq. (1) and grid row, shedding per group."""
+    model = build(pp, rounded=True)
+    res = solve_model(
+        model, options.time_limit_s - (time.perf_counter() - t0), options.mip_rel_gap, options.threads,
+        route="fast", t0=t0,
+    )  # fmt: skip
+    return dataclasses.replace(res, termination=f"rounded milp with grid rows: {res.termination}")
+
+
 def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
-    """Solve a prepared problem by the fast exact route."""
+    """Solve a prepared problem by the fast exact route (see the module docstring; with grid rows: the DP
+    screen, then the rounded MILP with every row)."""
     t0 = time.perf_counter()
     on_dp, _ = dp.solve_groups(pp)
     zero_shed = np.zeros((pp.s, pp.n))
@@ -69,11 +97,15 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             "fast",
         )
     p_tr = pp.p_load_kw - pp.p_pv_kw + pp.p_ewh_kw @ on_dp
-    if np.all(p_tr <= pp.p_max_kw + P_TOL_KW) and np.all(p_tr >= pp.p_min_kw - P_TOL_KW):
+    tr_ok = np.all(p_tr <= pp.p_max_kw + P_TOL_KW) and np.all(p_tr >= pp.p_min_kw - P_TOL_KW)
+    if tr_ok and _rows_met(pp, on_dp):
+        word = "transformer limits and grid rows" if pp.rows.n_rows else "transformer limits"
         return build_result(
-            pp, on_dp, zero_shed, SolveStatus.OPTIMAL, "dp: transformer limits not binding", 0.0,
+            pp, on_dp, zero_shed, SolveStatus.OPTIMAL, f"dp: {word} not binding", 0.0,
             time.perf_counter() - t0, "fast",
         )  # fmt: skip
+    if pp.rows.n_rows:
+        return _solve_with_rows(pp, options, t0)
     can_max, can_min = binding_steps(pp)
     cuts = rounding_cuts(pp, can_max, can_min)
     starts = [on_dp]
