@@ -81,3 +81,23 @@ def check_invariants(p: ControlProblem, r: SolveResult) -> None:
             assert np.all(ptr <= p.p_max_kw + 1e-5)
         if ("p_min_kw", None) not in violated:
             assert np.all(ptr >= p.p_min_kw - 1e-5)
+
+
+def check_grid_rows(p: ControlProblem, r: SolveResult) -> None:
+    """The reported row values, recomputed here term by term, lie within the limits unless reported broken."""
+    sch = r.schedule
+    assert sch is not None
+    rows = () if p.ignore_grid else p.grid_rows
+    assert sch.grid_row_values.shape == (len(rows), p.n_steps)
+    broken = {(v.limit, v.row) for v in r.violations}
+    for i, row in enumerate(rows):
+        value = np.array(row.constant, dtype=float)
+        for g, e in enumerate(p.ewh_groups):
+            value = value + row.coef_ewh_per_kw[g] * e.p_rated_kw * sch.ewh_on[g]
+        for s, v in enumerate(p.pv_groups):
+            value = value + row.coef_pv_per_kw[s] * (np.asarray(v.p_forecast_kw) - sch.pv_shed_kw[s])
+        assert np.allclose(sch.grid_row_values[i], value, atol=1e-9)
+        if ("grid_row_upper", i) not in broken:
+            assert np.all(value <= row.upper + 1e-5)
+        if ("grid_row_lower", i) not in broken:
+            assert np.all(value >= row.lower - 1e-5)
