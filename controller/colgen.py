@@ -1,12 +1,18 @@
 """Column generation (Dantzig-Wolfe) for coupled problems: exact DP pricing, a proven lower bound.
 
-The master problem chooses one plan (column) per EWH group; only eq. (1) at the steps where it can bind
-couples the groups. Its LP relaxation equals the LP of the state-graph formulation
-(:mod:`controller.flow`), i.e. the convex hull of each group's plans, far tighter than the compact form
-when switching is penalised. New plans are priced by the exact DP of :mod:`controller.dp` with the
-coupling duals as extra step costs, so the Lagrangian bound ``LP + sum_g min(0, reduced cost_g)`` is a
-valid lower bound on the MILP optimum at every iteration. Integer plans come from solving the master
-over the generated columns as a small MIP (price-and-branch); the gap to the bound is proven.
+The master problem chooses one plan (column) per EWH group; only eq. (1) at the steps where it can bind,
+and the grid rows of :class:`~controller.problem.GridLimitRow` at every step, couple the groups. Its LP
+relaxation equals the LP of the state-graph formulation (:mod:`controller.flow`), i.e. the convex hull of
+each group's plans, far tighter than the compact form when switching is penalised. New plans are priced by
+the exact DP of :mod:`controller.dp` with the coupling duals as extra step costs, so the Lagrangian bound
+``LP + sum_g min(0, reduced cost_g)`` is a valid lower bound on the MILP optimum at every iteration.
+Integer plans come from solving the master over the generated columns as a small MIP (price-and-branch);
+the gap to the bound is proven.
+
+With grid rows the ramp PV groups get one shedding column each per step (the rows weigh them differently),
+each grid row and step is a master row (with over / under slacks when soft), and its dual enters the
+pricing as ``-coef_ewh[r, g] * P[g] * dual[r, k]`` on being on; the caller passes every step as
+``steps_min`` / ``steps_max``, since shedding for a grid row may raise the transformer power anywhere.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from controller.formulation import (
     PENALTY_SOC_EUR_PER_KWH,
     PENALTY_TERMINAL_EUR_PER_KWH,
     Prepared,
+    binding_steps,
     soc_trajectory,
 )
 from controller.highs_adapter import INF, LinearProgram, new_solver
@@ -81,7 +88,8 @@ def solve_colgen(
     Parameters
     ----------
     pp : prepared problem (not ``ignore_grid``).
-    steps_max, steps_min : (N,) bool steps at which eq. (1)'s upper / lower limit can bind.
+    steps_max, steps_min : (N,) bool steps at which eq. (1)'s upper / lower limit can bind (every step
+        with grid rows; ``ValueError`` otherwise).
     starts : initial plans (G, N) (e.g. the separable DP optimum and heuristic plans).
     time_limit_s : wall-clock budget [s].
     mip_rel_gap : target relative gap [-].
@@ -93,23 +101,41 @@ def solve_colgen(
     base = pp.p_load_kw - pp.p_pv_kw
     ramp = np.flatnonzero(~pp.pv_on_off)
     onoff = np.flatnonzero(pp.pv_on_off)
-    # rows: G convexity, |km| min rows, |kx| max rows, then the rounding cuts (equal powers only)
+    rw = pp.rows
+    if rw.n_rows and (km.size < n or kx.size < n):
+        raise ValueError("with grid rows, eq. (1) must be in the master at every step")
+    # rows: G convexity, |km| min rows, |kx| max rows, the rounding cuts (equal powers only), grid rows
     r_min0 = g
     r_max0 = g + km.size
     r_cut0 = r_max0 + kx.size
-    cuts = rounding_cuts(pp, steps_max, steps_min)
+    # with grid rows every step is in the master, the cuts stay on the steps where eq. (1) can bind
+    cuts = rounding_cuts(pp, *binding_steps(pp)) if rw.n_rows else rounding_cuts(pp, steps_max, steps_min)
     cm, cx = cuts.step_min.size, cuts.step_max.size
-    n_rows = r_cut0 + cm + cx
+    r_grid0 = r_cut0 + cm + cx
+    n_rows = r_grid0 + rw.n_rows * n
+    grid_base = rw.constant + rw.coef_pv_per_kw @ pp.pv_kw  # (R, N) row value with nothing on, nothing shed
     row_lo = np.concatenate(
-        [np.ones(g), pp.p_min_kw - base[km], np.full(kx.size, -INF), cuts.rhs_min_kw, np.full(cx, -INF)]
-    )
+        [
+            np.ones(g), pp.p_min_kw - base[km], np.full(kx.size, -INF), cuts.rhs_min_kw, np.full(cx, -INF),
+            (rw.lower[:, None] - grid_base).ravel(),
+        ]
+    )  # fmt: skip
     row_hi = np.concatenate(
-        [np.ones(g), np.full(km.size, INF), pp.p_max_kw - base[kx], np.full(cm, INF), cuts.rhs_max_kw]
-    )
+        [
+            np.ones(g), np.full(km.size, INF), pp.p_max_kw - base[kx], np.full(cm, INF), cuts.rhs_max_kw,
+            (rw.upper[:, None] - grid_base).ravel(),
+        ]
+    )  # fmt: skip
+
+    def grid_entries(k: int, coef_per_row: np.ndarray) -> tuple[list[int], list[float]]:
+        """Entries of a column with (R,) coefficients ``coef_per_row`` in the grid rows of step ``k``."""
+        nz = np.flatnonzero(coef_per_row)
+        return (r_grid0 + nz * n + k).tolist(), coef_per_row[nz].tolist()
+
     cut_min_row = {int(k): r_cut0 + c for c, k in enumerate(cuts.step_min)}
     cut_max_row = {int(k): r_cut0 + cm + c for c, k in enumerate(cuts.step_max)}
     # on-state coefficient of every cut row, and the step it belongs to
-    cut_rows = np.arange(r_cut0, n_rows)
+    cut_rows = np.arange(r_cut0, r_grid0)
     cut_steps = np.concatenate([cuts.step_min, cuts.step_max]).astype(int)
     cut_coef = np.concatenate([cuts.coef_min_kw, cuts.coef_max_kw])
     h = new_solver(threads=1)
@@ -119,17 +145,19 @@ def solve_colgen(
     aux_cost: list[float] = []
     aux_up: list[float] = []
     aux_cols: list[tuple[list[int], list[float]]] = []
-    ramp_tot = pp.pv_kw[ramp].sum(axis=0) if ramp.size else np.zeros(n)
-    ramp_cols: list[tuple[int, int]] = []
+    # (column, step, ramp groups it sheds): all ramp groups together, or one each with grid rows
+    ramp_sets = [ramp] if not rw.n_rows else [np.array([s_]) for s_ in ramp]
+    ramp_cols: list[tuple[int, int, np.ndarray]] = []
     for i, k in enumerate(km):
         # shedding and the under-slack enter the min row, the max row (shed only) and the min cut
         cut = [cut_min_row[int(k)]] if int(k) in cut_min_row else []
         rows = [r_min0 + i] + ([pos_max[int(k)]] if int(k) in pos_max else []) + cut
-        if ramp.size:
-            ramp_cols.append((len(aux_cost), int(k)))
+        for rs in ramp_sets if ramp.size else []:
+            ramp_cols.append((len(aux_cost), int(k), rs))
             aux_cost.append(pp.c_shed_eur_per_kwh * dt)
-            aux_up.append(float(ramp_tot[k]))
-            aux_cols.append((rows, [1.0] * len(rows)))
+            aux_up.append(float(pp.pv_kw[rs, k].sum()))
+            g_rows, g_vals = grid_entries(int(k), -rw.coef_pv_per_kw[:, rs[0]]) if rw.n_rows else ([], [])
+            aux_cols.append((rows + g_rows, [1.0] * len(rows) + g_vals))
         aux_cost.append(PENALTY_GRID_EUR_PER_KWH * dt)  # under
         aux_up.append(INF)
         aux_cols.append(([r_min0 + i, *cut], [1.0] * (1 + len(cut))))
@@ -141,12 +169,21 @@ def solve_colgen(
             z_index.append((len(aux_cost), int(s), int(k)))
             aux_cost.append(pp.c_shed_eur_per_kwh * dt * float(pp.pv_kw[s, k]))
             aux_up.append(1.0)
-            aux_cols.append((rows, [float(pp.pv_kw[s, k])] * len(rows)))
+            g_rows, g_vals = grid_entries(int(k), -rw.coef_pv_per_kw[:, s] * pp.pv_kw[s, k])
+            aux_cols.append((rows + g_rows, [float(pp.pv_kw[s, k])] * len(rows) + g_vals))
     for j, k in enumerate(kx):
         cut = [cut_max_row[int(k)]] if int(k) in cut_max_row else []
         aux_cost.append(PENALTY_GRID_EUR_PER_KWH * dt)  # over
         aux_up.append(INF)
         aux_cols.append(([r_max0 + j, *cut], [-1.0] * (1 + len(cut))))
+    for ir in np.flatnonzero(rw.soft):
+        for bound, sign in ((rw.upper[ir], -1.0), (rw.lower[ir], 1.0)):  # over, under slack of a soft row
+            if np.isfinite(bound):
+                for step in range(n):
+                    aux_cost.append(float(rw.penalty_eur_per_unit_h[ir]) * dt)
+                    aux_up.append(INF)
+                    aux_cols.append(([r_grid0 + int(ir) * n + step], [sign]))
+    ewh_grid = rw.coef_ewh_per_kw * pp.p_ewh_kw[None, :]  # (R, G) grid-row coefficient of being on [unit]
 
     def add_cols(costs: list[float], ups: list[float], cols: list[tuple[list[int], list[float]]]) -> None:
         """Append columns of (k,) costs [EUR] and upper bounds, each with its (rows, values) entries."""
@@ -183,6 +220,10 @@ def solve_colgen(
             on_cut = b[cut_steps]
             rows += cut_rows[on_cut].tolist()
             vals += cut_coef[on_cut].tolist()
+            for k in np.flatnonzero(b) if rw.n_rows else ():
+                g_rows, g_vals = grid_entries(int(k), ewh_grid[:, gg])
+                rows += g_rows
+                vals += g_vals
             cs.append(float(c))
             us.append(
                 INF
@@ -210,7 +251,9 @@ def solve_colgen(
         extra_on[:, km] -= pp.p_ewh_kw[:, None] * y[r_min0:r_max0][None, :]
         extra_on[:, kx] -= pp.p_ewh_kw[:, None] * y[r_max0:r_cut0][None, :]
         # numpy's stubs reject a (slice, array) index for ufunc.at, which numpy accepts
-        np.subtract.at(extra_on, (slice(None), cut_steps), (cut_coef * y[r_cut0:])[None, :])  # type: ignore[arg-type]
+        np.subtract.at(extra_on, (slice(None), cut_steps), (cut_coef * y[r_cut0:r_grid0])[None, :])  # type: ignore[arg-type]
+        if rw.n_rows:
+            extra_on -= ewh_grid.T @ y[r_grid0:].reshape(rw.n_rows, n)
         extra = np.stack([np.zeros((g, n)), extra_on], axis=2)
         on_new, c_red = dp.solve_groups(pp, extra)
         rc = c_red - mu
@@ -242,9 +285,10 @@ def solve_colgen(
         if x[n_aux + i_plan] > 0.5:
             on[ig] = b
     shed = np.zeros((pp.s, n))
-    for col, step in ramp_cols:
-        frac = x[col] / ramp_tot[step] if ramp_tot[step] > 0 else 0.0
-        shed[ramp, step] = pp.pv_kw[ramp, step] * min(max(frac, 0.0), 1.0)
+    for col, step, rs in ramp_cols:
+        tot = pp.pv_kw[rs, step].sum()
+        frac = x[col] / tot if tot > 0 else 0.0
+        shed[rs, step] = pp.pv_kw[rs, step] * min(max(frac, 0.0), 1.0)
     for col, s_, step in z_index:
         shed[s_, step] = pp.pv_kw[s_, step] * float(np.rint(x[col]))
     return ColgenOutcome(on, shed, out.objective, lower, rounds, last_l, last_extra)

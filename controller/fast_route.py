@@ -17,12 +17,13 @@
    of the DP plan and the caller's start (e.g. the previous MPC plan shifted by one hour), each improved by
    exact best-response DP moves, and solved by HiGHS to the requested gap.
 
-With grid rows (:class:`~controller.problem.GridLimitRow`) only steps 1 and 2 are used as they stand: the
-DP plan is optimal when it meets eq. (1) *and* every grid row with nothing shed (the same relaxation
-argument). Otherwise the MILP with the rounded SoC bounds, every eq. (1) row and every grid row, one
-shedding column per PV group and step, and no rounding cuts, is solved by HiGHS (:func:`_solve_with_rows`).
-The screen, the aggregated shedding, the rounding cuts, column generation and the pruned state graph all
-assume eq. (1) as the only coupling row and are not used then.
+With grid rows (:class:`~controller.problem.GridLimitRow`) every step is exact as above, with three
+changes: the DP plan of step 2 is optimal only when it meets eq. (1) *and* every grid row with nothing shed
+(the same relaxation argument); eq. (1) is written at every step instead of the screened ones (shedding for
+a grid row may pay off at any step and raises the transformer power there); and the ramp PV groups keep one
+shedding column each (the rows weigh them differently). The grid rows enter the compact MILP, the
+column-generation master (their duals priced in the DP) and the pruned state-graph MILP. The rounding cuts
+stay on the steps where eq. (1) can bind; they hold for every integer plan whatever the other rows.
 """
 
 from __future__ import annotations
@@ -69,19 +70,8 @@ def _rows_met(pp: Prepared, on: np.ndarray) -> bool:
     return bool(np.all(over <= P_TOL_KW) and np.all(under <= P_TOL_KW))
 
 
-def _solve_with_rows(pp: Prepared, options: SolverOptions, t0: float) -> SolveResult:
-    """The exact MILP with grid rows: rounded SoC bounds, every eq. (1) and grid row, shedding per group."""
-    model = build(pp, rounded=True)
-    res = solve_model(
-        model, options.time_limit_s - (time.perf_counter() - t0), options.mip_rel_gap, options.threads,
-        route="fast", t0=t0,
-    )  # fmt: skip
-    return dataclasses.replace(res, termination=f"rounded milp with grid rows: {res.termination}")
-
-
 def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
-    """Solve a prepared problem by the fast exact route (see the module docstring; with grid rows: the DP
-    screen, then the rounded MILP with every row)."""
+    """Solve a prepared problem by the fast exact route (see the module docstring, also for grid rows)."""
     t0 = time.perf_counter()
     on_dp, _ = dp.solve_groups(pp)
     zero_shed = np.zeros((pp.s, pp.n))
@@ -104,10 +94,11 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             pp, on_dp, zero_shed, SolveStatus.OPTIMAL, f"dp: {word} not binding", 0.0,
             time.perf_counter() - t0, "fast",
         )  # fmt: skip
-    if pp.rows.n_rows:
-        return _solve_with_rows(pp, options, t0)
     can_max, can_min = binding_steps(pp)
     cuts = rounding_cuts(pp, can_max, can_min)
+    aggregate = not pp.rows.n_rows
+    if pp.rows.n_rows:
+        can_max = can_min = np.ones(pp.n, dtype=bool)
     starts = [on_dp]
     if options.mip_start_ewh_on is not None:
         prev = np.asarray(np.rint(options.mip_start_ewh_on), dtype=bool).reshape(pp.g, pp.n)
@@ -117,7 +108,9 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
         # without a switching penalty the rounded compact LP is exact for every group on its own, and with
         # the rounding cuts HiGHS usually proves the coupled optimum at the root; the state graph (built for
         # switching) would be large and degenerate here
-        model = build(pp, rounded=True, rows_max=can_max, rows_min=can_min, aggregate_ramp=True, cuts=cuts)
+        model = build(
+            pp, rounded=True, rows_max=can_max, rows_min=can_min, aggregate_ramp=aggregate, cuts=cuts
+        )
         compact = solve_model(
             model,
             options.time_limit_s * COMPACT_SHARE,
@@ -157,11 +150,19 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
         slack = np.full(pp.g, max(cg.upper_eur - cg.lagrangian_eur, 0.0))
         graph = prune(graph, adj, slack, pp.g)
         model = build(
-            pp, flow=True, graph=graph, rows_max=can_max, rows_min=can_min, aggregate_ramp=True, cuts=cuts
+            pp,
+            flow=True,
+            graph=graph,
+            rows_max=can_max,
+            rows_min=can_min,
+            aggregate_ramp=aggregate,
+            cuts=cuts,
         )
         label = f"pruned state graph ({graph.arc_src.size} arcs)"
     else:
-        model = build(pp, rounded=True, rows_max=can_max, rows_min=can_min, aggregate_ramp=True, cuts=cuts)
+        model = build(
+            pp, rounded=True, rows_max=can_max, rows_min=can_min, aggregate_ramp=aggregate, cuts=cuts
+        )
         label = "compact"
     remaining = options.time_limit_s - (time.perf_counter() - t0)
     if remaining < MIN_MILP_S and best is not None:

@@ -192,8 +192,8 @@ def _ewh_columns(pp: Prepared, lay: Layout, graph: StateGraph | None, rounded: b
         cols.lower[lay.x : lay.x + gn] = xlo.ravel()
         cols.upper[lay.x : lay.x + gn] = xhi.ravel()
     else:
-        cols.cost[lay.arc : lay.n_cols] = graph.arc_cost_eur
-        cols.upper[lay.arc : lay.n_cols] = 1.0
+        cols.cost[lay.arc : lay.rslack] = graph.arc_cost_eur
+        cols.upper[lay.arc : lay.rslack] = 1.0
     cols.upper[bs] = 1.0
     cols.integer[bs] = True
     cols.cost[lay.son : lay.x] = pp.c_sw_eur
