@@ -13,6 +13,9 @@ With grid rows the ramp PV groups get one shedding column each per step (the row
 each grid row and step is a master row (with over / under slacks when soft), and its dual enters the
 pricing as ``-coef_ewh[r, g] * P[g] * dual[r, k]`` on being on; the caller passes every step as
 ``steps_min`` / ``steps_max``, since shedding for a grid row may raise the transformer power anywhere.
+Hard rows get slacks in the master too, at :data:`HARD_ROW_PENALTY_EUR_PER_UNIT_H`, so the master LP always
+has a solution; that softened master is a relaxation, so its bound stays valid, but an incumbent that uses
+such a slack is no solution of the problem (the caller checks the hard rows).
 """
 
 from __future__ import annotations
@@ -34,6 +37,9 @@ from controller.formulation import (
 )
 from controller.highs_adapter import INF, LinearProgram, new_solver
 from controller.rounding_cuts import rounding_cuts
+
+#: Penalty of a hard grid row's slack in the column-generation master [EUR per row unit and hour].
+HARD_ROW_PENALTY_EUR_PER_UNIT_H = 1e6
 
 
 @dataclass
@@ -176,11 +182,12 @@ def solve_colgen(
         aux_cost.append(PENALTY_GRID_EUR_PER_KWH * dt)  # over
         aux_up.append(INF)
         aux_cols.append(([r_max0 + j, *cut], [-1.0] * (1 + len(cut))))
-    for ir in np.flatnonzero(rw.soft):
-        for bound, sign in ((rw.upper[ir], -1.0), (rw.lower[ir], 1.0)):  # over, under slack of a soft row
+    for ir in range(rw.n_rows):
+        pen = float(rw.penalty_eur_per_unit_h[ir]) if rw.soft[ir] else HARD_ROW_PENALTY_EUR_PER_UNIT_H
+        for bound, sign in ((rw.upper[ir], -1.0), (rw.lower[ir], 1.0)):  # over, under slack of the row
             if np.isfinite(bound):
                 for step in range(n):
-                    aux_cost.append(float(rw.penalty_eur_per_unit_h[ir]) * dt)
+                    aux_cost.append(pen * dt)
                     aux_up.append(INF)
                     aux_cols.append(([r_grid0 + int(ir) * n + step], [sign]))
     ewh_grid = rw.coef_ewh_per_kw * pp.p_ewh_kw[None, :]  # (R, G) grid-row coefficient of being on [unit]

@@ -70,6 +70,15 @@ def _rows_met(pp: Prepared, on: np.ndarray) -> bool:
     return bool(np.all(over <= P_TOL_KW) and np.all(under <= P_TOL_KW))
 
 
+def _hard_rows_met(pp: Prepared, on: np.ndarray, shed_kw: np.ndarray) -> bool:
+    """Whether a plan and its shedding meet every hard grid row (tolerance :data:`P_TOL_KW`)."""
+    hard = ~pp.rows.soft
+    if not hard.any():
+        return True
+    over, under = row_excess(pp.rows, row_values(pp.rows, pp.p_ewh_kw, on, pp.pv_kw, shed_kw))
+    return bool(np.all(over[hard] <= P_TOL_KW) and np.all(under[hard] <= P_TOL_KW))
+
+
 def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
     """Solve a prepared problem by the fast exact route (see the module docstring, also for grid rows)."""
     t0 = time.perf_counter()
@@ -127,6 +136,9 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             )
     budget = (options.time_limit_s - (time.perf_counter() - t0)) * COLGEN_SHARE
     cg = solve_colgen(pp, can_max, can_min, starts, budget, options.mip_rel_gap)
+    if cg.on is not None and cg.shed_kw is not None and not _hard_rows_met(pp, cg.on, cg.shed_kw):
+        # the master softens hard rows (a relaxation): its bound holds, its plan is no solution
+        cg = dataclasses.replace(cg, on=None, shed_kw=None)
     best: SolveResult | None = None
     if cg.on is not None:
         gap = (cg.upper_eur - cg.lower_eur) / max(abs(cg.upper_eur), 1e-10)

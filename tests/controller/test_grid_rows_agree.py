@@ -14,7 +14,9 @@ from tests.controller.helpers import check_grid_rows, check_invariants
 GAP = 1e-6
 
 
-def feeder_head(rng: np.random.Generator, n: int, g: int, s: int, load: np.ndarray, k: int) -> GridLimitRow:
+def feeder_head(
+    rng: np.random.Generator, n: int, g: int, s: int, load: np.ndarray, k: int, soft_share: float
+) -> GridLimitRow:
     """A head row in kW: a random subset of the groups, a share of the load, limits around the load."""
     on_ewh = rng.random(g) < 0.5
     on_pv = rng.random(s) < 0.5
@@ -26,12 +28,12 @@ def feeder_head(rng: np.random.Generator, n: int, g: int, s: int, load: np.ndarr
         coef_pv_per_kw=-on_pv.astype(float),
         lower=float(rng.uniform(-6.0, -1.0)) if rng.random() < 0.8 else -np.inf,
         upper=float(rng.uniform(2.0, 8.0)) if rng.random() < 0.8 else np.inf,
-        soft=bool(rng.random() < 0.85),
+        soft=bool(rng.random() < soft_share),
         penalty_eur_per_unit_h=float(rng.choice([1.0, 100.0])),
     )
 
 
-def voltage(rng: np.random.Generator, n: int, g: int, s: int, k: int) -> GridLimitRow:
+def voltage(rng: np.random.Generator, n: int, g: int, s: int, k: int, soft_share: float) -> GridLimitRow:
     """A voltage-rise row in p.u.: PV raises it, heaters lower it, sensitivities grow along the feeder."""
     bus = rng.uniform(0.2, 1.0)
     return GridLimitRow(
@@ -40,12 +42,13 @@ def voltage(rng: np.random.Generator, n: int, g: int, s: int, k: int) -> GridLim
         coef_ewh_per_kw=-bus * rng.uniform(0.0005, 0.004, g),
         coef_pv_per_kw=bus * rng.uniform(0.001, 0.006, s),
         upper=float(rng.uniform(0.01, 0.04)),
-        soft=bool(rng.random() < 0.85),
+        soft=bool(rng.random() < soft_share),
         penalty_eur_per_unit_h=float(rng.choice([100.0, 1e4])),
     )
 
 
-def random_problem(seed: int) -> ControlProblem:
+def random_problem(seed: int, soft_share: float = 0.85) -> ControlProblem:
+    """A small random problem with 1-4 rows, each soft with probability ``soft_share``."""
     rng = np.random.default_rng(seed)
     n = int(rng.integers(2, 7))
     g = int(rng.integers(1, 4))
@@ -72,7 +75,9 @@ def random_problem(seed: int) -> ControlProblem:
         pv.append(PvGroup(float(f.max()), f, ctl))
     n_rows = int(rng.integers(1, 5))
     rows = tuple(
-        feeder_head(rng, n, g, s, load, k) if rng.random() < 0.5 else voltage(rng, n, g, s, k)
+        feeder_head(rng, n, g, s, load, k, soft_share)
+        if rng.random() < 0.5
+        else voltage(rng, n, g, s, k, soft_share)
         for k in range(n_rows)
     )
     return ControlProblem(
@@ -108,3 +113,17 @@ def test_routes_agree_with_grid_rows(seed: int) -> None:
         assert total(r) == pytest.approx(ref, rel=2 * GAP, abs=1e-6), route
         check_invariants(p, r)
         check_grid_rows(p, r)
+
+
+@pytest.mark.parametrize("seed", range(100, 140))
+def test_fast_equals_plain_highs_with_hard_rows(seed: int) -> None:
+    # every row hard: the column-generation master softens them, its plans must not be taken as solutions
+    p = random_problem(seed, soft_share=0.0)
+    fast = solve(p, SolverOptions(route="fast", mip_rel_gap=GAP))
+    plain = solve(p, SolverOptions(route="highs", mip_rel_gap=GAP))
+    assert fast.status == plain.status
+    if plain.status == SolveStatus.OPTIMAL:
+        assert total(fast) == pytest.approx(total(plain), rel=2 * GAP, abs=1e-6)
+        check_invariants(p, fast)
+        check_grid_rows(p, fast)
+        assert not [v for v in fast.violations if v.row is not None]
