@@ -4,7 +4,9 @@ validation, and the model without rows unchanged."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +19,7 @@ from controller.modes import Mode, ModePolicy
 from controller.problem import GridLimitRow, PvControl, SolverOptions
 from controller.result import SolveStatus
 from controller.solve import solve
+from tests.controller import baseline_models
 from tests.controller.helpers import check_grid_rows, check_invariants, hourly
 
 ROUTES = ["fast", "highs", "pyomo"]
@@ -185,3 +188,12 @@ def test_problem_at_cuts_the_row_constants() -> None:
     row = GridLimitRow("head", np.arange(24.0), np.ones(1), np.zeros(0), upper=30.0)
     cut = ModePolicy(Mode.MPC, dt_min=60.0).problem_at(dataclasses.replace(p, grid_rows=(row,)), 20)
     np.testing.assert_array_equal(cut.grid_rows[0].constant, [20.0, 21.0, 22.0, 23.0])
+
+
+def test_models_without_rows_are_bit_identical_to_the_golden_digests() -> None:
+    # data/models_without_rows.json holds the digests of the three model forms as built by the controller
+    # before grid rows existed (tests/controller/baseline_models.py, recomputable by any version)
+    golden = json.loads((Path(__file__).parent / "data" / "models_without_rows.json").read_text())
+    assert len(golden) == baseline_models.N_PROBLEMS
+    for seed, want in golden.items():
+        assert baseline_models.digests(baseline_models.problem(int(seed))) == want, seed
