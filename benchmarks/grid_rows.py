@@ -14,7 +14,8 @@ of all 20 units (ramp, ``--pv-groups 1``). Each problem is solved in three varia
   ``V_RISE_MAX_PU``, soft with :data:`V_PENALTY_EUR_PER_PU_H`.
 
 Every variant is solved by each route in ``--routes``; wall-clock and CPU time per solve are recorded and
-summarised as median / p99 per route and variant, with the ratio to ``none``. The objectives of the routes
+summarised as median / p99 per route and variant, with the ratio to ``none``, the statuses, the share
+answered by the separable DP and the largest proven gap. The objectives of the routes
 are compared per problem (max relative difference, only where both proved optimality).
 
     python benchmarks/grid_rows.py --json [--days 6] [--pv-groups 20 1] [--routes fast highs pyomo]
@@ -127,6 +128,7 @@ def main() -> None:
     cpu: dict[str, list[float]] = {}
     status: dict[str, dict[str, int]] = {}
     dp_share: dict[str, list[bool]] = {}
+    gaps: dict[str, list[float]] = {}
     rel_diff: dict[str, float] = {}
     binding: dict[str, int] = {}
     opts = {
@@ -152,6 +154,7 @@ def main() -> None:
                     st = status.setdefault(key, {})
                     st[r.status.value] = st.get(r.status.value, 0) + 1
                     dp_share.setdefault(key, []).append(r.termination.startswith("dp"))
+                    gaps.setdefault(key, []).append(float(r.mip_gap))
                     if r.status.value == "optimal":
                         totals.setdefault(variant, {})[route] = r.objective_eur + r.slack_penalty_eur
             for variant, by_route in totals.items():
@@ -180,6 +183,7 @@ def main() -> None:
             "ratio_cpu_p99": round(c["p99_ms"] / max(cr["p99_ms"], 1e-9), 2),
             "statuses": status[key],
             "share_dp": round(float(np.mean(dp_share[key])), 3),
+            "max_gap": float(np.max(gaps[key])),
         }
     out = {
         "inputs": data["inputs"],
