@@ -26,7 +26,7 @@ from controller.formulation import (
     soc_trajectory,
 )
 from controller.highs_adapter import INF, LinearProgram, new_solver
-from controller.rounding_cuts import rounding_cuts
+from controller.rounding_cuts import RoundingCuts, rounding_cuts
 
 
 @dataclass
@@ -75,6 +75,7 @@ def solve_colgen(
     time_limit_s: float,
     mip_rel_gap: float,
     max_rounds: int = 200,
+    cuts: RoundingCuts | None = None,
 ) -> ColgenOutcome:
     """Column generation with DP pricing, then the master MIP over the generated columns.
 
@@ -85,6 +86,9 @@ def solve_colgen(
     starts : initial plans (G, N) (e.g. the separable DP optimum and heuristic plans).
     time_limit_s : wall-clock budget [s].
     mip_rel_gap : target relative gap [-].
+    max_rounds : most pricing rounds [-].
+    cuts : the rounding cuts of ``(pp, steps_max, steps_min)`` when the caller has them already
+        (computed here otherwise).
     """
     t0 = time.perf_counter()
     g, n, dt = pp.g, pp.n, pp.dt_h
@@ -97,7 +101,8 @@ def solve_colgen(
     r_min0 = g
     r_max0 = g + km.size
     r_cut0 = r_max0 + kx.size
-    cuts = rounding_cuts(pp, steps_max, steps_min)
+    if cuts is None:
+        cuts = rounding_cuts(pp, steps_max, steps_min)
     cm, cx = cuts.step_min.size, cuts.step_max.size
     n_rows = r_cut0 + cm + cx
     row_lo = np.concatenate(

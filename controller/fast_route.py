@@ -101,7 +101,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
                 compact, termination=f"compact milp with rounding cuts: {compact.termination}"
             )
     budget = (options.time_limit_s - (time.perf_counter() - t0)) * COLGEN_SHARE
-    cg = solve_colgen(pp, can_max, can_min, starts, budget, options.mip_rel_gap)
+    cg = solve_colgen(pp, can_max, can_min, starts, budget, options.mip_rel_gap, cuts=cuts)
     best: SolveResult | None = None
     if cg.on is not None:
         gap = (cg.upper_eur - cg.lower_eur) / max(abs(cg.upper_eur), 1e-10)
