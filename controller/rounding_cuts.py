@@ -25,6 +25,7 @@ two-integer set with the common value ``v`` holds for every plan (:func:`hull_cl
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -150,26 +151,42 @@ def envelope_facets(
     -------
     a, b, c : (F,) each [kW per heater, kW per group, kW].
     """
-    kk, mm = np.meshgrid(np.arange(n_on + 1.0), np.arange(n_off + 1.0), indexing="ij")
-    kk, mm = kk.ravel(), mm.ravel()
+    kk, mm, doubled = _grid(n_on, n_off)
     phi = np.maximum(need_kw - p_kw * kk - pv_kw * mm, 0.0)
-    top = phi + max(need_kw, 1.0)
-    pts = np.column_stack([np.concatenate([kk, kk]), np.concatenate([mm, mm]), np.concatenate([phi, top])])
+    pts = doubled.copy()
+    pts[: kk.size, 2] = phi
+    pts[kk.size :, 2] = phi + max(need_kw, 1.0)
     empty = np.zeros(0)
     try:
         eq = ConvexHull(pts).equations  # normal . x + offset <= 0 inside
     except (QhullError, ValueError):
         return empty, empty, empty
     low = eq[:, 2] < -1e-9
-    a = np.round(eq[low, 0] / eq[low, 2], 12)
-    b = np.round(eq[low, 1] / eq[low, 2], 12)
-    ab = np.unique(np.column_stack([a, b]), axis=0)
+    # facets of one plane appear once per triangle: keep one copy (a, b rounded to 1e-12)
+    ab = np.round(eq[low, :2] / eq[low, 2:3], 12)
+    ab = ab[np.unique(ab[:, 0] + 1j * ab[:, 1], return_index=True)[1]]
     c = (phi[None, :] + ab[:, :1] * kk[None, :] + ab[:, 1:] * mm[None, :]).min(axis=1)
     scale = max(abs(need_kw), 1.0)
     trivial = (np.abs(ab[:, 0]) <= 1e-9 * scale) & (np.abs(ab[:, 1]) <= 1e-9 * scale)
     row = (np.abs(ab[:, 0] - p_kw) <= 1e-9 * scale) & (np.abs(ab[:, 1] - pv_kw) <= 1e-9 * scale)
     keep = ~trivial & ~row & (c > 1e-9 * scale)
     return ab[keep, 0], ab[keep, 1], c[keep] - 1e-9 * scale
+
+
+@functools.lru_cache(maxsize=256)
+def _grid(n_on: int, n_off: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The integer box of :func:`envelope_facets`: ``K`` and ``m`` of its points, (P,) each, and the
+    (2P, 3) point array with ``K`` and ``m`` in its first two columns (twice, the third column free).
+
+    Cached and shared: callers copy the point array before writing to it."""
+    kk, mm = np.meshgrid(np.arange(n_on + 1.0), np.arange(n_off + 1.0), indexing="ij")
+    kk, mm = kk.ravel(), mm.ravel()
+    pts = np.zeros((2 * kk.size, 3))
+    pts[:, 0] = np.concatenate([kk, kk])
+    pts[:, 1] = np.concatenate([mm, mm])
+    for a in (kk, mm, pts):
+        a.setflags(write=False)
+    return kk, mm, pts
 
 
 def hull_cuts(pp: Prepared, steps_min: np.ndarray) -> tuple[np.ndarray, ...]:
