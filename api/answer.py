@@ -46,23 +46,30 @@ async def answer_control(
     body: ControlRequestCreate,
     idempotency_key: str | None,
     offload: Offload = inline,
+    arrival_s: float | None = None,
 ) -> Answer:
     """Answer one control request (raises :class:`api.problems.ServiceError` on bad input).
 
+    The deadline runs from the request's arrival: reading and checking the body, waiting for a thread or
+    a solver worker and preparing the problem all count. The solver may be waited for until the
+    deadline less :data:`RESERVE_S`; its own time limit is ``solver_time_fraction`` of the time left when
+    a worker starts it.
+
     Parameters
     ----------
-    solver_time_fraction : share of the deadline left (after :data:`RESERVE_S`) given to the solver [-].
+    solver_time_fraction : share of the time left at the solver's start given to it as its limit [-].
     offload : how blocking service calls (database, problem building) are run.
+    arrival_s : ``time.monotonic()`` when the request arrived [s]; default: now.
     """
-    t0 = time.monotonic()
+    t_arrival = time.monotonic() if arrival_s is None else arrival_s
     prep = await offload(service.prepare_control, feeder_id, body, idempotency_key)
     if prep.replay is not None:
         return Answer(prep.replay, True, None)
     outcome = None
     if not prep.warnings:  # warnings at this point mean the solver cannot run (e.g. no prices)
         reserve_s = min(RESERVE_S, 0.2 * prep.deadline_s)
-        wait_s = (prep.deadline_s - reserve_s) * solver_time_fraction - (time.monotonic() - t0)
-        outcome = await runner.run(solve_fn, prep.problem, prep.options, wait_s)
+        wait_s = t_arrival + prep.deadline_s - reserve_s - time.monotonic()
+        outcome = await runner.run(solve_fn, prep.problem, prep.options, wait_s, solver_time_fraction)
     answer = await offload(service.decide, prep, outcome)
     stored, replayed = await offload(service.store_control, prep, answer)
     return Answer(stored, replayed, outcome)

@@ -26,7 +26,14 @@ from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api import db
-from api.observability import UNMATCHED_ROUTE, Metrics, configure_logging, method_label, request_id_var
+from api.observability import (
+    UNMATCHED_ROUTE,
+    Metrics,
+    configure_logging,
+    mark_arrival,
+    method_label,
+    request_id_var,
+)
 from api.problems import PROBLEM_MEDIA_TYPE, ServiceError, pointer, problem_response, problem_responses
 from api.routes import control, feeders, health, keys, prices
 from api.routes.contract import SCOPE_EXTENSION
@@ -88,7 +95,8 @@ class BodySizeLimit:
 
 
 class RequestContext:
-    """Request id (``X-Request-ID``, generated when absent), access log and request metrics.
+    """Arrival time (:func:`api.observability.mark_arrival`), request id (``X-Request-ID``, generated when
+    absent), access log and request metrics.
 
     An error no handler took is logged (with the request id) and answered 500 here, so the server keeps
     the connection open; one raised after the response started is re-raised (the server then closes the
@@ -104,6 +112,7 @@ class RequestContext:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        mark_arrival(scope)
         headers = dict(scope.get("headers") or [])
         path = scope.get("path", "")
         rid_raw = headers.get(b"x-request-id", b"").decode("latin-1")

@@ -10,6 +10,9 @@ import contextvars
 import datetime as dt
 import json
 import logging
+import time
+from collections.abc import Mapping, MutableMapping
+from typing import Any
 
 from prometheus_client import CollectorRegistry, Counter, Histogram
 
@@ -22,6 +25,21 @@ KNOWN_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPT
 OTHER_METHOD = "other"
 #: ``route`` label of requests that match no route (any unknown path).
 UNMATCHED_ROUTE = "unmatched"
+
+
+#: Key in the ASGI scope's ``state`` under which the request's arrival time is kept.
+ARRIVAL_KEY = "arrival_monotonic_s"
+
+
+def mark_arrival(scope: MutableMapping[str, Any]) -> None:
+    """Note ``time.monotonic()`` [s] in the scope's ``state`` (once, by the outermost middleware)."""
+    scope.setdefault("state", {}).setdefault(ARRIVAL_KEY, time.monotonic())
+
+
+def arrival_monotonic_s(scope: Mapping[str, Any]) -> float | None:
+    """When the request arrived (``time.monotonic()`` [s], see :func:`mark_arrival`), or ``None``."""
+    value = (scope.get("state") or {}).get(ARRIVAL_KEY)
+    return float(value) if isinstance(value, int | float) else None
 
 
 def method_label(method: str) -> str:

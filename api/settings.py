@@ -22,7 +22,8 @@ class Settings(BaseSettings):
     auto_migrate : apply the alembic migrations when the app is created.
     deadline_default_s : answer deadline of a control request when the request does not give one [s].
     deadline_max_s : largest deadline a request may ask for [s].
-    solver_time_fraction : share of the remaining deadline handed to the solver as its time limit [-].
+    solver_time_fraction : share of the time left to the deadline when a solve starts (after queueing)
+        that the solver gets as its time limit [-].
     solver_route : :class:`controller.problem.SolverOptions` route (:data:`SolverRoute`).
     solver_executor : ``"process"`` (a spawn process pool: parallel solves) or ``"thread"``.
     solver_workers : size of the solver pool.

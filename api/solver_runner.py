@@ -30,6 +30,9 @@ from controller.result import SolveResult
 
 SolveFn = Callable[[ControlProblem, SolverOptions], SolveResult]
 
+#: Default share of the time left when a solve starts that the solver gets as its time limit [-].
+DEFAULT_TIME_FRACTION = 0.9
+
 #: Below this time budget the solver is not started at all [s].
 MIN_SOLVER_TIME_S = 0.05
 
@@ -95,11 +98,20 @@ def _warm() -> bool:
 
 
 def run_in_worker(
-    solve_fn: SolveFn, problem: ControlProblem, options: SolverOptions, deadline_wall_s: float
+    solve_fn: SolveFn,
+    problem: ControlProblem,
+    options: SolverOptions,
+    deadline_wall_s: float,
+    time_fraction: float = DEFAULT_TIME_FRACTION,
 ) -> tuple[SolveResult | None, float, float]:
-    """Worker body: ``(result or None when no time was left, time limit given [s], wall time [s])``."""
+    """Worker body: ``(result or None when no time was left, time limit given [s], wall time [s])``.
+
+    The solver's time limit is ``time_fraction`` of the time from now to ``deadline_wall_s`` (a
+    ``time.time()`` value [s]), and at most ``options.time_limit_s``; the rest covers the solver's
+    overshoot and the way back to the caller.
+    """
     start = time.time()
-    budget_s = (deadline_wall_s - start) * 0.9
+    budget_s = (deadline_wall_s - start) * time_fraction
     if budget_s < MIN_SOLVER_TIME_S:
         return None, 0.0, 0.0
     result = solve_fn(problem, replace(options, time_limit_s=min(budget_s, options.time_limit_s)))
@@ -247,7 +259,12 @@ class SolverRunner:
             pool.shutdown(wait=False, cancel_futures=True)
 
     def _submit(
-        self, solve_fn: SolveFn, problem: ControlProblem, options: SolverOptions, deadline_wall_s: float
+        self,
+        solve_fn: SolveFn,
+        problem: ControlProblem,
+        options: SolverOptions,
+        deadline_wall_s: float,
+        time_fraction: float,
     ) -> tuple[cf.Executor, cf.Future[tuple[SolveResult | None, float, float]]]:
         """Submit :func:`run_in_worker` to the open pool, replacing a pool found broken once.
 
@@ -258,7 +275,9 @@ class SolverRunner:
             if pool is None:
                 raise RuntimeError("no solver pool is open")
             try:
-                return pool, pool.submit(run_in_worker, solve_fn, problem, options, deadline_wall_s)
+                return pool, pool.submit(
+                    run_in_worker, solve_fn, problem, options, deadline_wall_s, time_fraction
+                )
             except (cf.BrokenExecutor, OSError):
                 if attempt == 2:
                     raise
@@ -266,16 +285,26 @@ class SolverRunner:
         raise AssertionError("unreachable")
 
     async def run(
-        self, solve_fn: SolveFn, problem: ControlProblem, options: SolverOptions, wait_s: float
+        self,
+        solve_fn: SolveFn,
+        problem: ControlProblem,
+        options: SolverOptions,
+        wait_s: float,
+        time_fraction: float = DEFAULT_TIME_FRACTION,
     ) -> RunOutcome:
-        """Solve within ``wait_s`` [s] from now; a failure of any kind is an outcome, never an exception."""
+        """Solve within ``wait_s`` [s] from now; a failure of any kind is an outcome, never an exception.
+
+        A job waits in the pool's queue while every worker is busy; the solver it then runs gets
+        ``time_fraction`` of the time left to ``wait_s`` as its limit, and a job whose time ran out in
+        the queue is not started.
+        """
         if wait_s < MIN_SOLVER_TIME_S:
             return RunOutcome("skipped", None, 0.0, 0.0)
         t0 = time.monotonic()
         deadline_wall_s = time.time() + wait_s
         self.start()
         try:
-            pool, fut = self._submit(solve_fn, problem, options, deadline_wall_s)
+            pool, fut = self._submit(solve_fn, problem, options, deadline_wall_s, time_fraction)
         except (cf.BrokenExecutor, OSError, RuntimeError) as exc:
             return RunOutcome("error", None, wait_s, time.monotonic() - t0, f"solver pool unavailable: {exc}")
         try:

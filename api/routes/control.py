@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Header, Query, Response, status
+from fastapi import APIRouter, Header, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
 from api.answer import answer_control
@@ -19,6 +19,7 @@ from api.deps import (
     SolveFnDep,
     WritableFeeder,
 )
+from api.observability import arrival_monotonic_s
 from api.routes.contract import FEEDER_403, FEEDER_PATH_422, link, operation
 from api.schemas import (
     TIME_RANGE_TEXT,
@@ -119,6 +120,7 @@ async def create_control_request(
     solve_fn: SolveFnDep,
     metrics: MetricsDep,
     settings: SettingsDep,
+    request: Request,
     response: Response,
     idempotency_key: Annotated[
         str | None,
@@ -142,6 +144,7 @@ async def create_control_request(
         body,
         idempotency_key,
         offload=run_in_threadpool,
+        arrival_s=arrival_monotonic_s(request.scope),
     )
     stored, outcome = ans.response, ans.outcome
     if outcome is not None and outcome.status == "ok":

@@ -174,3 +174,96 @@ def test_process_pool_solves_and_recovers_from_a_dead_worker(tmp_path):
         assert again.status == "ok" and runner.healthy() and runner.restarts == 1
     finally:
         runner.close()
+
+
+def _asgi_post_slow_body(app, path: str, headers: dict[str, str], body: bytes, delay_s: float):
+    """POST straight through the ASGI interface with the body arriving ``delay_s`` after the headers;
+    returns (status, seconds from the start to the response start)."""
+    import asyncio
+
+    async def go() -> tuple[int, float]:
+        sent = False
+        started: dict[str, float] = {}
+        t0 = time.monotonic()
+
+        async def receive():
+            nonlocal sent
+            if sent:
+                await asyncio.sleep(3600)
+            sent = True
+            await asyncio.sleep(delay_s)
+            return {"type": "http.request", "body": body, "more_body": False}
+
+        async def send(message):
+            if message["type"] == "http.response.start":
+                started["status"] = message["status"]
+                started["t"] = time.monotonic() - t0
+
+        raw = [(k.lower().encode(), v.encode()) for k, v in headers.items()]
+        scope = {
+            "type": "http",
+            "asgi": {"version": "3.0"},
+            "http_version": "1.1",
+            "method": "POST",
+            "scheme": "http",
+            "path": path,
+            "raw_path": path.encode(),
+            "query_string": b"",
+            "root_path": "",
+            "headers": [*raw, (b"content-type", b"application/json"), (b"host", b"test")],
+            "client": ("127.0.0.1", 1),
+            "server": ("test", 80),
+        }
+        await app(scope, receive, send)
+        return int(started["status"]), started["t"]
+
+    return asyncio.run(go())
+
+
+def test_deadline_counts_from_arrival_including_a_slow_body(feeder, release):
+    """The body arrives 1.2 s after the headers and the solver stalls: the answer (from the fallback)
+    still comes within the 2 s deadline, counted from the request's arrival, not from the handler's start."""
+    import json
+
+    _use(feeder, _stalling(release))
+    body = json.dumps(control_body(8) | {"deadline_s": 2.0}).encode()
+    status, elapsed_s = _asgi_post_slow_body(feeder.app, URL, feeder.h(), body, delay_s=1.2)
+    assert status == 201
+    assert 1.2 < elapsed_s < 2.0 + 0.15
+
+
+def test_queued_solve_gets_the_time_left_and_the_answer_keeps_the_deadline(tmp_path):
+    """One worker, two jobs: the second waits for the first (1 s) and its solver is given only the time
+    left to the shared 2 s deadline, a fraction of it; both answers come within the deadline (the stub
+    keeps to its limit, as HiGHS does)."""
+    import asyncio
+
+    from api.solver_runner import SolverRunner
+    from controller.problem import SolverOptions
+    from tests.controller.test_fallback import _problem
+
+    limits: list[float] = []
+
+    def slow(problem, options):
+        limits.append(options.time_limit_s)
+        time.sleep(min(1.0, options.time_limit_s))
+        return quick_solve(problem, options)
+
+    async def both():
+        t0 = time.monotonic()
+        outs = await asyncio.gather(
+            runner.run(slow, _problem(), SolverOptions(time_limit_s=60.0), 2.0, 0.5),
+            runner.run(slow, _problem(), SolverOptions(time_limit_s=60.0), 2.0, 0.5),
+        )
+        return outs, time.monotonic() - t0
+
+    runner = SolverRunner("thread", 1)
+    runner.start()
+    try:
+        (first, second), elapsed_s = asyncio.run(both())
+    finally:
+        runner.close()
+    assert first.status == "ok" and second.status == "ok"
+    assert elapsed_s < 2.0 + 0.1
+    assert limits[0] == pytest.approx(1.0, abs=0.05)  # half of the 2 s left at its start
+    assert limits[1] == pytest.approx(0.5, abs=0.05)  # half of the 1 s left after waiting 1 s
