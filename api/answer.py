@@ -7,17 +7,26 @@ same answers.
 
 from __future__ import annotations
 
+import asyncio
+import datetime as dt
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from typing import Any
 
+from api.clock import now_utc
 from api.schemas import ControlRequestCreate, ControlResponse
 from api.service import Service
 from api.solver_runner import RunOutcome, SolveFn, SolverRunner
 
 #: Time kept back from the deadline for the fallback rule and storing the answer [s].
 RESERVE_S = 0.25
+
+#: A claim outlives its request's deadline by this much before a twin may take it over [s].
+CLAIM_GRACE_S = 2.0
+
+#: How often a request whose twin holds the hour's claim looks for the twin's stored answer [s].
+CLAIM_POLL_S = 0.05
 
 #: Runs a blocking service call, e.g. :func:`starlette.concurrency.run_in_threadpool`.
 Offload = Callable[..., Awaitable[Any]]
@@ -50,6 +59,11 @@ async def answer_control(
 ) -> Answer:
     """Answer one control request (raises :class:`api.problems.ServiceError` on bad input).
 
+    Only one request solves a feeder's hour at a time, in any service process: the one holding the hour's
+    claim (:meth:`api.service.Service.claim_control`); a twin that arrives meanwhile waits for the stored
+    answer and replays it (or gets the 409 that its different content earns), and takes the claim over if
+    its holder neither answered nor gave it up by the claim's expiry (the process died).
+
     The deadline runs from the request's arrival: reading and checking the body, waiting for a thread or
     a solver worker and preparing the problem all count. The solver may be waited for until the
     deadline less :data:`RESERVE_S`; its own time limit is ``solver_time_fraction`` of the time left when
@@ -65,11 +79,29 @@ async def answer_control(
     prep = await offload(service.prepare_control, feeder_id, body, idempotency_key)
     if prep.replay is not None:
         return Answer(prep.replay, True, None)
-    outcome = None
-    if not prep.warnings:  # warnings at this point mean the solver cannot run (e.g. no prices)
-        reserve_s = min(RESERVE_S, 0.2 * prep.deadline_s)
-        wait_s = t_arrival + prep.deadline_s - reserve_s - time.monotonic()
-        outcome = await runner.run(solve_fn, prep.problem, prep.options, wait_s, solver_time_fraction)
-    answer = await offload(service.decide, prep, outcome)
-    stored, replayed = await offload(service.store_control, prep, answer)
+    claim_id = await offload(service.claim_control, prep, _claim_expiry(t_arrival, prep.deadline_s))
+    while claim_id is None:  # a twin solves this hour: its stored answer is ours (or a 409)
+        await asyncio.sleep(CLAIM_POLL_S)
+        prep = await offload(service.prepare_control, feeder_id, body, idempotency_key)
+        if prep.replay is not None:
+            return Answer(prep.replay, True, None)
+        claim_id = await offload(service.claim_control, prep, _claim_expiry(t_arrival, prep.deadline_s))
+    try:
+        outcome = None
+        if not prep.warnings:  # warnings at this point mean the solver cannot run (e.g. no prices)
+            reserve_s = min(RESERVE_S, 0.2 * prep.deadline_s)
+            wait_s = t_arrival + prep.deadline_s - reserve_s - time.monotonic()
+            outcome = await runner.run(solve_fn, prep.problem, prep.options, wait_s, solver_time_fraction)
+        answer = await offload(service.decide, prep, outcome)
+        stored, replayed = await offload(service.store_control, prep, answer)
+    except Exception:
+        await offload(service.release_claim, prep, claim_id)
+        raise
     return Answer(stored, replayed, outcome)
+
+
+def _claim_expiry(t_arrival: float, deadline_s: float) -> dt.datetime:
+    """When a claim made for a request that arrived at ``t_arrival`` (``time.monotonic()`` [s]) may be
+    taken over: its deadline plus :data:`CLAIM_GRACE_S`, as a UTC time."""
+    left_s = max(t_arrival + deadline_s - time.monotonic(), 0.0) + CLAIM_GRACE_S
+    return now_utc() + dt.timedelta(seconds=left_s)

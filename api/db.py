@@ -6,9 +6,10 @@ The schema is owned by the alembic migrations in ``api/migrations`` (configured 
 - SQLite files get WAL journaling and a busy timeout so that the solver threads and the request handlers
   of one process can share one database (one service process per file);
 - PostgreSQL (``postgresql+psycopg://``, psycopg 3; ``postgresql://`` and ``postgres://`` mean the same)
-  serves any number of service processes on one database. Concurrent writers of one answer are told apart
-  by the unique constraints of ``control_requests``; migrations started by several processes at once run
-  one after the other under an advisory lock.
+  serves any number of service processes on one database. Of concurrent requests for one feeder's hour
+  only the one holding its row in ``control_claims`` solves; the unique constraints of
+  ``control_requests`` keep one answer per hour and key in any case; migrations started by several
+  processes at once run one after the other under an advisory lock.
 
 Timestamps are stored as naive UTC on both (:class:`UtcDateTime`), so the server's time zone never matters.
 """
@@ -103,6 +104,18 @@ class ControlRequestRow(Base):
     decision_source: Mapped[str] = mapped_column(String(20))
     response_json: Mapped[str] = mapped_column(Text)
     created_at: Mapped[dt.datetime] = mapped_column(UtcDateTime)
+
+
+class ControlClaimRow(Base):
+    """A feeder's hour being solved by one request (in any service process) until ``expires_at``."""
+
+    __tablename__ = "control_claims"
+
+    feeder_id: Mapped[str] = mapped_column(ForeignKey("feeders.feeder_id"), primary_key=True)
+    interval_start: Mapped[dt.datetime] = mapped_column(UtcDateTime, primary_key=True)
+    claim_id: Mapped[str] = mapped_column(String(32))
+    request_sha256: Mapped[str] = mapped_column(String(64))
+    expires_at: Mapped[dt.datetime] = mapped_column(UtcDateTime)
 
 
 class CommandRow(Base):

@@ -26,12 +26,13 @@ from api import schemas as s
 from api.clock import local_standard, now_utc
 from api.convert.problem import LastAnswer, build_problem, check_request, horizon
 from api.convert.response import control_response, diagnostics
-from api.db import ControlRequestRow
+from api.db import ControlClaimRow, ControlRequestRow
 from api.decision import PreviousPlan, decide
 from api.idempotency import check_hour_reuse, check_key_reuse, check_order, request_sha256
 from api.problems import Conflict, InvalidInput, NotFound, pointer
 from api.settings import SolverRoute
 from api.solver_runner import RunOutcome
+from api.store.claims import ControlClaimStore
 from api.store.commands import CommandStore, command_record, command_steps
 from api.store.control_requests import ControlRequestStore
 from api.store.feeders import FeederStore, feeder_public
@@ -208,6 +209,34 @@ class Service:
         prep.warnings = list(built.warnings)
         return prep
 
+    # ------------------------------------------------------------------------------------------ claims
+    def claim_control(self, prep: PreparedControl, expires_at: dt.datetime) -> str | None:
+        """Claim the request's hour for solving until ``expires_at`` (UTC); the claim id, or ``None`` when
+        another request (in this or another service process) holds a live claim on it or the hour has
+        been answered since ``prep`` was made (the caller prepares again and replays)."""
+        claim_id = uuid.uuid4().hex
+        row = ControlClaimRow(
+            feeder_id=prep.feeder_id,
+            interval_start=prep.interval_start_utc,
+            claim_id=claim_id,
+            request_sha256=prep.request_sha256,
+            expires_at=expires_at,
+        )
+        with self._write_lock, self.factory() as session:
+            claims = ControlClaimStore(session)
+            if not claims.take(row, now_utc()):
+                return None
+            # an answer stored (and its claim cleared) between the caller's look and this claim: replay it
+            if ControlRequestStore(session).by_hour(prep.feeder_id, prep.interval_start_utc) is not None:
+                claims.release(prep.feeder_id, prep.interval_start_utc, claim_id)
+                return None
+            return claim_id
+
+    def release_claim(self, prep: PreparedControl, claim_id: str) -> None:
+        """Give up a claim without an answer (the request failed), so a twin need not wait for it."""
+        with self._write_lock, self.factory() as session:
+            ControlClaimStore(session).release(prep.feeder_id, prep.interval_start_utc, claim_id)
+
     # ------------------------------------------------------------------------------------------ answers
     def decide(self, prep: PreparedControl, outcome: RunOutcome | None) -> s.ControlResponse:
         """Pick the schedule (optimum, incumbent, previous plan, safe rule) and build the answer."""
@@ -253,6 +282,7 @@ class Service:
             try:
                 ControlRequestStore(session).add(row)
                 CommandStore(session).add(answer, prep.interval_start_utc, steps)
+                ControlClaimStore(session).clear_hour(prep.feeder_id, prep.interval_start_utc)
                 session.commit()
             except IntegrityError:
                 session.rollback()

@@ -192,4 +192,4 @@ def test_a_0001_database_upgrades_and_keeps_its_keys(tmp_path):
         assert client.get("/readyz", headers=gone).status_code == 401
     with sa.create_engine(url).connect() as conn:
         revision = conn.execute(sa.text("SELECT version_num FROM alembic_version")).scalar_one()
-    assert revision == "0002_api_key_expiry"
+    assert revision == "0003_control_claims"  # the newest migration

@@ -1,10 +1,11 @@
 """Two `pvdr serve` replicas on one PostgreSQL database (subprocesses): any replica serves any feeder, the
-same request at both at once is stored once with one answer for both, and a replica SIGKILLed in the middle
-of a request leaves nothing behind that the other cannot serve.
+same request at both at once is solved once and stored once with one answer for both, and a replica
+SIGKILLed in the middle of a request leaves nothing behind that the other cannot serve (its claim on the
+hour expires and the other takes it over).
 
 The test holds a table lock to hold the replicas' writes where it needs them: at the insert of the answer
-(both twins then race for the same unique key) or at the insert of the command log (the answer row is
-written but not committed when the replica dies).
+(the claim holder waits there, its twin waits for the answer) or at the insert of the command log (the
+answer row is written but not committed when the replica dies).
 """
 
 from __future__ import annotations
@@ -57,6 +58,14 @@ def _counts(engine: Engine) -> tuple[int, int]:
     return int(answers or 0), int(commands or 0)
 
 
+def _solves(client: httpx.Client) -> int:
+    """Solver runs of one replica (its ``pvdr_solve_duration_seconds_count``)."""
+    for line in client.get("/metrics").text.splitlines():
+        if line.startswith("pvdr_solve_duration_seconds_count"):
+            return round(float(line.split()[-1]))
+    return 0
+
+
 def _control(client: httpx.Client, hour: int) -> httpx.Response:
     return client.post(
         "/v1/feeders/f1/control-requests", json=control_body(hour), headers={"Idempotency-Key": f"f1@{hour}"}
@@ -82,14 +91,17 @@ def test_two_replicas_on_one_database(tmp_path, database_url):
             assert b.put(f"/v1/feeders/f1/prices/{DAY}", json={"price_eur_per_mwh": PRICES}).is_success
             assert b.get("/v1/feeders/f1").json()["feeder_id"] == "f1"
 
-            # the same request at both: both solve and wait at the insert; one answer is stored for both
+            # the same request at both: the claim holder solves and waits at the insert, the twin waits for
+            # its answer; one solve, one answer stored for both
             with _holding(engine, "control_requests") as wait_for:
                 twins = [pool.submit(_control, c, 8) for c in (a, b)]
-                wait_for(2)
+                wait_for(1)
+                time.sleep(0.5)  # the twin is polling by now
             out = [f.result(30.0) for f in twins]
             assert sorted(r.status_code for r in out) == [200, 201]
             assert out[0].json() == out[1].json()
             assert _counts(engine) == (1, 24)
+            assert _solves(a) + _solves(b) == 1
 
             # a dies with the answer written but not committed: nothing of it stays, b answers
             with _holding(engine, "commands") as wait_for:
