@@ -13,15 +13,18 @@ consumption of passive load and heaters, as the reproduction does). Every daylig
 bus) is one snapshot; ``--days N`` keeps N days spread evenly over the year instead of all of them.
 
 For every snapshot, the AC rise is ``v_pu - v_slack_pu`` at each injection bus from
-:class:`plant_sim.grid.powerflow.PowerFlowEngine` (iterative current, 1e-8 p.u., float64), and the linear
-rise is :func:`controller.linear_voltage.predict_rise_pu` of the same injections on
-:func:`plant_sim.grid.network_model.network_from_feeder`, linearised at ``--v-lin-pu`` (default: the
-busbar voltage, 1.01 p.u.). The error is ``linear - AC`` [p.u.]: positive means the model overstates the
-rise (conservative). Statistics over the node-minutes whose AC rise exceeds ``--rise-threshold`` (default
-0.02 p.u.): at every bus, in the near-limit band ``--band`` (default 0.025 < AC rise <= 0.035 p.u.), at the
-far-end buses, and over the per-minute highest rise; and over every daylight node-minute. Each gives the
-max and p99 of ``|error|``, the mean signed error (bias), and the largest understatement
-``max(AC - linear)`` (0 if the model never understates).
+:class:`plant_sim.grid.powerflow.PowerFlowEngine` (iterative current, 1e-8 p.u., float64), and the linear rise
+is :func:`controller.linear_voltage.predict_rise_pu` of the same injections on
+:func:`plant_sim.grid.network_model.network_from_feeder`, linearised at ``--v-lin-pu`` (default:
+:func:`controller.linear_voltage.safe_linearisation_pu` of the busbar voltage and ``--rise-limit``, 1.025
+p.u.; ``--v-lin-pu 1.01``, the busbar voltage, gives the tangent model). The error is ``linear - AC`` [p.u.]:
+positive means the model overstates the rise (conservative). Statistics over the node-minutes whose AC rise
+exceeds ``--rise-threshold`` (default 0.02 p.u.): at every bus, in the near-limit band ``--band`` (default
+0.025 < AC rise <= 0.035 p.u.), at the far-end buses, and over the per-minute highest rise; and over every
+daylight node-minute. Each gives the max and p99 of ``|error|``, the mean signed error (bias), and the largest
+understatement ``max(AC - linear)`` (0 if the model never understates). Against the limit ``--rise-limit``
+(default 0.03 p.u.): ``missed_node_minutes`` (AC above the limit, model not; must be 0) and
+``false_alarm_node_minutes`` (model above the limit, AC not: what the model's conservatism costs).
 """
 
 from __future__ import annotations
@@ -108,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     from api.inprocess import direct_client
-    from controller.linear_voltage import predict_rise_pu, voltage_sensitivity
+    from controller.linear_voltage import predict_rise_pu, safe_linearisation_pu, voltage_sensitivity
     from plant_sim.devices.ewh import EwhParams
     from plant_sim.grid.feeder_geometry import rooftop_positions_m
     from plant_sim.grid.feeder_io import load_reference_feeder
@@ -142,7 +145,9 @@ def main(argv: list[str] | None = None) -> int:
     q_base = np.asarray(year.q_load_kvar)[rows][daylight]
 
     network = network_from_feeder(feeder)
-    v_lin = feeder.v_slack_pu if args.v_lin_pu is None else args.v_lin_pu
+    v_lin = (
+        safe_linearisation_pu(feeder.v_slack_pu, args.rise_limit) if args.v_lin_pu is None else args.v_lin_pu
+    )
     sens = voltage_sensitivity(network, v_lin_pu=v_lin)
     far = np.isin(network.injection_bus_ids, network.far_end_bus_ids)
     engine = PowerFlowEngine(feeder)
@@ -176,8 +181,14 @@ def main(argv: list[str] | None = None) -> int:
                 "daylight_minutes": int(p_kw.shape[0]),
                 "max_rise_ac_pu": float(max_ac.max()),
                 "max_rise_linear_pu": float(max_lin.max()),
-                "minutes_over_3pct_ac": int((max_ac > 0.03).sum()),
-                "minutes_over_3pct_linear": int((max_lin > 0.03).sum()),
+                "minutes_over_limit_ac": int((max_ac > args.rise_limit).sum()),
+                "minutes_over_limit_linear": int((max_lin > args.rise_limit).sum()),
+                "missed_node_minutes": int(
+                    ((rise_ac > args.rise_limit) & (rise_lin <= args.rise_limit)).sum()
+                ),
+                "false_alarm_node_minutes": int(
+                    ((rise_lin > args.rise_limit) & (rise_ac <= args.rise_limit)).sum()
+                ),
                 "all_buses": error_stats(err[hot]),
                 "near_limit_band": error_stats(err[band]),
                 "far_end_buses": error_stats(err[hot & far[None, :]]),
@@ -198,6 +209,8 @@ def main(argv: list[str] | None = None) -> int:
         "pv_minute_model": args.pv_minute_model,
         "days": int(days.size),
         "rise_threshold_pu": args.rise_threshold,
+        "band_pu": args.band,
+        "rise_limit_pu": args.rise_limit,
         "v_lin_pu": v_lin,
         "v_slack_pu": feeder.v_slack_pu,
         "switches_per_ewh_per_day": schedule.switches_per_ewh_per_day,
@@ -235,7 +248,9 @@ def main(argv: list[str] | None = None) -> int:
             )
         print(
             f"{'':>5} max rise AC {r['max_rise_ac_pu']:.4f}, linear {r['max_rise_linear_pu']:.4f}; "
-            f"minutes over 3 %: AC {r['minutes_over_3pct_ac']}, linear {r['minutes_over_3pct_linear']}"
+            f"minutes over the limit: AC {r['minutes_over_limit_ac']}, "
+            f"linear {r['minutes_over_limit_linear']}; "
+            f"node-minutes missed {r['missed_node_minutes']}, false alarms {r['false_alarm_node_minutes']}"
         )
     print(
         f"\nworst |error| {worst_abs:.5f} p.u., worst understatement {worst_under:.2e} p.u. "

@@ -17,9 +17,19 @@ Model
     [p.u./kvar]).
 
     ``v_0`` is the source voltage: the busbar (slack bus) when the network has no transformer impedance,
-    else the voltage behind the transformer. ``v_lin_pu`` is the linearisation point, by default the
-    source voltage. Dropping the losses and linearising the square root both overstate the rise of a
-    feeder that feeds power back (the exact rise is lower), and understate the drop under load.
+    else the voltage behind the transformer. ``v_lin_pu`` is the linearisation point.
+
+Why the model is safe for a rise limit
+    Dropping the losses only lowers the exact squared voltage: ``w_i <= w0 + 2 * D_i`` with ``D_i`` the
+    lossless sum above (the line losses add to every upstream flow, and for a line the loss term
+    ``-(r**2 + x**2) * l`` outweighs the ``+|z|**2 * l`` of DistFlow). Hence the exact rise
+    ``r_i = (w_i - w0) / (v_i + v0) <= 2 * D_i / (2 * v0 + r_i)``. If the exact rise reaches a limit
+    ``L > 0``, then ``r_i <= D_i / (v0 + L / 2)``: the model linearised at ``v_lin_pu <= v0 + L / 2``
+    predicts at least ``L`` whenever the AC rise does, so a plan whose predicted rise stays below ``L``
+    keeps the AC rise below ``L``. :func:`safe_linearisation_pu` gives that point (1.025 p.u. for a
+    busbar at 1.01 p.u. and a 3 % limit); any lower ``v_lin_pu`` is safe too, only more conservative.
+    The cables' shunt capacitance, which the model omits, raises the AC voltage by less than 1e-6 p.u.
+    on an LV feeder (4.6e-7 p.u. on the reference feeder at zero load).
 
 Sign convention (every array here)
     **injection positive** (generator convention): ``p_inj_kw > 0`` is power fed into the network at the
@@ -39,11 +49,31 @@ import numpy as np
 from controller.errors import ProblemValidationError, ValidationIssue
 from controller.network import RadialNetwork
 
-V_RISE_MARGIN_PU = 0.002
+V_RISE_MARGIN_PU = 1e-4
 """Planning margin on a linearised voltage-rise limit [p.u.]: the ``voltage`` mode plans every controlled
-node to ``limit - V_RISE_MARGIN_PU``. It covers the largest amount by which the model understated the AC
-power flow's rise in any minute with a rise above 2 % on the reference year (``benchmarks/linear_voltage.py``,
-docs/controller.md "Linearised voltage rise"); it does not cover forecast errors."""
+node to ``limit - V_RISE_MARGIN_PU``. Linearised at :func:`safe_linearisation_pu` the model never
+understates a rise at the limit (module docstring; measured over the reference year, docs/controller.md
+"Linearised voltage rise"), so the margin only covers what the model omits, the capacitive rise (< 1e-6
+p.u.), a hundred times over. It does not cover forecast errors or the spread of the minutes within a
+step."""
+
+
+def safe_linearisation_pu(v_source_pu: float, v_rise_limit_pu: float) -> float:
+    """Highest linearisation voltage at which the model cannot understate a rise at the limit [p.u.].
+
+    Parameters
+    ----------
+    v_source_pu : float
+        Source (busbar) voltage [p.u.].
+    v_rise_limit_pu : float
+        Rise limit the model is used for [p.u.], > 0.
+
+    Returns
+    -------
+    float
+        ``v_source_pu + v_rise_limit_pu / 2`` [p.u.] (module docstring, "Why the model is safe").
+    """
+    return float(v_source_pu) + 0.5 * float(v_rise_limit_pu)
 
 
 def common_path_impedance_ohm(network: RadialNetwork) -> tuple[np.ndarray, np.ndarray]:
@@ -115,8 +145,9 @@ def voltage_sensitivity(
         Buses whose rise is modelled, shape (n_nodes,); the slack bus is allowed (its rise is the
         transformer's, zero without one). Default: every injection bus.
     v_lin_pu : float
-        Linearisation voltage [p.u.]: the source voltage (e.g. 1.01 for a busbar held at 1.01 p.u.), or a
-        typical voltage of the nodes in the operating range to be modelled.
+        Linearisation voltage [p.u.]. For rise limits, :func:`safe_linearisation_pu` (e.g. 1.025 for a
+        busbar at 1.01 p.u. and a 3 % limit) or lower; the source voltage gives the tangent model (an
+        upper bound of the rise at every injection). Default 1.0.
 
     Returns
     -------
