@@ -103,8 +103,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--band", type=float, nargs=2, default=[0.025, 0.035], help="near-limit band of the AC rise [p.u.]"
     )
+    parser.add_argument("--rise-limit", type=float, default=0.03, help="voltage-rise limit [p.u.]")
     parser.add_argument(
-        "--v-lin-pu", type=float, default=None, help="linearisation voltage (default: busbar)"
+        "--v-lin-pu", type=float, default=None, help="linearisation voltage (default: the safe point)"
     )
     parser.add_argument("--pv-minute-model", default="wvm")
     parser.add_argument("--threads", type=int, default=2, help="power-flow threads")
