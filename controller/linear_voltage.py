@@ -50,12 +50,12 @@ from controller.errors import ProblemValidationError, ValidationIssue
 from controller.network import RadialNetwork
 
 V_RISE_MARGIN_PU = 1e-4
-"""Planning margin on a linearised voltage-rise limit [p.u.]: the ``voltage`` mode plans every controlled
-node to ``limit - V_RISE_MARGIN_PU``. Linearised at :func:`safe_linearisation_pu` the model never
-understates a rise at the limit (module docstring; measured over the reference year, docs/controller.md
-"Linearised voltage rise"), so the margin only covers what the model omits, the capacitive rise (< 1e-6
-p.u.), a hundred times over. It does not cover forecast errors or the spread of the minutes within a
-step."""
+"""Planning margin on a linearised voltage-rise limit [p.u.]: :func:`voltage_rise_rows` limits the predicted
+rise of every controlled node to ``limit - V_RISE_MARGIN_PU`` by default. Linearised at
+:func:`safe_linearisation_pu` the model never understates a rise at the limit (module docstring; measured
+over the reference year, docs/controller.md "Linearised voltage rise"), so the margin only covers what the
+model omits, the capacitive rise (< 1e-6 p.u.), a hundred times over. It does not cover forecast errors or
+the spread of the minutes within a step."""
 
 
 def safe_linearisation_pu(v_source_pu: float, v_rise_limit_pu: float) -> float:
@@ -295,14 +295,16 @@ def voltage_rise_rows(
     Raises
     ------
     ProblemValidationError
-        For ill-shaped or non-finite forecasts, unknown controlled buses, a negative margin or a
-        non-positive limit.
+        For ill-shaped or non-finite forecasts, unknown controlled buses, a negative margin, a
+        non-positive limit, or a model of another network.
     """
     issues: list[ValidationIssue] = []
     if not (np.isfinite(v_rise_limit_pu) and v_rise_limit_pu > 0):
         issues.append(ValidationIssue("v_rise_limit_pu", f"must be > 0, got {v_rise_limit_pu!r}"))
     if not (np.isfinite(margin_pu) and margin_pu >= 0):
         issues.append(ValidationIssue("margin_pu", f"must be >= 0, got {margin_pu!r}"))
+    if not np.array_equal(sens.bus_ids, network.injection_bus_ids):
+        issues.append(ValidationIssue("sens.bus_ids", "are not the network's injection buses"))
     if issues:
         raise ProblemValidationError(issues)
     p = np.atleast_2d(np.asarray(p_inj_forecast_kw, dtype=float))

@@ -1,9 +1,9 @@
 """A radial low-voltage network as the controller receives it: buses, lines, the slack bus.
 
-:class:`RadialNetwork` holds the topology and series impedances the controller needs for its feeder-aware
-modes (``voltage``: linear voltage-rise limits, :mod:`controller.linear_voltage`; ``feeder_heads``: which
-buses hang on which outgoing feeder). Everything is balanced, positive sequence, per phase of a three-phase
-system described by its line-to-line voltage.
+:class:`RadialNetwork` holds the topology and series impedances that feeder-aware planning needs: linear
+voltage-rise limits (:mod:`controller.linear_voltage`) and which buses hang on which outgoing feeder
+(:attr:`RadialNetwork.feeder_of_bus`). Everything is balanced, positive sequence, per phase of a
+three-phase system described by its line-to-line voltage.
 
 Arrays (numpy, read-only once the network is built)
     ``bus_ids`` (n_bus,) int64: bus ids, the slack included.

@@ -157,6 +157,10 @@ def test_voltage_rise_rows():
     assert [i.field for i in err.value.issues] == ["margin_pu"]
     with pytest.raises(ProblemValidationError, match="bus_ids"):
         voltage_rise_rows(net, sens, p_fc, [7])
+    other = RadialNetwork([0, 1, 3], [0, 1], [1, 3], [0.1, 0.1], [0.02, 0.02], 0)
+    with pytest.raises(ProblemValidationError) as err:
+        voltage_rise_rows(other, sens, p_fc, [1])
+    assert [i.field for i in err.value.issues] == ["sens.bus_ids"]
 
 
 @st.composite
