@@ -28,8 +28,9 @@ Why the model is safe for a rise limit
     predicts at least ``L`` whenever the AC rise does, so a plan whose predicted rise stays below ``L``
     keeps the AC rise below ``L``. :func:`safe_linearisation_pu` gives that point (1.025 p.u. for a
     busbar at 1.01 p.u. and a 3 % limit); any lower ``v_lin_pu`` is safe too, only more conservative.
-    The cables' shunt capacitance, which the model omits, raises the AC voltage by less than 1e-6 p.u.
-    on an LV feeder (4.6e-7 p.u. on the reference feeder at zero load).
+    The proof assumes non-negative line r and x and constant-power injections. The cables' shunt
+    capacitance, which the model omits, raises the AC voltage slightly (4.6e-7 p.u. on the reference
+    feeder at zero load).
 
 Sign convention (every array here)
     **injection positive** (generator convention): ``p_inj_kw > 0`` is power fed into the network at the
@@ -134,7 +135,8 @@ class VoltageSensitivity:
 def voltage_sensitivity(
     network: RadialNetwork,
     node_ids: Sequence[int] | np.ndarray | None = None,
-    v_lin_pu: float = 1.0,
+    *,
+    v_lin_pu: float,
 ) -> VoltageSensitivity:
     """LinDistFlow sensitivities of the voltage rise at ``node_ids`` to every bus injection.
 
@@ -147,7 +149,8 @@ def voltage_sensitivity(
     v_lin_pu : float
         Linearisation voltage [p.u.]. For rise limits, :func:`safe_linearisation_pu` (e.g. 1.025 for a
         busbar at 1.01 p.u. and a 3 % limit) or lower; the source voltage gives the tangent model (an
-        upper bound of the rise at every injection). Default 1.0.
+        upper bound of the rise at every injection). No default: the safe value depends on the source
+        voltage, which the network does not carry.
 
     Returns
     -------

@@ -102,7 +102,7 @@ def test_transformer_impedance_is_shared_by_every_path():
     # The busbar (slack) rises over the transformer alone.
     assert sens.r_pu_per_kw[:, 0].tolist() == [pytest.approx(0.02e3 / 400**2), pytest.approx(0.12e3 / 400**2)]
     # Without a transformer the busbar does not move.
-    assert voltage_sensitivity(two_bus(), node_ids=[0]).r_pu_per_kw.tolist() == [[0.0]]
+    assert voltage_sensitivity(two_bus(), node_ids=[0], v_lin_pu=1.0).r_pu_per_kw.tolist() == [[0.0]]
 
 
 def test_shared_path_on_a_branched_feeder():
@@ -122,7 +122,7 @@ def test_shared_path_on_a_branched_feeder():
 
 def test_shapes_and_input_errors():
     net = RadialNetwork([0, 1, 2], [0, 1], [1, 2], [0.1, 0.1], [0.0, 0.05], 0)
-    sens = voltage_sensitivity(net, node_ids=[2])
+    sens = voltage_sensitivity(net, node_ids=[2], v_lin_pu=1.0)
     assert sens.r_pu_per_kw.shape == (1, 2) and sens.n_nodes == 1 and sens.n_bus == 2
     assert predict_rise_pu(sens, np.zeros((5, 2))).shape == (5, 1)
     assert predict_rise_pu(sens, np.zeros(2)).shape == (1,)
@@ -177,7 +177,7 @@ def radial_networks(draw):
 @given(radial_networks())
 def test_sensitivity_properties(net):
     """Symmetric, non-negative, each column largest on its diagonal, and R_ii = path resistance."""
-    sens = voltage_sensitivity(net)
+    sens = voltage_sensitivity(net, v_lin_pu=1.0)
     r = sens.r_pu_per_kw
     np.testing.assert_allclose(r, r.T, rtol=1e-12, atol=0)
     assert np.all(r >= 0) and np.all(np.diag(r) > 0) and np.all(sens.x_pu_per_kvar >= 0)
