@@ -325,11 +325,84 @@ class Problem(ApiModel):
 
 
 # ---------------------------------------------------------------------------------------------- feeders
+#: Largest bus id of a registered network [-].
+BUS_ID_MAX = 10**6
+#: Largest series resistance or reactance of one line or of the transformer [ohm].
+Z_MAX_OHM = 100.0
+BusId = Annotated[int, Field(strict=True, ge=0, le=BUS_ID_MAX, examples=[3])]
+Ohm = Annotated[float, Field(strict=True, ge=0.0, le=Z_MAX_OHM)]
+#: How the controller holds eq. (1): the paper's transformer limits, one pair of limits per outgoing
+#: feeder at its head, or linear voltage-rise limits at every bus of the registered network.
+ControllerMode = Literal["transformer", "feeder_heads", "voltage"]
+
+
+class GroupAtBus(ApiModel):
+    """Where the members of a group sit: the share of its rated power at one bus."""
+
+    bus_id: BusId
+    share: float = Field(
+        strict=True, gt=0.0, le=1.0, description="Share of the group's rated power at this bus [-]."
+    )
+
+
+class BusConfig(ApiModel):
+    """One bus of the registered network."""
+
+    bus_id: BusId
+    load_share: float = Field(
+        default=0.0,
+        strict=True,
+        ge=0.0,
+        le=1.0,
+        description="Share of the feeder's passive load (`p_load_forecast_kw`) at this bus [-]. All zero: "
+        "the load is spread evenly over every bus but the slack; otherwise the shares sum to 1.",
+    )
+
+
+class LineConfig(ApiModel):
+    """One line (cable or overhead line) of the registered network: its whole series impedance."""
+
+    from_bus: BusId
+    to_bus: BusId
+    r_ohm: Ohm = Field(description="Series resistance [ohm].")
+    x_ohm: Ohm = Field(description="Series reactance [ohm]; r_ohm and x_ohm are not both 0.")
+
+
+class NetworkConfig(ApiModel):
+    """A radial LV network: buses, lines, the slack bus (the substation's LV busbar)."""
+
+    slack_bus: BusId
+    v_nom_v: float = Field(
+        default=400.0, strict=True, gt=0.0, le=1e5, description="Nominal line-to-line voltage [V]."
+    )
+    transformer_r_ohm: Ohm = Field(default=0.0, description="Transformer resistance referred to LV [ohm].")
+    transformer_x_ohm: Ohm = Field(default=0.0, description="Transformer reactance referred to LV [ohm].")
+    buses: list[BusConfig] = Field(min_length=2, max_length=5000, description="Every bus, the slack too.")
+    lines: list[LineConfig] = Field(
+        min_length=1, max_length=5000, description="Every line; together a tree that reaches every bus."
+    )
+
+
+class FeederHeadConfig(ApiModel):
+    """The limits of eq. (1) at the head of one outgoing feeder (the line from the slack bus)."""
+
+    head_bus: BusId = Field(
+        description="The first bus of the outgoing feeder (the far end of its head line)."
+    )
+    p_min_kw: Kw = Field(description="Backflow limit at the feeder head, usually negative [kW].")
+    p_max_kw: Kw = Field(description="Peak limit at the feeder head [kW]; must be > p_min_kw.")
+
+
 class EwhGroupConfig(ApiModel):
     """One controllable EWH group (one on/off signal for all members, paper III.B)."""
 
     group_id: EwhGroupId
     members: list[MemberIndex] = Field(default_factory=list, max_length=10_000)
+    buses: list[GroupAtBus] = Field(
+        default_factory=list,
+        max_length=10_000,
+        description="Where the members sit (shares summing to 1); required in the feeder-aware modes.",
+    )
     p_rated_kw: PosKw = Field(description="Summed rated electric power of the members [kW].")
     soc_max_kwh: PosKwh = Field(description="Summed storage capacity [kWh].")
     draw_profile_kwh: DayProfileKwh = Field(
@@ -347,6 +420,11 @@ class PvGroupConfig(ApiModel):
 
     group_id: PvGroupId
     members: list[MemberIndex] = Field(default_factory=list, max_length=10_000)
+    buses: list[GroupAtBus] = Field(
+        default_factory=list,
+        max_length=10_000,
+        description="Where the members sit (shares summing to 1); required in the feeder-aware modes.",
+    )
     p_rated_kw: NonNegKw = Field(description="Summed rated power of the members [kWp].")
     control: PvControlKind = "ramp"
 
@@ -391,6 +469,30 @@ class FeederConfig(ApiModel):
         max_length=1000,
         description="The PV groups; group ids are unique across EWH and PV groups.",
         json_schema_extra={"x-rule": "group_id unique across ewh_groups and pv_groups"},
+    )
+    controller_mode: ControllerMode = Field(
+        default="transformer",
+        description="`transformer`: eq. (1) at the transformer (p_min_kw, p_max_kw), the paper's controller. "
+        "`feeder_heads`: eq. (1) at the transformer and at each outgoing feeder's head (`feeder_heads`). "
+        "`voltage`: eq. (1) at the transformer and linear voltage-rise limits at every bus of `network`. "
+        "The feeder-aware modes need `network` and every group's `buses`.",
+    )
+    network: NetworkConfig | None = Field(default=None, description="The feeder's radial LV network.")
+    feeder_heads: list[FeederHeadConfig] = Field(
+        default_factory=list,
+        max_length=100,
+        description="Limits per outgoing feeder, one entry for each in mode `feeder_heads`.",
+    )
+    v_rise_limit_pu: float = Field(
+        default=0.03, strict=True, gt=0.0, le=0.2, description="Voltage-rise limit of mode `voltage` [p.u.]."
+    )
+    v_margin_pu: float = Field(
+        default=1e-4,
+        strict=True,
+        ge=0.0,
+        le=0.1,
+        description="Planning margin below v_rise_limit_pu in mode `voltage` [p.u.]; must be < "
+        "v_rise_limit_pu.",
     )
 
     @field_validator("timezone")

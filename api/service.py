@@ -24,6 +24,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from api import schemas as s
 from api.clock import local_standard, now_utc
+from api.convert.network import check_feeder_network
 from api.convert.problem import LastAnswer, build_problem, check_request, horizon
 from api.convert.response import control_response, diagnostics
 from api.db import ControlClaimRow, ControlRequestRow
@@ -110,6 +111,7 @@ class Service:
 
     # ------------------------------------------------------------------------------------------ feeders
     def create_feeder(self, body: s.FeederCreate) -> s.FeederPublic:
+        check_feeder_network(body)
         now = now_utc()
         with self.factory() as session:
             row = FeederStore(session).add(body, now)
@@ -120,6 +122,7 @@ class Service:
             return feeder_public(row)
 
     def update_feeder(self, feeder_id: str, body: s.FeederUpdate) -> s.FeederPublic:
+        check_feeder_network(body)
         with self.factory() as session, session.begin():
             return feeder_public(FeederStore(session).replace(feeder_id, body, now_utc()))
 

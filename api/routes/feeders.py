@@ -23,14 +23,21 @@ router = APIRouter(prefix="/v1/feeders", tags=["feeders"])
 _FEEDER_ID = "$response.body#/feeder_id"
 _CONFIG_422 = (
     "Invalid configuration: a field of the wrong type or out of its bounds, an unknown field, an unknown "
-    "IANA `timezone`, `p_min_kw >= p_max_kw`, a `draw_profile_kwh` not of 144 values, no EWH group, or a "
-    "group id repeated across `ewh_groups` and `pv_groups`."
+    "IANA `timezone`, `p_min_kw >= p_max_kw`, a `draw_profile_kwh` not of 144 values, no EWH group, a "
+    "group id repeated across `ewh_groups` and `pv_groups`; in the network section: a bus not connected to "
+    "the slack bus, a repeated bus, a line to an unknown bus, a loop, a line of zero or negative "
+    "impedance, a group at an unknown bus or at the slack bus, group or load shares not summing to 1, a "
+    "feeder-aware `controller_mode` without `network` or without every group's `buses`, a `feeder_heads` "
+    "entry at a bus that starts no outgoing feeder or with `p_min_kw >= p_max_kw`, mode `feeder_heads` "
+    "without limits for every outgoing feeder, or `v_margin_pu >= v_rise_limit_pu`."
 )
 _CONFIG_TEXT = (
     "EWH groups (members, summed `p_rated_kw` and `soc_max_kwh`, a 144-value `draw_profile_kwh` per "
     "10-minute step of the local standard-time day), PV groups (`ramp` or `on_off`), the transformer "
     "limits `p_min_kw < p_max_kw`, the cost parameters and the IANA `timezone` whose standard time "
-    "defines the controller day."
+    "defines the controller day. Optionally the feeder's radial network (`network`: buses, lines with "
+    "their impedances, the slack bus), where each group sits (`buses`), limits per outgoing feeder "
+    "(`feeder_heads`) and the `controller_mode` that uses them."
 )
 
 
