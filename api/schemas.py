@@ -638,6 +638,13 @@ class DrawForecast(ApiModel):
     )
 
 
+class FeederHeadMeasurement(ApiModel):
+    """The power measured at the head of one outgoing feeder (the LV board's meter of that feeder)."""
+
+    head_bus: BusId = Field(description="The first bus of the outgoing feeder, as in the feeder_heads.")
+    p_kw: Kw = Field(description="Mean power flowing into the feeder over the last hour [kW].")
+
+
 class ControlRequestCreate(ApiModel):
     """The hourly control request: measurements at the start of the hour and forecasts to midnight."""
 
@@ -653,6 +660,13 @@ class ControlRequestCreate(ApiModel):
     )
     resolution: Literal["PT10M"] = "PT10M"
     p_transformer_measured_kw: Kw = Field(description="Mean transformer power over the last hour [kW].")
+    p_feeder_heads_measured_kw: list[FeederHeadMeasurement] | None = Field(
+        default=None,
+        max_length=100,
+        description="Optional: the power measured at each outgoing feeder's head over the last hour, for "
+        "the feeders of the feeder's `feeder_heads` (each at most once; another head bus is 422). Like "
+        "`p_transformer_measured_kw`, part of the request's content hash and not used in the optimisation.",
+    )
     ewh_states: list[EwhState] = Field(
         max_length=1000,
         description="The measured SoC of every EWH group of the feeder, each group once (a missing, "

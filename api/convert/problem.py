@@ -171,6 +171,15 @@ def check_request(
     missing = [gid for gid in pv_ids if gid not in pv]
     if missing:
         issues.append((pointer(["pv_forecasts"]), f"missing PV forecasts of groups {missing}"))
+    heads = {h.head_bus for h in cfg.feeder_heads}
+    seen_heads: set[int] = set()
+    for i, m in enumerate(body.p_feeder_heads_measured_kw or []):
+        where = pointer(["p_feeder_heads_measured_kw", i, "head_bus"])
+        if m.head_bus not in heads:
+            issues.append((where, f"{m.head_bus} is not the head bus of one of the feeder's feeder_heads"))
+        elif m.head_bus in seen_heads:
+            issues.append((where, f"feeder head {m.head_bus} is measured twice"))
+        seen_heads.add(m.head_bus)
     draws: dict[str, list[float]] = {}
     draw_forecasts = body.ewh_draw_forecasts or []
     for i, d in _known_groups(draw_forecasts, "ewh_draw_forecasts", ewh_ids, "EWH", issues, repeats=True):

@@ -125,3 +125,19 @@ def test_an_update_is_checked_too(env):
     assert r.status_code == 422
     assert "#/network/lines/0/to_bus" in [e["pointer"] for e in r.json()["errors"]]
     assert env.client.get("/v1/feeders/n1", headers=env.h()).json()["config_version"] == 1
+
+
+def test_feeder_head_measurements_must_name_the_feeders_heads(env):
+    from tests.api.conftest import DAY, PRICES, control_body
+
+    cfg = networked("feeder_heads")
+    assert env.client.post("/v1/feeders", json=cfg, headers=env.h()).status_code == 201
+    env.client.put(f"/v1/feeders/n1/prices/{DAY}", json={"price_eur_per_mwh": PRICES}, headers=env.h())
+    url = "/v1/feeders/n1/control-requests"
+    body = control_body(8) | {"p_feeder_heads_measured_kw": [{"head_bus": 2, "p_kw": -3.0}]}
+    r = env.client.post(url, json=body, headers=env.h())
+    assert r.status_code == 422
+    assert [e["pointer"] for e in r.json()["errors"]] == ["#/p_feeder_heads_measured_kw/0/head_bus"]
+    body["p_feeder_heads_measured_kw"] = [{"head_bus": 1, "p_kw": -3.0}, {"head_bus": 4, "p_kw": 5.5}]
+    r = env.client.post(url, json=body, headers=env.h())
+    assert r.status_code == 201, r.text
