@@ -36,7 +36,7 @@ from controller.formulation import (
     soc_trajectory,
 )
 from controller.highs_adapter import INF, LinearProgram, new_solver
-from controller.rounding_cuts import rounding_cuts
+from controller.rounding_cuts import RoundingCuts, rounding_cuts
 
 #: Penalty of a hard grid row's slack in the column-generation master [EUR per row unit and hour].
 HARD_ROW_PENALTY_EUR_PER_UNIT_H = 1e6
@@ -88,6 +88,7 @@ def solve_colgen(
     time_limit_s: float,
     mip_rel_gap: float,
     max_rounds: int = 200,
+    cuts: RoundingCuts | None = None,
 ) -> ColgenOutcome:
     """Column generation with DP pricing, then the master MIP over the generated columns.
 
@@ -99,6 +100,9 @@ def solve_colgen(
     starts : initial plans (G, N) (e.g. the separable DP optimum and heuristic plans).
     time_limit_s : wall-clock budget [s].
     mip_rel_gap : target relative gap [-].
+    max_rounds : most pricing rounds [-].
+    cuts : the rounding cuts of ``(pp, steps_max, steps_min)`` when the caller has them already
+        (computed here otherwise).
     """
     t0 = time.perf_counter()
     g, n, dt = pp.g, pp.n, pp.dt_h
@@ -114,8 +118,9 @@ def solve_colgen(
     r_min0 = g
     r_max0 = g + km.size
     r_cut0 = r_max0 + kx.size
-    # with grid rows every step is in the master, the cuts stay on the steps where eq. (1) can bind
-    cuts = rounding_cuts(pp, *binding_steps(pp)) if rw.n_rows else rounding_cuts(pp, steps_max, steps_min)
+    if cuts is None:
+        # with grid rows every step is in the master, the cuts stay on the steps where eq. (1) can bind
+        cuts = rounding_cuts(pp, *binding_steps(pp)) if rw.n_rows else rounding_cuts(pp, steps_max, steps_min)
     cm, cx = cuts.step_min.size, cuts.step_max.size
     r_grid0 = r_cut0 + cm + cx
     n_rows = r_grid0 + rw.n_rows * n

@@ -135,7 +135,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
                 compact, termination=f"compact milp with rounding cuts: {compact.termination}"
             )
     budget = (options.time_limit_s - (time.perf_counter() - t0)) * COLGEN_SHARE
-    cg = solve_colgen(pp, can_max, can_min, starts, budget, options.mip_rel_gap)
+    cg = solve_colgen(pp, can_max, can_min, starts, budget, options.mip_rel_gap, cuts=cuts)
     if cg.on is not None and cg.shed_kw is not None and not _hard_rows_met(pp, cg.on, cg.shed_kw):
         # the master softens hard rows (a relaxation): its bound holds, its plan is no solution
         cg = dataclasses.replace(cg, on=None, shed_kw=None)
