@@ -375,6 +375,14 @@ class NetworkConfig(ApiModel):
     v_nom_v: float = Field(
         default=400.0, strict=True, gt=0.0, le=1e5, description="Nominal line-to-line voltage [V]."
     )
+    v_source_pu: float = Field(
+        default=1.0,
+        strict=True,
+        ge=0.8,
+        le=1.2,
+        description="Voltage of the slack bus (LV busbar) the rises are counted from [p.u.]; sets the "
+        "linearisation of mode `voltage`.",
+    )
     transformer_r_ohm: Ohm = Field(default=0.0, description="Transformer resistance referred to LV [ohm].")
     transformer_x_ohm: Ohm = Field(default=0.0, description="Transformer reactance referred to LV [ohm].")
     buses: list[BusConfig] = Field(min_length=2, max_length=5000, description="Every bus, the slack too.")
@@ -738,6 +746,16 @@ class PvPlan(ApiModel):
     setpoint_kw: list[float | None]
 
 
+class GridLimitPlan(ApiModel):
+    """A grid limit of the feeder's controller mode and its planned value per step (modes `feeder_heads`:
+    power into an outgoing feeder [kW]; `voltage`: linearised voltage rise at a bus [p.u.])."""
+
+    name: str = Field(max_length=200, description="e.g. `feeder head 1` or `bus 20 voltage`.")
+    lower: float | None = Field(description="Lower limit [kW or p.u.], `null` if none.")
+    upper: float | None = Field(description="Upper limit [kW or p.u.], `null` if none.")
+    value: list[float] = Field(description="Planned value at each step of the horizon [kW or p.u.].")
+
+
 class PlanPublic(ApiModel):
     """The whole plan to midnight produced by one control request."""
 
@@ -752,6 +770,9 @@ class PlanPublic(ApiModel):
     ewh: list[EwhPlan]
     pv: list[PvPlan]
     p_transformer_kw: list[float]
+    grid_limits: list[GridLimitPlan] = Field(
+        default_factory=list, description="The controller mode's grid limits (empty in mode `transformer`)."
+    )
 
 
 class Violation(ApiModel):

@@ -19,6 +19,7 @@ from api.clock import STEP, local_standard
 from api.decision import PreviousPlan
 from api.problems import InvalidInput, pointer
 from api.settings import SolverRoute
+from api.convert.grid_rows import grid_rows
 from controller.problem import ControlProblem, EwhGroup, PvControl, PvGroup, SolverOptions, validate_problem
 
 #: A stored answer (a :class:`api.schemas.ControlResponse` as parsed JSON).
@@ -287,6 +288,7 @@ def control_problem(
         c_shed_eur_per_kwh=cfg.c_shed_eur_per_kwh,
         c_sw_eur=cfg.c_sw_eur,
         ignore_grid=body.objective == "no_dr",
+        grid_rows=grid_rows(cfg, np.asarray(body.p_load_forecast_kw, dtype=float)),
     )
 
 

@@ -166,6 +166,7 @@ def control_response(
         ewh=ewh_plans,
         pv=pv_plans,
         p_transformer_kw=round6_list(schedule.p_transformer_kw),
+        grid_limits=grid_limit_plans(problem, schedule),
     )
     commands = s.CommandSet(
         interval_period=s.IntervalPeriod(start=interval_start, duration=s.iso_duration(h * s.STEP_MIN)),
@@ -181,3 +182,19 @@ def control_response(
         plan=plan,
         diagnostics=diag,
     )
+
+
+def grid_limit_plans(problem: ControlProblem, schedule: Schedule) -> list[s.GridLimitPlan]:
+    """Every grid row of ``problem`` with its planned value per step (``schedule.grid_row_values``, (R, N))."""
+    values = np.asarray(schedule.grid_row_values, dtype=float)
+    if problem.ignore_grid or not problem.grid_rows or values.shape[0] != len(problem.grid_rows):
+        return []
+    return [
+        s.GridLimitPlan(
+            name=row.name,
+            lower=float(row.lower) if np.isfinite(row.lower) else None,
+            upper=float(row.upper) if np.isfinite(row.upper) else None,
+            value=round6_list(values[r]),
+        )
+        for r, row in enumerate(problem.grid_rows)
+    ]
