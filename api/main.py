@@ -329,6 +329,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         settings.deadline_max_s,
         settings.solver_route,
         command_log=settings.command_log,
+        mip_max_nodes=settings.solver_mip_max_nodes,
     )
     app.state.runner = runner
     app.state.metrics = metrics

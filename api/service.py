@@ -17,7 +17,7 @@ import datetime as dt
 import json
 import threading
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
@@ -84,6 +84,8 @@ class Service:
         largest it may ask for [s].
     route : the solver route of every solve.
     command_log : keep the per-step audit log of issued commands.
+    mip_max_nodes : work limit of every solve (:class:`controller.problem.SolverOptions`) [nodes];
+        ``None``: none, the deadline alone limits a solve.
     """
 
     def __init__(
@@ -93,8 +95,10 @@ class Service:
         deadline_max_s: float,
         route: SolverRoute,
         command_log: bool = True,
+        mip_max_nodes: int | None = None,
     ):
         self.factory = factory
+        self.mip_max_nodes = mip_max_nodes
         self.command_log = command_log
         self.deadline_default_s = deadline_default_s
         self.deadline_max_s = deadline_max_s
@@ -204,7 +208,10 @@ class Service:
         check_order(row.interval_start if row is not None else None, start_utc)
         last = LastAnswer(json.loads(row.response_json), row.config_version) if row is not None else None
         built = build_problem(body, feeder, price_day, last, self.route, deadline_s, series)
-        prep.problem, prep.options, prep.prev_plan = built.problem, built.options, built.prev_plan
+        options = built.options
+        if self.mip_max_nodes is not None:
+            options = replace(options, mip_max_nodes=self.mip_max_nodes)
+        prep.problem, prep.options, prep.prev_plan = built.problem, options, built.prev_plan
         prep.warnings = list(built.warnings)
         return prep
 

@@ -24,6 +24,10 @@ class Settings(BaseSettings):
     deadline_max_s : largest deadline a request may ask for [s].
     solver_time_fraction : share of the remaining deadline handed to the solver as its time limit [-].
     solver_route : :class:`controller.problem.SolverOptions` route (:data:`SolverRoute`).
+    solver_mip_max_nodes : work limit of every solve, :class:`controller.problem.SolverOptions`
+        ``mip_max_nodes`` [branch-and-bound nodes per HiGHS MIP run]: at the limit the answer is the
+        incumbent, the same on any machine. ``None`` (default): no work limit, the deadline alone stops
+        a solve. The reproduction sets it so that its numbers do not depend on the machine's speed.
     solver_executor : ``"process"`` (a spawn process pool: parallel solves) or ``"thread"``.
     solver_workers : size of the solver pool.
     command_log : keep the per-step audit log of issued commands (``GET .../commands``); in-process
@@ -40,6 +44,7 @@ class Settings(BaseSettings):
     deadline_max_s: float = Field(default=60.0, gt=0.0, le=3600.0)
     solver_time_fraction: float = Field(default=0.7, gt=0.0, le=1.0)
     solver_route: SolverRoute = "fast"
+    solver_mip_max_nodes: int | None = Field(default=None, ge=1, le=1_000_000_000)
     solver_executor: Literal["process", "thread"] = "process"
     solver_workers: int = Field(default=2, ge=1, le=64)
     command_log: bool = True

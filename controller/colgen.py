@@ -75,6 +75,7 @@ def solve_colgen(
     time_limit_s: float,
     mip_rel_gap: float,
     max_rounds: int = 200,
+    mip_max_nodes: int | None = None,
 ) -> ColgenOutcome:
     """Column generation with DP pricing, then the master MIP over the generated columns.
 
@@ -83,8 +84,10 @@ def solve_colgen(
     pp : prepared problem (not ``ignore_grid``).
     steps_max, steps_min : (N,) bool steps at which eq. (1)'s upper / lower limit can bind.
     starts : initial plans (G, N) (e.g. the separable DP optimum and heuristic plans).
-    time_limit_s : wall-clock budget [s].
+    time_limit_s : wall-clock budget [s]: pricing stops at 70 % of it, the master MIP gets the rest.
     mip_rel_gap : target relative gap [-].
+    max_rounds : pricing rounds at most [-] (the work limit of the pricing loop).
+    mip_max_nodes : work limit of the master MIP [branch-and-bound nodes] (``None``: none).
     """
     t0 = time.perf_counter()
     g, n, dt = pp.g, pp.n, pp.dt_h
@@ -227,11 +230,13 @@ def solve_colgen(
     # master MIP over the generated columns, on a fresh instance (highs_adapter rule 6)
     integer = np.arange(n_aux, h.n_col, dtype=np.int32)
     z_cols = np.array([c for c, _s, _k in z_index], dtype=np.int32)
+    limits: dict[str, float | int] = {} if mip_max_nodes is None else {"mip_max_nodes": int(mip_max_nodes)}
     mip = h.as_mip(
         np.concatenate([integer, z_cols]),
         threads=1,
         mip_rel_gap=float(mip_rel_gap),
         time_limit=float(max(time_limit_s - (time.perf_counter() - t0), 0.05)),
+        **limits,
     )
     out = mip.run()
     if out.x is None:

@@ -93,6 +93,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             options.threads,
             route="fast",
             t0=t0,
+            mip_max_nodes=options.mip_max_nodes,
         )
         if compact.has_solution:
             # optimal, or the incumbent at the compact share of the time limit: the rest of the limit is
@@ -101,7 +102,9 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
                 compact, termination=f"compact milp with rounding cuts: {compact.termination}"
             )
     budget = (options.time_limit_s - (time.perf_counter() - t0)) * COLGEN_SHARE
-    cg = solve_colgen(pp, can_max, can_min, starts, budget, options.mip_rel_gap)
+    cg = solve_colgen(
+        pp, can_max, can_min, starts, budget, options.mip_rel_gap, mip_max_nodes=options.mip_max_nodes
+    )
     best: SolveResult | None = None
     if cg.on is not None:
         gap = (cg.upper_eur - cg.lower_eur) / max(abs(cg.upper_eur), 1e-10)
@@ -134,7 +137,15 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
     remaining = options.time_limit_s - (time.perf_counter() - t0)
     if remaining < MIN_MILP_S and best is not None:
         return best
-    res = solve_model(model, max(remaining, 0.01), options.mip_rel_gap, options.threads, route="fast", t0=t0)
+    res = solve_model(
+        model,
+        max(remaining, 0.01),
+        options.mip_rel_gap,
+        options.threads,
+        route="fast",
+        t0=t0,
+        mip_max_nodes=options.mip_max_nodes,
+    )
     if best is None:
         return res
     ub = best.objective_eur + best.slack_penalty_eur

@@ -27,6 +27,7 @@ def solve_model(
     route: str = "highs",
     t0: float | None = None,
     use_start: bool = False,
+    mip_max_nodes: int | None = None,
 ) -> SolveResult:
     """Solve a built model with HiGHS and return the typed result.
 
@@ -42,11 +43,15 @@ def solve_model(
         highspy 1.16 (a wrong "optimal" objective on small instances).
     route : the route's name in the result.
     t0 : ``time.perf_counter()`` at the start of the route (default: now); ``solve_seconds`` counts from it.
+    mip_max_nodes : work limit: branch-and-bound nodes of the HiGHS run [-] (``None``: none); at the
+        limit the incumbent is returned (``feasible``), independent of the machine's speed.
     """
     t0 = time.perf_counter() if t0 is None else t0
     solver = new_solver(
         time_limit=float(max(time_limit_s, 1e-3)), mip_rel_gap=float(mip_rel_gap), threads=int(threads)
     )
+    if mip_max_nodes is not None:
+        solver.set_option("mip_max_nodes", int(mip_max_nodes))
     solver.pass_model(model.lp)
     if start_on is not None and not model.flow and use_start:
         solver.set_start(start_vector(model, start_on))
@@ -63,14 +68,18 @@ def solve_highs(
     mip_rel_gap: float,
     threads: int,
     start_on: np.ndarray | None = None,
+    mip_max_nodes: int | None = None,
 ) -> SolveResult:
     """Plain route: every row, raw SoC bounds, no decomposition (the reference for the fast route).
 
-    ``start_on`` is accepted for interface symmetry but not handed to HiGHS (see :func:`solve_model`).
+    ``start_on`` is accepted for interface symmetry but not handed to HiGHS (see :func:`solve_model`);
+    ``mip_max_nodes`` is the work limit of the one HiGHS run [nodes] (``None``: none).
     """
     t0 = time.perf_counter()
     model = build(pp, rounded=False)
-    return solve_model(model, time_limit_s, mip_rel_gap, threads, start_on, route="highs", t0=t0)
+    return solve_model(
+        model, time_limit_s, mip_rel_gap, threads, start_on, route="highs", t0=t0, mip_max_nodes=mip_max_nodes
+    )
 
 
 __all__ = ["solve_highs", "solve_model"]

@@ -222,6 +222,9 @@ class SolverOptions:
     route : ``"fast"`` (production: bulk matrices, tightened bounds, decomposition, DP where exact),
         ``"highs"`` (plain bulk matrices to HiGHS), ``"pyomo"`` (reference model, HiGHS through Pyomo).
     time_limit_s : wall-clock limit of the solver [s]; at the limit the best incumbent is returned.
+    mip_max_nodes : work limit: branch-and-bound nodes of each HiGHS MIP run of the route [-]; at the
+        limit the best incumbent is returned (status ``feasible``), as at the time limit, but the answer
+        does not depend on the machine's speed or load. ``None``: no work limit, only the time limit.
     mip_rel_gap : relative MIP gap at which the solver stops [-].
     threads : solver threads.
     mip_start_ewh_on : optional (G, N) 0/1 array used as a MIP start (e.g. the previous plan, shifted).
@@ -229,6 +232,7 @@ class SolverOptions:
 
     route: str = "fast"
     time_limit_s: float = 10.0
+    mip_max_nodes: int | None = None
     mip_rel_gap: float = 1e-4
     threads: int = 1
     mip_start_ewh_on: np.ndarray | None = field(default=None, repr=False)

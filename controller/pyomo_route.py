@@ -149,12 +149,15 @@ def solve_pyomo(pp: Prepared, options: SolverOptions) -> SolveResult:
     opt.config.time_limit = float(options.time_limit_s)
     opt.config.mip_gap = float(options.mip_rel_gap)
     opt.highs_options = {"threads": int(options.threads)}
+    if options.mip_max_nodes is not None:
+        opt.highs_options["mip_max_nodes"] = int(options.mip_max_nodes)
     res = opt.solve(m)
     tc = res.termination_condition
     has_sol = res.best_feasible_objective is not None
     if tc == TerminationCondition.optimal:
         status = SolveStatus.OPTIMAL
-    elif tc == TerminationCondition.maxTimeLimit:
+    elif tc in (TerminationCondition.maxTimeLimit, TerminationCondition.maxIterations):
+        # maxIterations: appsi's word for HiGHS's MIP limits (the work limit ``mip_max_nodes``)
         status = SolveStatus.FEASIBLE if has_sol else SolveStatus.NO_SOLUTION
     elif tc in (TerminationCondition.infeasible, TerminationCondition.infeasibleOrUnbounded):
         status = SolveStatus.INFEASIBLE

@@ -1,8 +1,8 @@
 """Entry point of the controller core: :func:`solve`.
 
 Validates the problem (raising :class:`~controller.errors.ProblemValidationError` with every issue), then
-solves it by the chosen route. Infeasible or timed-out solves are statuses of the returned
-:class:`~controller.result.SolveResult`, never exceptions.
+solves it by the chosen route. Infeasible solves, and solves stopped by the time or the work limit, are
+statuses of the returned :class:`~controller.result.SolveResult`, never exceptions.
 """
 
 from __future__ import annotations
@@ -32,6 +32,11 @@ def validate_options(options: SolverOptions, problem: ControlProblem) -> list[Va
         options.time_limit_s <= 0
     ):
         issues.append(ValidationIssue("options.time_limit_s", f"must be > 0, got {options.time_limit_s!r}"))
+    nodes = options.mip_max_nodes
+    if nodes is not None and (isinstance(nodes, bool) or not isinstance(nodes, int) or nodes < 1):
+        issues.append(
+            ValidationIssue("options.mip_max_nodes", f"must be None or an integer >= 1, got {nodes!r}")
+        )
     if not (isinstance(options.mip_rel_gap, int | float) and 0 <= options.mip_rel_gap < 1):
         issues.append(
             ValidationIssue("options.mip_rel_gap", f"must be in [0, 1), got {options.mip_rel_gap!r}")
@@ -56,8 +61,8 @@ def solve(problem: ControlProblem, options: SolverOptions | None = None) -> Solv
     Parameters
     ----------
     problem : the problem; validated first.
-    options : route, time limit [s], relative MIP gap [-], threads, MIP start; defaults to
-        ``SolverOptions()`` (fast route, 10 s, gap 1e-4, one thread).
+    options : route, time limit [s], work limit [nodes], relative MIP gap [-], threads, MIP start;
+        defaults to ``SolverOptions()`` (fast route, 10 s, no work limit, gap 1e-4, one thread).
 
     Returns
     -------
@@ -86,7 +91,12 @@ def solve(problem: ControlProblem, options: SolverOptions | None = None) -> Solv
             from controller.highs_route import solve_highs
 
             return solve_highs(
-                pp, options.time_limit_s, options.mip_rel_gap, options.threads, options.mip_start_ewh_on
+                pp,
+                options.time_limit_s,
+                options.mip_rel_gap,
+                options.threads,
+                options.mip_start_ewh_on,
+                mip_max_nodes=options.mip_max_nodes,
             )
         from controller.pyomo_route import solve_pyomo
 

@@ -451,8 +451,11 @@ def reproduce_cmd(
     ] = True,
     deadline_s: Annotated[
         float,
-        typer.Option(help="Answer deadline of every controller request [s] (the solver gets part of it)."),
-    ] = 10.0,
+        typer.Option(
+            help="Answer deadline of every controller request [s]: a wall-clock backstop, the solver's "
+            "work limit ends the solves well before it."
+        ),
+    ] = 60.0,
 ) -> None:
     """Reproduce the paper: Tables I and II, the sweeps and every figure (docs/reproduction.md)."""
     from tqdm import tqdm

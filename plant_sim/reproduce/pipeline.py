@@ -57,6 +57,14 @@ PAPER = {
 }
 
 
+#: The closed loops' answer deadline [s]: the service's largest (``deadline_max_s``), a wall-clock backstop
+#: far above the longest work-limited solve (docs/decisions.md, "solver work limit").
+DEADLINE_S = 60.0
+#: The solver's work limit in the reproduction [branch-and-bound nodes per HiGHS MIP run]: about what the
+#: hardest solves (whole-group on/off PV at 70 %) reach in a few seconds on a 2-core AMD EPYC.
+MIP_MAX_NODES = 300
+
+
 @dataclass(frozen=True)
 class Settings:
     """Inputs of a reproduction besides the variant.
@@ -76,8 +84,13 @@ class Settings:
     sensitivity_flexible_energy_kwh_per_day : further flexible energies for Table I as sensitivities
         (default PV model) [kWh/day]; the paper states 360 (20 x 4.5 kW x 4 h).
     sensitivity : run the sensitivities (other PV models, other flexible energies) at all.
-    deadline_s : answer deadline of every controller request of the closed loops [s]: a solve that has
-        not proven its optimum by then answers with its incumbent (counted in ``controller_answers``).
+    deadline_s : answer deadline of every controller request of the closed loops [s], the wall-clock
+        backstop of the solver; with the work limit it does not bind (every solve ends by its optimum or
+        its work limit well before), so the numbers do not depend on the machine's speed or load.
+    solver_mip_max_nodes : the controller service's work limit (:class:`api.settings.Settings`
+        ``solver_mip_max_nodes``) [branch-and-bound nodes per HiGHS MIP run]: a solve that has not
+        proven its optimum by then answers with its incumbent (counted in ``controller_answers``).
+        ``None``: no work limit; the deadline stops the solves and the numbers depend on the machine.
     k : penetrations per search round (default: the engine's workers) [-].
     """
 
@@ -90,7 +103,8 @@ class Settings:
     flexible_energy_kwh_per_day: float | None = None
     sensitivity_flexible_energy_kwh_per_day: tuple[float, ...] = (360.0,)
     sensitivity: bool = True
-    deadline_s: float = 10.0
+    deadline_s: float = DEADLINE_S
+    solver_mip_max_nodes: int | None = MIP_MAX_NODES
     k: int | None = None
 
     def __post_init__(self) -> None:
@@ -101,6 +115,9 @@ class Settings:
             )
         if not (math.isfinite(self.deadline_s) and self.deadline_s > 0):
             problems.append(f"deadline_s must be > 0, got {self.deadline_s}")
+        nodes = self.solver_mip_max_nodes
+        if nodes is not None and (isinstance(nodes, bool) or not isinstance(nodes, int) or nodes < 1):
+            problems.append(f"solver_mip_max_nodes must be None or an integer >= 1, got {nodes!r}")
         if not (math.isfinite(self.curtailment_limit_pct) and self.curtailment_limit_pct >= 0):
             problems.append(f"curtailment_limit_pct must be >= 0, got {self.curtailment_limit_pct}")
         if not 0.0 <= self.p_min_quantile < 1.0:
@@ -393,6 +410,8 @@ def reproduce(
             "data_seed": st.data_seed,
             "deadline_s": st.deadline_s,
         }
+        if st.solver_mip_max_nodes is not None:
+            base["solver_mip_max_nodes"] = st.solver_mip_max_nodes
         base["pv_minute_model"] = cfg.pv_minute_model
         if cfg.ewh_demand_kwh_per_household_day is not None:
             base["ewh_demand_kwh_per_household_day"] = cfg.ewh_demand_kwh_per_household_day
@@ -594,6 +613,7 @@ def reproduce(
             "variant": v.to_dict(),
             "pv_minute_model": head.cfg.pv_minute_model,
             "deadline_s": st.deadline_s,
+            "solver_mip_max_nodes": st.solver_mip_max_nodes,
             "pv_minute_models": list(by_model),
             "p_min_kw": float(head.base["p_min_kw"]),
             "p_min_override_kw": st.p_min_kw,

@@ -21,8 +21,10 @@ the same no-DR schedule (:func:`plant_sim.studies.backflow_limit.derive_backflow
 docs/decisions.md #5).
 
 Scenario fields besides :class:`~plant_sim.loop.closed_loop.Scenario`'s: ``ewh_demand_kwh_per_household_day``
-(the heaters' daily hot-water energy, and with it their tanks) and, for ``backflow_limit``,
-``p_min_quantile``.
+(the heaters' daily hot-water energy, and with it their tanks), for ``backflow_limit``
+``p_min_quantile``, and ``solver_mip_max_nodes``, the solver's work limit, a setting of the controller
+service that the closed loop's client factory opens (``client_factory(solver_mip_max_nodes=...)``, as
+:func:`api.inprocess.direct_client` takes it).
 
 This module is what a Dask worker imports: it holds no state besides the per-process memo.
 """
@@ -31,12 +33,22 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from typing import Any
 
 import numpy as np
 
-from api.client import ClientFactory
+from api.client import ControllerApi
 from plant_sim.reproduce.scenarios import Task
+
+#: Opens a controller (an :data:`api.client.ClientFactory`); keyword arguments, when given, are settings
+#: of the controller service (:class:`api.settings.Settings` fields), as :func:`api.inprocess.direct_client`
+#: takes them.
+ClientFactory = Callable[..., AbstractContextManager[ControllerApi]]
+
+#: Task fields that configure the controller service rather than the closed loop.
+_SERVICE_FIELDS = ("solver_mip_max_nodes",)
 
 #: Summary fields that add up over blocks.
 _EXTENSIVE = (
@@ -90,9 +102,18 @@ def _ewh_params(params: dict[str, Any]):
 
 def _scenario_kwargs(params: dict[str, Any]) -> dict[str, Any]:
     """Task scenario fields -> :class:`~plant_sim.loop.closed_loop.Scenario` keyword arguments."""
-    out = {k: v for k, v in params.items() if k not in ("ewh_demand_kwh_per_household_day", "p_min_quantile")}
+    drop = ("ewh_demand_kwh_per_household_day", "p_min_quantile", *_SERVICE_FIELDS)
+    out = {k: v for k, v in params.items() if k not in drop}
     out["ewh"] = _ewh_params(params)
     return out
+
+
+def _open_controller(
+    client_factory: ClientFactory, params: dict[str, Any]
+) -> AbstractContextManager[ControllerApi]:
+    """The controller of a task: ``client_factory`` with the task's service settings, if it has any."""
+    service = {k: params[k] for k in _SERVICE_FIELDS if params.get(k) is not None}
+    return client_factory(**service) if service else client_factory()
 
 
 def combine_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
@@ -150,7 +171,7 @@ def _loop_results(task: Task, client_factory: ClientFactory, **override: Any):
 
     year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
     params = _scenario_kwargs({**task.params, **override})
-    with client_factory() as client:
+    with _open_controller(client_factory, task.params) as client:
         for start_day, n_days in task.blocks:
             sc = Scenario(**params, start_day=start_day, n_days=n_days)
             yield ClosedLoop(year, feeder, sc, client).run()

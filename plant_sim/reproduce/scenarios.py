@@ -34,6 +34,8 @@ STUDY_PENETRATION = 0.7
 KINDS = ("loop", "load_correlation", "backflow_limit")
 
 #: Scenario fields a task may set (the rest keep :class:`plant_sim.loop.closed_loop.Scenario`'s defaults).
+#: ``solver_mip_max_nodes`` is not a ``Scenario`` field but a setting of the task's controller service
+#: (:class:`api.settings.Settings`), the solver's work limit.
 SCENARIO_FIELDS = (
     "mode",
     "penetration",
@@ -49,6 +51,7 @@ SCENARIO_FIELDS = (
     "ewh_demand_kwh_per_household_day",
     "p_min_quantile",
     "deadline_s",
+    "solver_mip_max_nodes",
 )
 
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
