@@ -455,7 +455,7 @@ def reproduce_cmd(
             help="Answer deadline of every controller request [s]: a wall-clock backstop, the solver's "
             "work limit ends the solves well before it."
         ),
-    ] = 60.0,
+    ] = 300.0,
 ) -> None:
     """Reproduce the paper: Tables I and II, the sweeps and every figure (docs/reproduction.md)."""
     from tqdm import tqdm

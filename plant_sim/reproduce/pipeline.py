@@ -57,9 +57,9 @@ PAPER = {
 }
 
 
-#: The closed loops' answer deadline [s]: the service's largest (``deadline_max_s``), a wall-clock backstop
-#: far above the longest work-limited solve (docs/decisions.md, "solver work limit").
-DEADLINE_S = 60.0
+#: The closed loops' answer deadline [s]: a wall-clock backstop far above the longest work-limited solve
+#: (docs/decisions.md #16); the solver gets about 63 % of it as its time limit.
+DEADLINE_S = 300.0
 #: The solver's work limit in the reproduction [branch-and-bound nodes per HiGHS MIP run]: about what the
 #: hardest solves (whole-group on/off PV at 70 %) reach in a few seconds on a 2-core AMD EPYC.
 MIP_MAX_NODES = 300

@@ -731,16 +731,27 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     ans = r.get("controller_answers")
     if ans and ans["answers"]:
         src = ", ".join(f"{k} {v}" for k, v in sorted(ans["by_source"].items()))
+        deadline = _fmt(r["settings"].get("deadline_s"), "g")
+        nodes = r["settings"].get("solver_mip_max_nodes")
+        if nodes is not None:
+            incumbent = (
+                f"`incumbent` is the best plan at the solver's work limit ({nodes:,} branch-and-bound nodes "
+                f"per MIP run), the same on any machine; the answer deadline ({deadline} s) is a wall-clock "
+                "backstop, so a fallback would mean a solve met it"
+            )
+        else:
+            incumbent = (
+                "`incumbent` is the best plan at the solver's wall-clock limit (set by the answer deadline, "
+                f"{deadline} s), so those plans, and the numbers that depend on them, vary with the "
+                "machine's speed and load"
+            )
         lines += [
             "",
             "## Controller answers",
             "",
             f"Over {ans['runs']} closed-loop runs the controller gave {ans['answers']} plans: {src} "
             f"({100 * ans['optimal_share']:.2f} % proven optimal); {ans['runs_with_fallback']} run(s) used "
-            "the service's fallback at least once. `incumbent` is the best plan at the solver's "
-            f"wall-clock limit (set by the answer deadline, {_fmt(r['settings'].get('deadline_s'), 'g')} s), "
-            "so those plans, and the "
-            "numbers that depend on them, vary with the machine's speed and load; `previous_plan` and "
+            f"the service's fallback at least once. {incumbent}; `previous_plan` and "
             "`safe_rule` are fallbacks, not optimisations. Table II's per-seed rows in results.json list "
             "each run's sources.",
         ]

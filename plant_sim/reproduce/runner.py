@@ -22,9 +22,11 @@ docs/decisions.md #5).
 
 Scenario fields besides :class:`~plant_sim.loop.closed_loop.Scenario`'s: ``ewh_demand_kwh_per_household_day``
 (the heaters' daily hot-water energy, and with it their tanks), for ``backflow_limit``
-``p_min_quantile``, and ``solver_mip_max_nodes``, the solver's work limit, a setting of the controller
-service that the closed loop's client factory opens (``client_factory(solver_mip_max_nodes=...)``, as
-:func:`api.inprocess.direct_client` takes it).
+``p_min_quantile``, and ``solver_mip_max_nodes``, the solver's work limit: a setting of the controller
+service, so a task with it opens its client factory with service settings (as
+:func:`api.inprocess.direct_client` takes them): the work limit, and the task's ``deadline_s`` as the
+service's default and largest deadline (the work-limited reproduction's deadline is a backstop above
+the service's usual 60 s maximum).
 
 This module is what a Dask worker imports: it holds no state besides the per-process memo.
 """
@@ -111,9 +113,15 @@ def _scenario_kwargs(params: dict[str, Any]) -> dict[str, Any]:
 def _open_controller(
     client_factory: ClientFactory, params: dict[str, Any]
 ) -> AbstractContextManager[ControllerApi]:
-    """The controller of a task: ``client_factory`` with the task's service settings, if it has any."""
-    service = {k: params[k] for k in _SERVICE_FIELDS if params.get(k) is not None}
-    return client_factory(**service) if service else client_factory()
+    """The controller of a task: ``client_factory`` with the task's service settings, if it has a work
+    limit (the limit; its deadline as the service's default and largest), else without arguments."""
+    nodes = params.get("solver_mip_max_nodes")
+    if nodes is None:
+        return client_factory()
+    service: dict[str, Any] = {"solver_mip_max_nodes": int(nodes)}
+    if params.get("deadline_s") is not None:
+        service["deadline_default_s"] = service["deadline_max_s"] = float(params["deadline_s"])
+    return client_factory(**service)
 
 
 def combine_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:

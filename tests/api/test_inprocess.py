@@ -104,3 +104,24 @@ def test_command_log_switch(tmp_path, keep):
             assert r.status_code == 404
             assert "keeps no command log" in r.json()["detail"]
         assert http.get("/v1/feeders/f1/plan", headers=h).status_code == 200  # the plan is kept either way
+
+
+@pytest.mark.parametrize("nodes", [None, 7])
+def test_the_work_limit_setting_reaches_every_solve(nodes):
+    """``solver_mip_max_nodes`` is handed to the solver in the options of each request; unset, none."""
+    from api.solver_runner import default_solve
+
+    seen = []
+
+    def recording_solve(problem, options):
+        seen.append(options.mip_max_nodes)
+        return default_solve(problem, options)
+
+    with direct_client(**({} if nodes is None else {"solver_mip_max_nodes": nodes})) as c:
+        c._solve_fn = recording_solve
+        c.register_feeder(FeederCreate.model_validate(feeder_config("f1")))
+        c.put_prices("f1", DAY, PRICES)
+        for hour in (8, 9):
+            answer = c.control("f1", ControlRequestCreate.model_validate(control_body(hour)))
+            assert answer.diagnostics.decision_source in ("optimal", "incumbent")
+    assert seen == [nodes, nodes]

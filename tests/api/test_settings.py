@@ -19,3 +19,20 @@ def test_an_unknown_route_is_refused_at_start_up(monkeypatch):
     monkeypatch.setenv("PVDR_SOLVER_ROUTE", "gurobi")
     with pytest.raises(ValidationError, match="solver_route"):
         Settings()
+
+
+def test_no_work_limit_by_default(monkeypatch):
+    monkeypatch.delenv("PVDR_SOLVER_MIP_MAX_NODES", raising=False)
+    assert Settings().solver_mip_max_nodes is None
+
+
+def test_the_work_limit_is_read_from_the_environment(monkeypatch):
+    monkeypatch.setenv("PVDR_SOLVER_MIP_MAX_NODES", "300")
+    assert Settings().solver_mip_max_nodes == 300
+
+
+@pytest.mark.parametrize("value", ["0", "-5", "2.5", "many"])
+def test_a_bad_work_limit_is_refused_at_start_up(monkeypatch, value):
+    monkeypatch.setenv("PVDR_SOLVER_MIP_MAX_NODES", value)
+    with pytest.raises(ValidationError, match="solver_mip_max_nodes"):
+        Settings()

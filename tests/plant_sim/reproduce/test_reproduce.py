@@ -317,14 +317,15 @@ def _numbers(obj):
 
 
 GOLDEN_SMOKE = Path(__file__).resolve().parents[2] / "data" / "smoke_results.json"
+GOLDEN_QUICK = Path(__file__).resolve().parents[2] / "data" / "quick_results.json"
 
 
-def _golden_smoke(results: dict) -> dict:
-    """The committed smoke results; ``PVDR_UPDATE_GOLDEN=1`` writes ``results`` there instead."""
+def _golden(path: Path, results: dict) -> dict:
+    """The committed results at ``path``; ``PVDR_UPDATE_GOLDEN=1`` writes ``results`` there instead."""
     if os.environ.get("PVDR_UPDATE_GOLDEN") == "1":
         kept = {k: v for k, v in results.items() if k != "run"}
-        GOLDEN_SMOKE.write_text(json.dumps(kept, indent=1, sort_keys=True) + "\n")
-    return json.loads(GOLDEN_SMOKE.read_text())
+        path.write_text(json.dumps(kept, indent=1, sort_keys=True) + "\n")
+    return json.loads(path.read_text())
 
 
 def _assert_same_numbers(got, want, path: str = "results") -> None:
@@ -409,13 +410,31 @@ def test_smoke_reproduction_writes_every_key_and_figure(tmp_path):
     assert paths["report"] == tmp_path / "report.md"
 
     # Every number equals the committed golden file (a refactoring must not move any).
-    _assert_same_numbers(results, _golden_smoke(results))
+    _assert_same_numbers(results, _golden(GOLDEN_SMOKE, results))
 
     # A second run takes everything from the cache.
     again = reproduce_to(tmp_path, "smoke", engine="serial", client_factory=direct_client)
     second = json.loads(again["results"].read_text())
     assert second["run"]["tasks_run"] == 0 and second["run"]["tasks_cached"] > 0
     assert second["hosting_capacity_pct"] == results["hosting_capacity_pct"]
+
+
+@pytest.mark.slow
+def test_quick_reproduction_equals_the_golden_file(tmp_path):
+    """The quick variant, as ``pvdr reproduce --quick --workers 2`` runs it (fresh cache, two worker
+    processes), gives every number of ``tests/data/quick_results.json``. Its solves end by their optimum or
+    by the work limit, never by the wall clock, so this holds on any machine and under any load."""
+    from plant_sim.reproduce.pipeline import MIP_MAX_NODES
+    from plant_sim.reproduce.run import reproduce_to
+
+    reproduce_to(tmp_path, "quick", engine="pool", workers=2, client_factory=direct_client)
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["run"]["tasks_cached"] == 0 and results["run"]["tasks_run"] > 100
+    assert results["settings"]["solver_mip_max_nodes"] == MIP_MAX_NODES
+    answers = results["controller_answers"]
+    # no fallback: a fallback answer means a solve met the wall clock, which the work limit must prevent
+    assert set(answers["by_source"]) <= {"optimal", "incumbent"} and answers["runs_with_fallback"] == 0
+    _assert_same_numbers(results, _golden(GOLDEN_QUICK, results))
 
 
 # ------------------------------------------------------------------------- pipeline (fabricated runs)
@@ -522,7 +541,7 @@ def test_pipeline_on_fabricated_runs_gives_every_key_and_runs_each_task_once(tmp
         assert row["switches_per_ewh_per_day"] == pytest.approx(4.5 - c)
         assert row["switches_commanded_per_ewh_per_day"] == pytest.approx(3.5 - c)
     assert r["no_dr_switches_commanded_per_ewh_per_day"] == pytest.approx(3.5)
-    assert r["settings"]["deadline_s"] == 10.0
+    assert r["settings"]["deadline_s"] == 300.0 and r["settings"]["solver_mip_max_nodes"] == 300
     # the report and the figures from these numbers
     paths = write_all(r, tmp_path / "out")
     report = paths["report"].read_text()
@@ -533,7 +552,8 @@ def test_pipeline_on_fabricated_runs_gives_every_key_and_runs_each_task_once(tmp
         "guard on",
         "well above",
         "commanded alone",
-        "the answer deadline, 10 s",
+        "work limit (300 branch-and-bound nodes per MIP run)",
+        "the answer deadline (300 s) is a wall-clock backstop",
     ):
         assert text in report, text
     embedded = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
@@ -584,6 +604,40 @@ def test_configurations_map_the_flexible_energy_to_the_heater_demand():
     assert [c.name for c in head360] == ["wvm", "point_sensor", "interpolated"]
     with pytest.raises(ValueError, match="pv_minute_model"):
         Settings(pv_minute_model="fog")
+
+
+@pytest.mark.parametrize("nodes", [0, -1, 2.5, True])
+def test_a_bad_work_limit_of_the_reproduction_is_refused(nodes):
+    from plant_sim.reproduce.pipeline import Settings
+
+    with pytest.raises(ValueError, match="solver_mip_max_nodes"):
+        Settings(solver_mip_max_nodes=nodes)
+
+
+def test_a_tasks_work_limit_configures_its_controller_service():
+    """``solver_mip_max_nodes`` of a task goes to the client factory as a service setting, not to the
+    closed loop's scenario; a task without it opens the factory without arguments."""
+    from contextlib import contextmanager
+
+    from plant_sim.reproduce.runner import _open_controller, _scenario_kwargs
+
+    opened = []
+
+    @contextmanager
+    def factory(**settings):
+        opened.append(settings)
+        yield None
+
+    with_limit = make_task(
+        "loop", JUNE_20, mode="perfect", penetration=0.6, deadline_s=300.0, solver_mip_max_nodes=300
+    )
+    with _open_controller(factory, with_limit.params):
+        pass
+    with _open_controller(factory, make_task("loop", JUNE_20, mode="perfect", deadline_s=10.0).params):
+        pass
+    service = {"solver_mip_max_nodes": 300, "deadline_default_s": 300.0, "deadline_max_s": 300.0}
+    assert opened == [service, {}]
+    assert "solver_mip_max_nodes" not in _scenario_kwargs(with_limit.params)
 
 
 def test_every_engine_is_an_executor_with_the_same_answers():
