@@ -127,6 +127,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             options.threads,
             route="fast",
             t0=t0,
+            mip_max_nodes=options.mip_max_nodes,
         )
         if compact.has_solution:
             # optimal, or the incumbent at the compact share of the time limit: the rest of the limit is
@@ -135,7 +136,9 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
                 compact, termination=f"compact milp with rounding cuts: {compact.termination}"
             )
     budget = (options.time_limit_s - (time.perf_counter() - t0)) * COLGEN_SHARE
-    cg = solve_colgen(pp, can_max, can_min, starts, budget, options.mip_rel_gap, cuts=cuts)
+    cg = solve_colgen(
+        pp, can_max, can_min, starts, budget, options.mip_rel_gap, cuts=cuts, mip_max_nodes=options.mip_max_nodes
+    )
     if cg.on is not None and cg.shed_kw is not None and not _hard_rows_met(pp, cg.on, cg.shed_kw):
         # the master softens hard rows (a relaxation): its bound holds, its plan is no solution
         cg = dataclasses.replace(cg, on=None, shed_kw=None)
@@ -179,7 +182,15 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
     remaining = options.time_limit_s - (time.perf_counter() - t0)
     if remaining < MIN_MILP_S and best is not None:
         return best
-    res = solve_model(model, max(remaining, 0.01), options.mip_rel_gap, options.threads, route="fast", t0=t0)
+    res = solve_model(
+        model,
+        max(remaining, 0.01),
+        options.mip_rel_gap,
+        options.threads,
+        route="fast",
+        t0=t0,
+        mip_max_nodes=options.mip_max_nodes,
+    )
     if best is None:
         return res
     ub = best.objective_eur + best.slack_penalty_eur
