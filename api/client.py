@@ -26,6 +26,7 @@ from pydantic import BaseModel, ValidationError
 from api import errors
 from api.errors import ServerError, TransportError
 from api.schemas import (
+    BusConfig,
     CommandPage,
     CommandRecord,
     ControlRequestCreate,
@@ -34,9 +35,13 @@ from api.schemas import (
     EwhGroupConfig,
     EwhState,
     FeederCreate,
+    FeederHeadConfig,
     FeederPage,
     FeederPublic,
     FeederUpdate,
+    GroupAtBus,
+    LineConfig,
+    NetworkConfig,
     PlanPublic,
     PricesPublic,
     PricesPut,
@@ -47,6 +52,7 @@ from api.schemas import (
 #: The request and answer types and the errors a plant needs besides :class:`ControllerApi`: the
 #: controller interface is these names, whatever carries the requests (HTTP or the in-process service).
 __all__ = [
+    "BusConfig",
     "ClientFactory",
     "ControlRequestCreate",
     "ControlResponse",
@@ -56,9 +62,13 @@ __all__ = [
     "EwhGroupConfig",
     "EwhState",
     "FeederCreate",
+    "FeederHeadConfig",
     "FeederPublic",
     "FeederUpdate",
     "FeederUpsert",
+    "GroupAtBus",
+    "LineConfig",
+    "NetworkConfig",
     "PlanPublic",
     "PricesPublic",
     "PvForecast",

@@ -137,7 +137,14 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             )
     budget = (options.time_limit_s - (time.perf_counter() - t0)) * COLGEN_SHARE
     cg = solve_colgen(
-        pp, can_max, can_min, starts, budget, options.mip_rel_gap, cuts=cuts, mip_max_nodes=options.mip_max_nodes
+        pp,
+        can_max,
+        can_min,
+        starts,
+        budget,
+        options.mip_rel_gap,
+        cuts=cuts,
+        mip_max_nodes=options.mip_max_nodes,
     )
     if cg.on is not None and cg.shed_kw is not None and not _hard_rows_met(pp, cg.on, cg.shed_kw):
         # the master softens hard rows (a relaxation): its bound holds, its plan is no solution

@@ -347,6 +347,15 @@ class RadialNetwork:
         out.setflags(write=False)
         return out
 
+    @cached_property
+    def head_bus_ids(self) -> np.ndarray:
+        """First bus of each outgoing feeder (the far end of its head line), in :attr:`head_lines` order,
+        shape (n_feeder,) int64."""
+        a, b = self.line_from[self.head_lines], self.line_to[self.head_lines]
+        out = np.where(a == self.slack_bus, b, a).astype(np.int64)
+        out.setflags(write=False)
+        return out
+
     @property
     def n_feeder(self) -> int:
         """Number of outgoing feeders (lines at the slack bus) [-]."""

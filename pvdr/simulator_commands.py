@@ -138,6 +138,8 @@ def feeder_report(
     )
     for model, value in report.p_min_kw_by_pv_minute_model.items():
         typer.echo(f"  p_min_kw with the {model} PV minute model: {value:.0f} kW")
+    heads = ", ".join(f"bus {b}: {v:.0f} kW" for b, v in report.p_min_head_kw.items())
+    typer.echo(f"  p_min_kw per feeder head (controller mode feeder_heads): {heads}")
     typer.echo(f"dropped days (missing-data rule): {len(report.dropped_days) or 'none'}")
     for day in report.dropped_days:
         typer.echo(f"  {day['date']}: {'; '.join(day['reasons'])}")
@@ -208,6 +210,17 @@ def simulate(
         str,
         typer.Option(help="PV at one minute and per bus: wvm, point_sensor or interpolated (docs/data.md)."),
     ] = DEFAULT_PV_MINUTE_MODEL,
+    controller_mode: Annotated[
+        str,
+        typer.Option(help="transformer (the paper's), feeder_heads or voltage (docs/controller.md)."),
+    ] = "transformer",
+    p_min_head_kw: Annotated[
+        str | None,
+        typer.Option(
+            help="Backflow limit of each feeder head, comma-separated in feeder order [kW] "
+            "(controller mode feeder_heads)."
+        ),
+    ] = None,
 ) -> None:
     """Run the plant against the controller in closed loop (over HTTP, or in-process)."""
     run_simulation(
@@ -232,6 +245,8 @@ def simulate(
             guard=guard,
             feeder_file=feeder_file,
             pv_minute_model=pv_minute_model,
+            controller_mode=controller_mode,
+            p_min_head_kw=p_min_head_kw,
         )
     )
 
@@ -260,6 +275,18 @@ class SimulateOptions:
     guard: bool = True
     feeder_file: Path | None = None
     pv_minute_model: str = DEFAULT_PV_MINUTE_MODEL
+    controller_mode: str = "transformer"
+    p_min_head_kw: str | None = None
+
+
+def _head_limits(text: str | None) -> tuple[float, ...]:
+    """``--p-min-head-kw`` as numbers [kW]; ``typer.Exit`` naming the option if one is not a number."""
+    if not text:
+        return ()
+    try:
+        return tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise _fail(f"--p-min-head-kw: comma-separated numbers [kW] expected, got {text!r}") from None
 
 
 def run_simulation(o: SimulateOptions) -> None:
@@ -317,6 +344,8 @@ def run_simulation(o: SimulateOptions) -> None:
             guard=o.guard,
             deadline_s=o.deadline_s,
             feeder_id=o.feeder_id or f"sim-{o.mode.replace('_', '-')}-{secrets.token_hex(3)}",
+            controller_mode=o.controller_mode,
+            p_min_head_kw=_head_limits(o.p_min_head_kw),
         )
     except (PlantSimError, ValueError, OSError) as exc:
         raise _fail(str(exc)) from None

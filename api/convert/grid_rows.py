@@ -4,7 +4,8 @@
 - ``feeder_heads``: one row per outgoing feeder in kW: the power into the feeder,
   ``load share x p_load + sum_g share_g P_g B_g - sum_s share_s (P_pv_s - P_shed_s)``, held within the
   feeder's ``p_min_kw .. p_max_kw``; soft like the transformer rows.
-- ``voltage``: one row per bus but the slack, in p.u.: the LinDistFlow rise of :mod:`controller.linear_voltage`
+- ``voltage``: one row per bus but the slack, in p.u.: the LinDistFlow rise of
+  :mod:`controller.linear_voltage`
   linearised at :func:`controller.linear_voltage.safe_linearisation_pu`, held below
   ``v_rise_limit_pu - v_margin_pu``. A heater's power lowers the rise (coefficient ``-R``), delivered PV
   raises it (``+R``); the passive load, spread over the buses by their ``load_share``, is the constant.
@@ -21,7 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from api import schemas as s
-from api.convert.network import head_buses, radial_network
+from api.convert.network import radial_network
 from controller.linear_voltage import safe_linearisation_pu, voltage_sensitivity
 from controller.network import RadialNetwork
 from controller.problem import PENALTY_GRID_EUR_PER_KWH, GridLimitRow
@@ -69,7 +70,7 @@ def _head_rows(
     feeder = np.asarray(network.feeder_of_bus)[np.isin(network.bus_ids, network.injection_bus_ids)]
     limits = {h.head_bus: h for h in cfg.feeder_heads}
     rows = []
-    for f, head in enumerate(head_buses(network)):
+    for f, head in enumerate(network.head_bus_ids.tolist()):
         on_f = (feeder == f).astype(float)
         lim = limits[head]
         rows.append(

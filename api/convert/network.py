@@ -105,7 +105,7 @@ def _head_issues(cfg: s.FeederConfig, network: RadialNetwork | None) -> list[tup
         if cfg.feeder_heads:
             issues.append((pointer(["network"]), "feeder_heads need the network"))
         return issues
-    heads = set(head_buses(network))
+    heads = set(network.head_bus_ids.tolist())
     listed: dict[int, int] = {}
     for i, head in enumerate(cfg.feeder_heads):
         if head.head_bus not in heads:
@@ -163,15 +163,6 @@ def check_feeder_network(cfg: s.FeederConfig) -> None:
     issues += _head_issues(cfg, network)
     if issues:
         raise InvalidInput("the feeder's network section is invalid", issues)
-
-
-def head_buses(network: RadialNetwork) -> list[int]:
-    """The first bus of each outgoing feeder, in feeder order (:attr:`RadialNetwork.head_lines`)."""
-    out = []
-    for k in network.head_lines.tolist():
-        a, b = int(network.line_from[k]), int(network.line_to[k])
-        out.append(b if a == network.slack_bus else a)
-    return out
 
 
 def group_feeder(network: RadialNetwork, at: list[s.GroupAtBus]) -> np.ndarray:

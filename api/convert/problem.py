@@ -16,10 +16,10 @@ import numpy as np
 
 from api import schemas as s
 from api.clock import STEP, local_standard
+from api.convert.grid_rows import grid_rows
 from api.decision import PreviousPlan
 from api.problems import InvalidInput, pointer
 from api.settings import SolverRoute
-from api.convert.grid_rows import grid_rows
 from controller.problem import ControlProblem, EwhGroup, PvControl, PvGroup, SolverOptions, validate_problem
 
 #: A stored answer (a :class:`api.schemas.ControlResponse` as parsed JSON).

@@ -185,7 +185,8 @@ def control_response(
 
 
 def grid_limit_plans(problem: ControlProblem, schedule: Schedule) -> list[s.GridLimitPlan]:
-    """Every grid row of ``problem`` with its planned value per step (``schedule.grid_row_values``, (R, N))."""
+    """Every grid row of ``problem`` with its planned value per step (``schedule.grid_row_values``,
+    (R, N))."""
     values = np.asarray(schedule.grid_row_values, dtype=float)
     if problem.ignore_grid or not problem.grid_rows or values.shape[0] != len(problem.grid_rows):
         return []

@@ -25,7 +25,7 @@ import datetime as dt
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import cast
+from typing import Literal, cast
 
 import numpy as np
 
@@ -49,6 +49,12 @@ from plant_sim.grid.powerflow import PowerFlowEngine
 from plant_sim.inputs.reference_data import ReferenceYear
 from plant_sim.loop.guard import GuardParams
 from plant_sim.loop.plant import PlantConfig, PlantMinutes, run_block
+from plant_sim.loop.registration import (
+    CONTROLLER_MODES,
+    feeder_head_limits,
+    group_buses,
+    network_config,
+)
 from plant_sim.timebase import (
     DAYS_PER_YEAR,
     HOURS_PER_YEAR,
@@ -62,6 +68,7 @@ from plant_sim.timebase import (
 )
 
 MODES = ("perfect", "day_ahead", "mpc", "no_dr")
+ControllerModeName = Literal["transformer", "feeder_heads", "voltage"]
 
 
 @dataclass(frozen=True)
@@ -84,6 +91,12 @@ class Scenario:
     guard : real-time backflow guard at the plant; guard_params : how it acts (heaters first, hysteresis).
     deadline_s : answer deadline asked of the controller [s] (``None``: the service's default).
     feeder_id : the id under which the plant registers its feeder.
+    controller_mode : the controller's mode, one of :data:`~plant_sim.loop.registration.CONTROLLER_MODES`:
+        ``transformer`` (eq. (1) at the transformer, the paper's), ``feeder_heads`` (eq. (1) at each
+        outgoing feeder head too, limits ``p_min_head_kw``) or ``voltage`` (linearised voltage-rise rows at
+        every bus); the feeder-aware modes register the feeder's network and each group's buses.
+    p_min_head_kw : backflow limit of each outgoing feeder head in feeder order [kW] (mode
+        ``feeder_heads``; each head's peak limit is ``p_max_kw``).
     """
 
     mode: str = "mpc"
@@ -103,6 +116,8 @@ class Scenario:
     guard: bool = True
     deadline_s: float | None = None
     feeder_id: str = "reference"
+    controller_mode: str = "transformer"
+    p_min_head_kw: tuple[float, ...] = ()
     forecast: ForecastParams = field(default_factory=ForecastParams)
     ewh: EwhParams = field(default_factory=EwhParams)
     guard_params: GuardParams = field(default_factory=GuardParams)
@@ -121,6 +136,12 @@ class Scenario:
             problems.append(f"n_days must be >= 1, got {self.n_days}")
         if self.start_day < 0:
             problems.append(f"start_day must be >= 0, got {self.start_day}")
+        if self.controller_mode not in CONTROLLER_MODES:
+            problems.append(
+                f"controller_mode must be one of {list(CONTROLLER_MODES)}, got {self.controller_mode!r}"
+            )
+        if self.controller_mode == "feeder_heads" and not self.p_min_head_kw:
+            problems.append("controller_mode feeder_heads needs p_min_head_kw (one limit per feeder head)")
         if problems:
             raise ValueError("; ".join(problems))
 
@@ -228,6 +249,7 @@ class ClosedLoop:
     def feeder_config(self) -> FeederCreate:
         """The controller configuration the plant registers (what a DSO would enter)."""
         sc = self.sc
+        aware = sc.controller_mode != "transformer"
         ewh = []
         for g, members in enumerate(self.ewh_groups):
             ewh.append(
@@ -237,6 +259,7 @@ class ClosedLoop:
                     p_rated_kw=float(self.config.ewh_p_rated_kw[members].sum()),
                     soc_max_kwh=float(self.config.ewh_capacity_kwh[members].sum()),
                     draw_profile_kwh=[float(x) for x in self.draw_step_kwh[:, members].sum(axis=1)],
+                    buses=group_buses(self.feeder, members, self.config.ewh_p_rated_kw) if aware else [],
                 )
             )
         pv = [
@@ -245,9 +268,13 @@ class ClosedLoop:
                 members=[int(b) for b in members],
                 p_rated_kw=float(self.config.kwp_per_bus[members].sum()),
                 control="on_off" if self.pv_on_off[s] else "ramp",
+                buses=group_buses(self.feeder, members, self.config.kwp_per_bus) if aware else [],
             )
             for s, members in enumerate(self.pv_groups)
         ]
+        heads = []
+        if sc.controller_mode == "feeder_heads":
+            heads = feeder_head_limits(self.feeder, sc.p_min_head_kw, sc.p_max_kw)
         return FeederCreate(
             feeder_id=sc.feeder_id,
             name=self.feeder.name,
@@ -257,6 +284,9 @@ class ClosedLoop:
             c_sw_eur=sc.c_sw_eur,
             ewh_groups=ewh,
             pv_groups=pv,
+            controller_mode=cast(ControllerModeName, sc.controller_mode),
+            network=network_config(self.feeder, self.year.p_load_kw.mean(axis=0)) if aware else None,
+            feeder_heads=heads,
         )
 
     # ------------------------------------------------------------------------------------------- run

@@ -10,12 +10,12 @@ minutes may lie above the limit (a less conservative limit; the default 0 is the
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.grid.powerflow import PowerFlowEngine, PowerFlowResult
 
 #: Backflow limit of the reference feeder and year per PV minute model [kW], derived by
 #: ``pvdr feeder-report --pv-minute-model MODEL`` (safe: quantile 0; docs/decisions.md #5). The default of
@@ -129,20 +129,86 @@ def derive_backflow_limit(
     quantile : share of the violating minutes allowed above the limit [-] (0: the safe limit).
     say : called with a short message before each year (progress).
     """
+    p_tr, rise = [], []
+    for res, _ in _daylight_years(
+        engine, p_base_kw, q_base_kvar, pv_kw_per_kwp, pv_q_kvar_per_kwp, kwp_per_bus, say
+    ):
+        p_tr.append(res.p_slack_kw)
+        rise.append(res.max_rise_pu)
+    return backflow_limit_from_samples(
+        np.concatenate(p_tr), np.concatenate(rise), v_rise_limit_pu, quantile=quantile
+    )
+
+
+def derive_feeder_head_limits(
+    engine: PowerFlowEngine,
+    p_base_kw: np.ndarray,
+    q_base_kvar: np.ndarray,
+    pv_kw_per_kwp: np.ndarray,
+    pv_q_kvar_per_kwp: np.ndarray,
+    kwp_per_bus: Sequence[np.ndarray],
+    feeder_of_column: np.ndarray,
+    v_rise_limit_pu: float = 0.03,
+    quantile: float = 0.0,
+    say: Callable[[str], None] | None = None,
+) -> list[BackflowLimit]:
+    """The same derivation as :func:`derive_backflow_limit`, once per outgoing feeder: each minute's power
+    into the feeder paired with the highest rise on that feeder's buses.
+
+    The power into a feeder is the sum of its buses' net loads (consumption minus PV, losses left out), the
+    quantity the controller's feeder-head rows plan with, so a limit derived here is the one to register.
+
+    Parameters
+    ----------
+    feeder_of_column : outgoing feeder (0, 1, ...) of each injection bus, column order of ``p_base_kw``,
+        shape (n,) int.
+    (the rest as :func:`derive_backflow_limit`)
+
+    Returns
+    -------
+    list[BackflowLimit]
+        One per feeder, in feeder order; ``p_transformer_min_kw`` is the feeder head's most negative power.
+    """
+    of = np.asarray(feeder_of_column, dtype=np.int64)
+    n_feeder = int(of.max()) + 1
+    p_head: list[list[np.ndarray]] = [[] for _ in range(n_feeder)]
+    rise: list[list[np.ndarray]] = [[] for _ in range(n_feeder)]
+    for res, p_net in _daylight_years(
+        engine, p_base_kw, q_base_kvar, pv_kw_per_kwp, pv_q_kvar_per_kwp, kwp_per_bus, say, keep_v=True
+    ):
+        v = np.asarray(res.v_pu, dtype=float)
+        for f in range(n_feeder):
+            cols = of == f
+            p_head[f].append(p_net[:, cols].sum(axis=1))
+            rise[f].append(v[:, cols].max(axis=1) - res.v_slack_pu)
+    return [
+        backflow_limit_from_samples(
+            np.concatenate(p_head[f]), np.concatenate(rise[f]), v_rise_limit_pu, quantile=quantile
+        )
+        for f in range(n_feeder)
+    ]
+
+
+def _daylight_years(
+    engine: PowerFlowEngine,
+    p_base_kw: np.ndarray,
+    q_base_kvar: np.ndarray,
+    pv_kw_per_kwp: np.ndarray,
+    pv_q_kvar_per_kwp: np.ndarray,
+    kwp_per_bus: Sequence[np.ndarray],
+    say: Callable[[str], None] | None,
+    keep_v: bool = False,
+) -> Iterator[tuple[PowerFlowResult, np.ndarray]]:
+    """The power flow of the daylight minutes at each PV size, with the net load per bus (T', n) [kW]."""
     pv = np.asarray(pv_kw_per_kwp, dtype=float)
     daylight = np.any(pv > 0, axis=1)
     p_base = np.asarray(p_base_kw, dtype=float)[daylight]
     q_base = np.asarray(q_base_kvar, dtype=float)[daylight]
     pv = pv[daylight]
     pv_q = np.broadcast_to(np.asarray(pv_q_kvar_per_kwp, dtype=float), np.shape(pv_kw_per_kwp))[daylight]
-    p_tr, rise = [], []
     for kwp in kwp_per_bus:
         k = np.asarray(kwp, dtype=float)[None, :]
         if say is not None:
             say(f"power flow: year with {float(k.sum()):.1f} kWp")
-        res = engine.run(p_base - pv * k, q_base - pv_q * k, keep_v=False)
-        p_tr.append(res.p_slack_kw)
-        rise.append(res.max_rise_pu)
-    return backflow_limit_from_samples(
-        np.concatenate(p_tr), np.concatenate(rise), v_rise_limit_pu, quantile=quantile
-    )
+        p_net = p_base - pv * k
+        yield engine.run(p_net, q_base - pv_q * k, keep_v=keep_v), p_net

@@ -14,9 +14,10 @@ import numpy as np
 
 from plant_sim.devices.ewh import EwhParams
 from plant_sim.grid.feeder import Feeder
+from plant_sim.grid.network_model import network_from_feeder
 from plant_sim.grid.powerflow import PowerFlowEngine
 from plant_sim.inputs.reference_data import ReferenceYear
-from plant_sim.studies.backflow_limit import BackflowLimit, derive_backflow_limit
+from plant_sim.studies.backflow_limit import BackflowLimit, derive_backflow_limit, derive_feeder_head_limits
 from plant_sim.studies.dachcz import (
     DACHCZ_RISE_LIMIT_PU,
     dachcz_hosting_capacity,
@@ -56,6 +57,9 @@ class FeederReport:
     p_min_quantile : share of the violating minutes allowed above ``p_min_kw`` [-] (0: the safe limit).
     pv_minute_model : how the year's PV minutes and buses were made.
     p_min_kw_by_pv_minute_model : ``p_min_kw`` derived the same way for every PV minute model given [kW].
+    p_min_head_kw : the backflow limit of each outgoing feeder head, derived the same way per feeder (power
+        into the feeder, highest rise on its buses), by head bus id [kW]: the limits of controller mode
+        ``feeder_heads`` (``pvdr simulate --controller-mode feeder_heads --p-min-head-kw``).
     dropped_days : days dropped by the missing-data rule: ISO date and reasons.
     filled_minutes : minutes interpolated per series [-].
     data_start : first timestamp of the reference year (RFC 3339).
@@ -83,6 +87,7 @@ class FeederReport:
     p_min_quantile: float
     pv_minute_model: str
     p_min_kw_by_pv_minute_model: dict[str, float]
+    p_min_head_kw: dict[str, float]
     dropped_days: list[dict[str, Any]]
     filled_minutes: dict[str, int]
     data_start: str
@@ -187,6 +192,20 @@ def build_feeder_report(
         say=say,
     )
 
+    say("backflow limit per feeder head")
+    network = network_from_feeder(feeder)
+    heads = derive_feeder_head_limits(
+        engine,
+        year.p_load_kw + ewh_kw,
+        year.q_load_kvar,
+        cast(np.ndarray, year.pv_bus_p_kw_per_kwp),
+        cast(np.ndarray, year.pv_bus_q_kvar_per_kwp),
+        kwp,
+        network.feeder_of_bus[network.bus_ids != network.slack_bus],
+        rise_limit_pu,
+        quantile=p_min_quantile,
+    )
+
     by_model = {year.pv_minute_model: limit.p_min_kw}
     for model, other in (other_years or {}).items():
         say(f"backflow limit with the {model} PV minute model")
@@ -224,6 +243,7 @@ def build_feeder_report(
         p_min_quantile=float(p_min_quantile),
         pv_minute_model=year.pv_minute_model,
         p_min_kw_by_pv_minute_model=by_model,
+        p_min_head_kw={str(int(b)): h.p_min_kw for b, h in zip(network.head_bus_ids, heads, strict=True)},
         dropped_days=[{"date": str(d.date), "reasons": list(d.reasons)} for d in gaps.dropped_days],
         filled_minutes={k: int(v) for k, v in gaps.filled_minutes.items()},
         data_start=_rfc3339(year.day_start[0], year.utc_offset_min),

@@ -11,7 +11,7 @@ from api import schemas as s
 from api.convert.grid_rows import grid_rows
 from api.convert.network import radial_network
 from controller.linear_voltage import predict_rise_pu, safe_linearisation_pu, voltage_sensitivity
-from tests.api.conftest import PRICES, DAY, control_body
+from tests.api.conftest import DAY, PRICES, control_body
 from tests.api.test_network_config import networked
 
 PV_A_KW = 55.0  # peak PV on feeder A (buses 1-3); feeder B (buses 4-6) has none

@@ -93,3 +93,25 @@ def test_cli_json_and_errors(tmp_path):
     res = runner.invoke(app, ["feeder-report", "--load", str(bad)])
     assert res.exit_code == 2
     assert "go together" in res.output
+
+
+def test_feeder_head_limits_are_backed_by_the_power_flow(report, june, ewh_kw):
+    """Each head's limit: no minute whose power into that feeder stays above it has a rise over 3 % on
+    that feeder's buses; together the heads allow more backflow than the single transformer limit."""
+    from plant_sim.grid.network_model import network_from_feeder
+
+    feeder = load_reference_feeder()
+    network = network_from_feeder(feeder)
+    of = network.feeder_of_bus[network.bus_ids != network.slack_bus]
+    assert set(report.p_min_head_kw) == {str(int(b)) for b in network.head_bus_ids}
+    cons = report.consumption_kwh_per_household_year
+    kwp_bus = 1.0 * cons / (8760 * report.pv_capacity_factor) * feeder.households
+    p = june.p_load_kw + ewh_kw - june.pv_bus_p_kw_per_kwp * kwp_bus[None, :]
+    res = PowerFlowEngine(feeder).run(p, june.q_load_kvar, keep_v=True, v_dtype=np.float64)
+    for f, head in enumerate(network.head_bus_ids):
+        limit = report.p_min_head_kw[str(int(head))]
+        assert -250 < limit < 0
+        cols = of == f
+        above = p[:, cols].sum(axis=1) > limit
+        assert np.all(res.v_pu[above][:, cols].max(axis=1) - res.v_slack_pu <= 0.03 + 1e-12)
+    assert sum(report.p_min_head_kw.values()) < report.p_min_kw
