@@ -6,12 +6,15 @@ options override. Bad input exits with code 2 and a message naming the option or
 from __future__ import annotations
 
 import datetime as dt
+import sys
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 OPENAPI_PATH = Path(__file__).with_name("openapi.json")
+#: GIL switch interval of the service process [s] (Python's default: 0.005).
+GIL_SWITCH_INTERVAL_S = 0.001
 
 
 def _settings(database_url: str | None, **extra: object):  # type: ignore[no-untyped-def]
@@ -43,6 +46,9 @@ def serve(
 
     settings = _settings(database_url, solver_executor=solver_executor, solver_workers=solver_workers)
     app = create_app(settings)
+    # the event loop shares the GIL with the threads that run blocking service calls: a short switch
+    # interval lets it answer /healthz between their slices (docs/api.md, "Decisions taken here")
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     uvicorn.run(app, host=host, port=port, log_config=uvicorn_log_config(), access_log=False)
 
 

@@ -59,7 +59,7 @@ def default_solve(problem: ControlProblem, options: SolverOptions) -> SolveResul
 
 
 #: Niceness added to solver processes so request handling and health checks keep the CPU they need.
-WORKER_NICENESS = 5
+WORKER_NICENESS = 15
 
 
 def watch_parent(parent_pid: int, poll_s: float = PARENT_POLL_S) -> threading.Thread:
@@ -131,6 +131,12 @@ class RunOutcome:
     time_limit_s: float
     elapsed_s: float
     error: str | None = None
+
+
+def _exit_codes(pool: cf.Executor) -> dict[int, int]:
+    """Exit codes of the pool's worker processes that have ended, by pid (empty for a thread pool)."""
+    procs = getattr(pool, "_processes", None) or {}
+    return {pid: p.exitcode for pid, p in dict(procs).items() if p.exitcode is not None}
 
 
 def _broken(pool: cf.Executor) -> bool:
@@ -206,9 +212,15 @@ class SolverRunner:
         with self._lock:
             if self._pool is broken:
                 self._pool = None
+                dead = _exit_codes(broken)
                 broken.shutdown(wait=False, cancel_futures=True)
                 self.restarts += 1
-                _log.warning("solver pool broken (a worker died): replaced (%d so far)", self.restarts)
+                _log.warning(
+                    "solver pool broken (a worker died; exit codes by pid, negative = signal: %s): "
+                    "replaced (%d so far)",
+                    dead,
+                    self.restarts,
+                )
                 self._open()
             return self._pool
 

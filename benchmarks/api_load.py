@@ -3,7 +3,7 @@
 Starts ``pvdr serve`` as a subprocess on a free loopback port with a fresh SQLite file, registers the
 feeders, stores the day's prices, then for every hour of a simulated day sends each feeder's control
 request concurrently (one asyncio client) and measures the latency of every answer. Prints
-``requests``, ``errors``, ``p50_ms``, ``p99_ms``, ``late`` (answers after the deadline) and
+``requests``, ``errors`` (and ``error_kinds``), ``p50_ms``, ``p99_ms``, ``late`` (answers after the deadline),
 ``late_over_0_5_s``, ``fallbacks``, ``decision_sources``, ``fallback_reasons`` (``status: termination``
 of each fallback answer), ``optimal_share``, ``worst_hour`` (the burst with the lowest optimal share, and
 the highest per-burst p99) and ``healthz_p99_ms`` (``/healthz`` polled every 50 ms during the bursts by a
@@ -37,6 +37,8 @@ import _service  # noqa: E402
 
 DAY = dt.date(2026, 6, 21)
 TZ = dt.timezone(dt.timedelta(hours=1))
+#: Requests without an answer, by kind: the httpx exception's class or ``HTTP <status>``.
+error_kinds: dict[str, int] = {}
 
 
 def _profile(rng: np.random.Generator) -> list[float]:
@@ -118,9 +120,14 @@ async def _burst(
         t0 = time.perf_counter()
         try:
             r = await http.post(f"/v1/feeders/bench-{i:03d}/control-requests", json=body)
-        except httpx.HTTPError:
+        except httpx.HTTPError as exc:
+            error_kinds[type(exc).__name__] = error_kinds.get(type(exc).__name__, 0) + 1
             return time.perf_counter() - t0, None
-        return time.perf_counter() - t0, (r.json() if r.status_code in (200, 201) else None)
+        if r.status_code not in (200, 201):
+            kind = f"HTTP {r.status_code}"
+            error_kinds[kind] = error_kinds.get(kind, 0) + 1
+            return time.perf_counter() - t0, None
+        return time.perf_counter() - t0, r.json()
 
     return await asyncio.gather(*(one(i) for i in range(len(peaks))))
 
@@ -144,6 +151,7 @@ def main() -> int:
     sources: dict[str, int] = {}
     reasons: dict[str, int] = {}  # "status: termination" of the fallback answers
     health_ms: list[float] = []
+    restarts = None
     hours = min(args.hours, 24)
     worst_hour: dict[str, float] = {"optimal_share": 1.0, "p99_ms": 0.0}
     try:
@@ -201,6 +209,8 @@ def main() -> int:
                     )
 
         asyncio.run(day())
+        ready = httpx.get(f"{base}/readyz", headers=headers, timeout=30.0).json()
+        restarts = ready.get("solver_pool_restarts")
         stop.set()
         health_ms = queue.get(timeout=60.0)
         prober.join(30.0)
@@ -211,6 +221,7 @@ def main() -> int:
     out = {
         "requests": requests,
         "errors": errors,
+        "error_kinds": dict(error_kinds),
         "p50_ms": round(float(np.percentile(lat, 50)), 1),
         "p99_ms": round(float(np.percentile(lat, 99)), 1),
         "max_ms": round(float(lat.max()), 1),
@@ -229,6 +240,7 @@ def main() -> int:
         "hours": hours,
         "deadline_s": args.deadline_s,
         "executor": f"{args.executor} x{args.workers}",
+        "solver_pool_restarts": restarts,
         "cpu_count": os.cpu_count(),
     }
     if args.json:

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+import asyncio
+import weakref
+from collections.abc import Awaitable, Callable
+from typing import Annotated, Any
 
+import anyio
+import anyio.to_thread
 from fastapi import APIRouter, Header, Query, Request, Response, status
-from fastapi.concurrency import run_in_threadpool
 
 from api.answer import answer_control
 from api.deps import (
@@ -70,6 +74,30 @@ the same hour is answered with the stored answer: 200 with `Idempotent-Replayed:
 produced: `decision_source` `optimal`, `incumbent`, `previous_plan` or `safe_rule`). The answer comes
 within `deadline_s`; a solver that is infeasible, out of time or fails is reported there, never as an
 error status. A day without stored prices is answered by the fallback chain with a warning."""
+
+
+#: Worker threads that run the blocking calls of control requests at once [-]. Few threads keep the GIL
+#: free for the event loop (health checks, other routes) during a burst; the solves run in the solver
+#: processes, not here.
+CONTROL_THREADS = 4
+
+_limiters: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, anyio.CapacityLimiter] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _control_offload() -> Callable[..., Awaitable[Any]]:
+    """An offload for :func:`api.answer.answer_control`: a worker thread, at most
+    :data:`CONTROL_THREADS` of them for control requests in this event loop."""
+    loop = asyncio.get_running_loop()
+    limiter = _limiters.get(loop)
+    if limiter is None:
+        limiter = _limiters[loop] = anyio.CapacityLimiter(CONTROL_THREADS)
+
+    async def run(fn: Callable[..., Any], *args: Any) -> Any:
+        return await anyio.to_thread.run_sync(fn, *args, limiter=limiter)
+
+    return run
 
 
 @router.post(
@@ -143,7 +171,7 @@ async def create_control_request(
         feeder_id,
         body,
         idempotency_key,
-        offload=run_in_threadpool,
+        offload=_control_offload(),
         arrival_s=arrival_monotonic_s(request.scope),
     )
     stored, outcome = ans.response, ans.outcome
