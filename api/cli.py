@@ -49,7 +49,14 @@ def serve(
     # the event loop shares the GIL with the threads that run blocking service calls: a short switch
     # interval lets it answer /healthz between their slices (docs/api.md, "Decisions taken here")
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-    uvicorn.run(app, host=host, port=port, log_config=uvicorn_log_config(), access_log=False)
+    uvicorn.run(
+        app,
+        host=host,
+        port=port,
+        log_config=uvicorn_log_config(),
+        access_log=False,
+        timeout_keep_alive=round(settings.keep_alive_s),
+    )
 
 
 def db_upgrade(database_url: DbOpt = None) -> None:

@@ -31,6 +31,9 @@ class Settings(BaseSettings):
         simulations that never read it switch it off (it is most of the cost of storing an answer).
     max_body_bytes : largest request body accepted; larger bodies get 413 [bytes].
     log_level : level of the ``pvdr.api`` JSON logger.
+    keep_alive_s : how long an idle HTTP connection stays open [s]. Longer than a load balancer's or a
+        pooling client's idle timeout (usually 60 s), so the client, not the service, closes idle
+        connections: a request sent on a connection the service closes at that moment is lost.
     """
 
     model_config = SettingsConfigDict(env_prefix="PVDR_", extra="forbid", validate_default=True)
@@ -46,6 +49,7 @@ class Settings(BaseSettings):
     command_log: bool = True
     max_body_bytes: int = Field(default=1_000_000, ge=1024)
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
+    keep_alive_s: float = Field(default=75.0, gt=0.0, le=3600.0)
 
     @model_validator(mode="after")
     def _deadlines_ordered(self) -> Settings:
