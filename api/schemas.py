@@ -243,6 +243,7 @@ EXAMPLE_PLAN: JsonDict = {
         {"group_id": "pv-2", "control": "on_off", "shed_kw": [0.0] * 6, "setpoint_kw": _NULL6},
     ],
     "p_transformer_kw": [12.0, 12.0, 12.0, 12.0, 21.0, 21.0],
+    "grid_limits": [],
 }
 EXAMPLE_CONTROL_RESPONSE: JsonDict = {
     "control_request_id": EXAMPLE_PLAN["control_request_id"],

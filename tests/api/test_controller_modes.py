@@ -10,7 +10,9 @@ import pytest
 from api import schemas as s
 from api.convert.grid_rows import grid_rows
 from api.convert.network import radial_network
+from api.deps import get_solve_fn
 from controller.linear_voltage import predict_rise_pu, safe_linearisation_pu, voltage_sensitivity
+from controller.solve import solve
 from tests.api.conftest import DAY, PRICES, control_body
 from tests.api.test_network_config import networked
 
@@ -20,17 +22,20 @@ PV_A_KW = 55.0  # peak PV on feeder A (buses 1-3); feeder B (buses 4-6) has none
 def _config(mode: str) -> dict:
     cfg = networked(mode)
     cfg["feeder_id"] = f"m-{mode}"
-    cfg["network"]["lines"] = [{**ln, "r_ohm": 0.04, "x_ohm": 0.01} for ln in cfg["network"]["lines"]]
+    cfg["network"]["lines"] = [{**ln, "r_ohm": 0.06, "x_ohm": 0.01} for ln in cfg["network"]["lines"]]
     return cfg
 
 
 def _body(hour: int = 0) -> dict:
     body = control_body(hour, soc_kwh=6.0, pv_peak_kw=PV_A_KW)
+    body["deadline_s"] = 30.0
     body["pv_forecasts"][1]["p_kw"] = [0.0] * len(body["pv_forecasts"][1]["p_kw"])
     return body
 
 
 def _plan(env, mode: str) -> tuple[dict, dict]:
+    """Register the feeder in ``mode``, answer hour 0 with the real solver, return (config, plan)."""
+    env.app.dependency_overrides[get_solve_fn] = lambda: solve
     cfg = _config(mode)
     assert env.client.post("/v1/feeders", json=cfg, headers=env.h()).status_code == 201
     r = env.client.put(
@@ -81,7 +86,7 @@ def test_voltage_mode_keeps_the_linear_rise_below_the_limit(env):
     body = _body()
     cfg, plain = _plan(env, "transformer")
     _, aware = _plan(env, "voltage")
-    feeder = s.FeederConfig.model_validate(_config("voltage"))
+    feeder = s.FeederCreate.model_validate(_config("voltage"))
     network = radial_network(feeder.network)
     v_lin = safe_linearisation_pu(1.0, feeder.v_rise_limit_pu)
     sens = voltage_sensitivity(network, v_lin_pu=v_lin)
@@ -113,19 +118,19 @@ def test_voltage_mode_keeps_the_linear_rise_below_the_limit(env):
 
 
 def test_no_dr_objective_ignores_the_grid_rows():
-    feeder = s.FeederConfig.model_validate(_config("feeder_heads"))
+    feeder = s.FeederCreate.model_validate(_config("feeder_heads"))
     rows = grid_rows(feeder, np.full(10, 15.0))
     assert len(rows) == 2
     np.testing.assert_allclose(sum(r.constant for r in rows), 15.0)  # the load is split, none lost
     np.testing.assert_allclose(sum(r.coef_ewh_per_kw for r in rows), 1.0)
     np.testing.assert_allclose(sum(r.coef_pv_per_kw for r in rows), -1.0)
-    transformer = s.FeederConfig.model_validate(_config("transformer"))
+    transformer = s.FeederCreate.model_validate(_config("transformer"))
     assert grid_rows(transformer, np.full(10, 15.0)) == ()
 
 
 @pytest.mark.parametrize("mode", ["feeder_heads", "voltage"])
 def test_rows_follow_the_horizon(mode):
-    feeder = s.FeederConfig.model_validate(_config(mode))
+    feeder = s.FeederCreate.model_validate(_config(mode))
     for n in (1, 60, 144):
         rows = grid_rows(feeder, np.linspace(5.0, 20.0, n))
         assert all(r.constant.shape == (n,) for r in rows)
