@@ -12,9 +12,9 @@ All groups are solved at once, vectorised over (group, count, last state).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from controller.dp_kernels import backtrack, forward
 from controller.formulation import PENALTY_SOC_EUR_PER_KWH, PENALTY_TERMINAL_EUR_PER_KWH, Prepared
 
 
@@ -66,7 +66,7 @@ def solve_groups(
     outside = (cc[None] < lo[:, 1:].T[:, :, None]) | (cc[None] > hi[:, 1:].T[:, :, None])
     add0 = np.where(outside, inf, add0)
     add1 = np.where(outside, inf, add1)
-    v, from_on = _forward(add0, add1, csw, pp.on_before[idx].astype(np.bool_))
+    v, from_on = forward(add0, add1, csw, pp.on_before[idx].astype(np.bool_))
     t_soft = pp.term_soft[idx]
     if t_soft.any():
         soc_n = soc0 + e * cc - pp.cum_draw_kwh[idx, n][:, None]
@@ -77,68 +77,5 @@ def solve_groups(
     cost = flat[np.arange(g), best]
     c = best // 2
     b = best % 2
-    on = _backtrack(from_on, c.astype(np.int64), b.astype(np.int64))
+    on = backtrack(from_on, c.astype(np.int64), b.astype(np.int64))
     return on, cost
-
-
-@numba.njit(cache=True, nogil=True)
-def _forward(
-    add0: np.ndarray, add1: np.ndarray, csw: float, on_before: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The DP's forward pass.
-
-    ``add0``, ``add1`` (n, g, w) [EUR]: cost of ending step k off / on with count c (``inf`` outside the
-    count bounds, broadcast over a length-1 last axis); ``csw`` [EUR] per switch; ``on_before`` (g,) bool.
-    Returns the values ``v`` (g, w, 2) at the horizon's end (last state off / on) and ``from_on``
-    (n, g, w, 2) bool: the optimum of (k, c, b) came from the state "on" (ties: off for b = 0, on for b = 1).
-    """
-    n, g = add0.shape[0], add0.shape[1]
-    w = max(add0.shape[2], add1.shape[2], n + 1)
-    inf = np.inf
-    v0 = np.full((g, w + 1), inf)  # value of count c (last state off) at v0[:, c + 1]
-    v1 = np.full((g, w + 1), inf)
-    for i in range(g):
-        if on_before[i]:
-            v1[i, 1] = 0.0
-        else:
-            v0[i, 1] = 0.0
-    from_on = np.zeros((n, g, w, 2), dtype=np.bool_)
-    new0 = np.empty(w)
-    new1 = np.empty(w)
-    w0, w1 = add0.shape[2], add1.shape[2]
-    for k in range(n):
-        for i in range(g):
-            for c in range(w):
-                off0 = v0[i, c + 1]
-                off1 = v1[i, c + 1] + csw
-                on1 = v1[i, c]
-                on0 = v0[i, c] + csw
-                from_on[k, i, c, 0] = off1 < off0
-                from_on[k, i, c, 1] = on1 <= on0
-                new0[c] = min(off0, off1) + add0[k, i, c if w0 > 1 else 0]
-                new1[c] = min(on0, on1) + add1[k, i, c if w1 > 1 else 0]
-            for c in range(w):
-                v0[i, c + 1] = new0[c]
-                v1[i, c + 1] = new1[c]
-    v = np.empty((g, w, 2))
-    for i in range(g):
-        for c in range(w):
-            v[i, c, 0] = v0[i, c + 1]
-            v[i, c, 1] = v1[i, c + 1]
-    return v, from_on
-
-
-@numba.njit(cache=True, nogil=True)
-def _backtrack(from_on: np.ndarray, c_end: np.ndarray, b_end: np.ndarray) -> np.ndarray:
-    """The optimal plans (g, n) bool from the forward pass's ``from_on`` and each group's final count and
-    state ``c_end``, ``b_end`` (g,) int."""
-    n, g = from_on.shape[0], from_on.shape[1]
-    on = np.zeros((g, n), dtype=np.bool_)
-    for i in range(g):
-        c, b = c_end[i], b_end[i]
-        for k in range(n - 1, -1, -1):
-            on[i, k] = b == 1
-            prev_on = from_on[k, i, c, b]
-            c -= b
-            b = 1 if prev_on else 0
-    return on

@@ -28,9 +28,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
+from controller.dp_kernels import propagate
 from controller.problem import ControlProblem, PvControl
 from controller.result import LimitViolation, Schedule, SolveResult, SolveStatus
 
@@ -102,21 +102,8 @@ def _propagate(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     lo = np.array(lo, dtype=np.int64)
     hi = np.array(hi, dtype=np.int64)
-    _propagate_inplace(lo, hi)
+    propagate(lo, hi)
     return lo, hi
-
-
-@numba.njit(cache=True, nogil=True)
-def _propagate_inplace(lo: np.ndarray, hi: np.ndarray) -> None:
-    """:func:`_propagate` on (G, N+1) int64 arrays, in place."""
-    g, n1 = lo.shape
-    for i in range(g):
-        for k in range(1, n1):
-            lo[i, k] = max(lo[i, k], lo[i, k - 1])
-            hi[i, k] = min(hi[i, k], hi[i, k - 1] + 1)
-        for k in range(n1 - 2, -1, -1):
-            lo[i, k] = max(lo[i, k], lo[i, k + 1] - 1)
-            hi[i, k] = min(hi[i, k], hi[i, k + 1])
 
 
 def count_bounds(

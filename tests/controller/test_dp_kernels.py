@@ -1,0 +1,59 @@
+"""The DP's loops compiled (numba) and in numpy give the same results bit for bit, and the controller
+uses the compiled ones where numba is installed (it is in the development and CI environment)."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from controller import dp_kernels as k
+
+
+def _costs(rng: np.random.Generator, n: int, g: int) -> tuple[np.ndarray, np.ndarray]:
+    """Step costs (n, g, n + 1) with random count windows set to inf, as :func:`controller.dp.solve_groups`
+    builds them."""
+    add0 = rng.normal(0.0, 1.0, (n, g, n + 1))
+    add1 = rng.normal(0.5, 1.0, (n, g, n + 1))
+    c = np.arange(n + 1)
+    lo = np.sort(rng.integers(0, n // 2 + 1, (n, g)), axis=0)
+    hi = lo + rng.integers(0, n // 2 + 2, (n, g))
+    outside = (c[None, None] < lo[:, :, None]) | (c[None, None] > hi[:, :, None])
+    return np.where(outside, np.inf, add0), np.where(outside, np.inf, add1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 40),
+    st.integers(1, 4),
+    st.sampled_from([0.0, 0.01, 0.3]),
+    st.integers(0, 2**32 - 1),
+)
+def test_compiled_and_numpy_dp_agree(n, g, csw, seed):
+    assert k.COMPILED  # the environment the tests run in has numba: the compiled path is what runs
+    rng = np.random.default_rng(seed)
+    add0, add1 = _costs(rng, n, g)
+    on_before = rng.random(g) < 0.5
+    v_c, f_c = k.forward(add0, add1, csw, on_before)
+    v_n, f_n = k.forward_numpy(add0, add1, csw, on_before)
+    assert np.array_equal(v_c, v_n) and np.array_equal(f_c, f_n)
+    flat = v_n.reshape(g, -1)
+    finite = np.isfinite(flat.min(axis=1))
+    best = np.argmin(flat, axis=1)
+    c_end, b_end = (best // 2).astype(np.int64), (best % 2).astype(np.int64)
+    if finite.all():
+        assert np.array_equal(k.backtrack(f_c, c_end, b_end), k.backtrack_numpy(f_n, c_end, b_end))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 60), st.integers(1, 4), st.integers(0, 2**32 - 1))
+def test_compiled_and_numpy_propagation_agree(n1, g, seed):
+    rng = np.random.default_rng(seed)
+    lo = rng.integers(-1, n1 + 1, (g, n1)).astype(np.int64)
+    hi = rng.integers(-1, n1 + 2, (g, n1)).astype(np.int64)
+    lo_c, hi_c, lo_n, hi_n = lo.copy(), hi.copy(), lo.copy(), hi.copy()
+    k.propagate(lo_c, hi_c)
+    k.propagate_numpy(lo_n, hi_n)
+    assert np.array_equal(lo_c, lo_n) and np.array_equal(hi_c, hi_n)
+    # the closure holds: steps of 0 or 1 are possible between neighbours wherever the bounds allow
+    assert np.all(lo_n[:, 1:] >= lo_n[:, :-1]) and np.all(hi_n[:, 1:] <= hi_n[:, :-1] + 1)
