@@ -32,13 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-<<<<<<< HEAD
+from controller.dp_kernels import propagate
 from controller.grid_rows import RowArrays, no_rows, row_excess, row_values, row_violations, stack_rows
 from controller.problem import PENALTY_GRID_EUR_PER_KWH, ControlProblem, PvControl
-=======
-from controller.dp_kernels import propagate
-from controller.problem import ControlProblem, PvControl
->>>>>>> main
 from controller.result import LimitViolation, Schedule, SolveResult, SolveStatus
 
 #: Penalty on SoC below zero, per kWh and per step boundary [EUR/kWh] (only for groups that cannot avoid it).
