@@ -68,6 +68,7 @@ def test_service_commands_run(command):
     assert "Usage" in done.stdout
 
 
+@pytest.mark.slow
 def test_the_service_solves_a_control_request(tmp_path):
     """Start-up, auth, a feeder, the day's prices and one hourly control request answered by the MILP."""
     bodies = {

@@ -155,6 +155,7 @@ def test_metrics_count_requests_latency_and_solve_time(feeder):
     assert 'pvdr_control_decisions_total{source="optimal"} 1.0' in text
 
 
+@pytest.mark.slow
 def test_process_pool_solves_and_recovers_from_a_dead_worker(tmp_path):
     import asyncio
 

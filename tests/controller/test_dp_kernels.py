@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from controller import dp_kernels as k
+from tests.controller.test_routes_agree import problems
 
 
 def _costs(rng: np.random.Generator, n: int, g: int) -> tuple[np.ndarray, np.ndarray]:
@@ -57,3 +58,27 @@ def test_compiled_and_numpy_propagation_agree(n1, g, seed):
     assert np.array_equal(lo_c, lo_n) and np.array_equal(hi_c, hi_n)
     # the closure holds: steps of 0 or 1 are possible between neighbours wherever the bounds allow
     assert np.all(lo_n[:, 1:] >= lo_n[:, :-1]) and np.all(hi_n[:, 1:] <= hi_n[:, :-1] + 1)
+
+
+@settings(max_examples=40, deadline=None)
+@given(problems())
+def test_the_controller_without_numba_gives_the_same_plans(problem):
+    """A controller installed without the ``fast`` extra runs the numpy loops: every route's answer is the
+    same, here the fast route on random small problems."""
+    import pytest
+
+    from controller import dp, formulation
+    from controller.problem import SolverOptions
+    from controller.solve import solve
+
+    opts = SolverOptions(route="fast", time_limit_s=20.0)
+    compiled = solve(problem, opts)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(dp, "forward", k.forward_numpy)
+        mp.setattr(dp, "backtrack", k.backtrack_numpy)
+        mp.setattr(formulation, "propagate", k.propagate_numpy)
+        plain = solve(problem, opts)
+    assert plain.status == compiled.status
+    assert plain.objective_eur == compiled.objective_eur
+    if compiled.schedule is not None and plain.schedule is not None:
+        assert np.array_equal(plain.schedule.ewh_on, compiled.schedule.ewh_on)

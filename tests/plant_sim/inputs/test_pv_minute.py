@@ -208,6 +208,7 @@ def test_measured_wvm_keeps_the_means_and_takes_the_spread_from_the_data():
 # ----------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_fit_recovers_known_noise_parameters():
     """Synthetic minutes made by the model with a known table and window: the fit must return them."""
     rng = np.random.default_rng(11)

@@ -87,6 +87,7 @@ def test_yearly_peak_is_a_winter_evening_with_a_realistic_diversified_demand(ry)
     assert ry.p_load_kw.max() < 25.0  # one bus of 10 households
 
 
+@pytest.mark.slow
 def test_opt_in_peak_sharpening_reaches_spec_peak():
     _, meta = rd._read_npz(rd.DATA_DIR / rd.REFERENCE_FILE)
     gamma = meta["build"]["load_peak_exponent_for_220_kw"]
@@ -170,6 +171,7 @@ def test_seeds(ry, ry_seed1):
     assert not np.allclose(ry.pv_p_kw_per_kwp, ry_seed1.pv_p_kw_per_kwp)
 
 
+@pytest.mark.slow
 def test_reproducible_without_the_cache(ry):
     rd._load_cached.cache_clear()
     again = rd.load_reference_year(0)
