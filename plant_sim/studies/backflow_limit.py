@@ -140,7 +140,7 @@ def derive_backflow_limit(
     )
 
 
-def derive_feeder_head_limits(
+def derive_backflow_limits(
     engine: PowerFlowEngine,
     p_base_kw: np.ndarray,
     q_base_kvar: np.ndarray,
@@ -151,9 +151,10 @@ def derive_feeder_head_limits(
     v_rise_limit_pu: float = 0.03,
     quantile: float = 0.0,
     say: Callable[[str], None] | None = None,
-) -> list[BackflowLimit]:
-    """The same derivation as :func:`derive_backflow_limit`, once per outgoing feeder: each minute's power
-    into the feeder paired with the highest rise on that feeder's buses.
+) -> tuple[BackflowLimit, list[BackflowLimit]]:
+    """The transformer's limit (:func:`derive_backflow_limit`) and the same derivation once per outgoing
+    feeder, from one power flow of each year: each minute's power into the feeder paired with the highest
+    rise on that feeder's buses.
 
     The power into a feeder is the sum of its buses' net loads (consumption minus PV, losses left out), the
     quantity the controller's feeder-head rows plan with, so a limit derived here is the one to register.
@@ -166,27 +167,36 @@ def derive_feeder_head_limits(
 
     Returns
     -------
-    list[BackflowLimit]
-        One per feeder, in feeder order; ``p_transformer_min_kw`` is the feeder head's most negative power.
+    (BackflowLimit, list[BackflowLimit])
+        The transformer's limit, and one per feeder in feeder order (``p_transformer_min_kw`` is then the
+        feeder head's most negative power).
     """
     of = np.asarray(feeder_of_column, dtype=np.int64)
     n_feeder = int(of.max()) + 1
+    p_tr: list[np.ndarray] = []
+    rise_tr: list[np.ndarray] = []
     p_head: list[list[np.ndarray]] = [[] for _ in range(n_feeder)]
     rise: list[list[np.ndarray]] = [[] for _ in range(n_feeder)]
     for res, p_net in _daylight_years(
         engine, p_base_kw, q_base_kvar, pv_kw_per_kwp, pv_q_kvar_per_kwp, kwp_per_bus, say, keep_v=True
     ):
+        p_tr.append(res.p_slack_kw)
+        rise_tr.append(res.max_rise_pu)
         v = np.asarray(res.v_pu, dtype=float)
         for f in range(n_feeder):
             cols = of == f
             p_head[f].append(p_net[:, cols].sum(axis=1))
             rise[f].append(v[:, cols].max(axis=1) - res.v_slack_pu)
-    return [
+    transformer = backflow_limit_from_samples(
+        np.concatenate(p_tr), np.concatenate(rise_tr), v_rise_limit_pu, quantile=quantile
+    )
+    heads = [
         backflow_limit_from_samples(
             np.concatenate(p_head[f]), np.concatenate(rise[f]), v_rise_limit_pu, quantile=quantile
         )
         for f in range(n_feeder)
     ]
+    return transformer, heads
 
 
 def _daylight_years(

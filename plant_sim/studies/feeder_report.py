@@ -17,7 +17,7 @@ from plant_sim.grid.feeder import Feeder
 from plant_sim.grid.network_model import network_from_feeder
 from plant_sim.grid.powerflow import PowerFlowEngine
 from plant_sim.inputs.reference_data import ReferenceYear
-from plant_sim.studies.backflow_limit import BackflowLimit, derive_backflow_limit, derive_feeder_head_limits
+from plant_sim.studies.backflow_limit import derive_backflow_limit, derive_backflow_limits
 from plant_sim.studies.dachcz import (
     DACHCZ_RISE_LIMIT_PU,
     dachcz_hosting_capacity,
@@ -96,6 +96,19 @@ class FeederReport:
 
     def to_dict(self) -> dict[str, object]:
         return asdict(self)
+
+
+def _limit_inputs(
+    year: ReferenceYear, ewh_kw: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The year's load with the heaters (kW), reactive load (kvar) and PV per kWp (kW, kvar) per bus, each
+    (T, n): the inputs of the backflow-limit derivation."""
+    return (
+        year.p_load_kw + ewh_kw,
+        year.q_load_kvar,
+        cast(np.ndarray, year.pv_bus_p_kw_per_kwp),
+        cast(np.ndarray, year.pv_bus_q_kvar_per_kwp),
+    )
 
 
 def _rfc3339(t: np.datetime64, utc_offset_min: int) -> str:
@@ -179,45 +192,23 @@ def build_feeder_report(
 
     households = feeder.households.astype(float) * (feeder.pv_share > 0)
     kwp = [pen * consumption / (HOURS_PER_YEAR * cf) * households for pen in p_min_penetrations]
-    say(f"backflow limit: {len(kwp)} years with PV ({year.pv_minute_model} minute model)")
-    limit: BackflowLimit = derive_backflow_limit(
-        engine,
-        year.p_load_kw + ewh_kw,
-        year.q_load_kvar,
-        cast(np.ndarray, year.pv_bus_p_kw_per_kwp),
-        cast(np.ndarray, year.pv_bus_q_kvar_per_kwp),
-        kwp,
-        rise_limit_pu,
-        quantile=p_min_quantile,
-        say=say,
-    )
-
-    say("backflow limit per feeder head")
+    say(f"backflow limits: {len(kwp)} years with PV ({year.pv_minute_model} minute model)")
     network = network_from_feeder(feeder)
-    heads = derive_feeder_head_limits(
+    limit, heads = derive_backflow_limits(
         engine,
-        year.p_load_kw + ewh_kw,
-        year.q_load_kvar,
-        cast(np.ndarray, year.pv_bus_p_kw_per_kwp),
-        cast(np.ndarray, year.pv_bus_q_kvar_per_kwp),
+        *_limit_inputs(year, ewh_kw),
         kwp,
         network.feeder_of_bus[network.bus_ids != network.slack_bus],
         rise_limit_pu,
         quantile=p_min_quantile,
+        say=say,
     )
 
     by_model = {year.pv_minute_model: limit.p_min_kw}
     for model, other in (other_years or {}).items():
         say(f"backflow limit with the {model} PV minute model")
         by_model[model] = derive_backflow_limit(
-            engine,
-            other.p_load_kw + ewh_kw,
-            other.q_load_kvar,
-            cast(np.ndarray, other.pv_bus_p_kw_per_kwp),
-            cast(np.ndarray, other.pv_bus_q_kvar_per_kwp),
-            kwp,
-            rise_limit_pu,
-            quantile=p_min_quantile,
+            engine, *_limit_inputs(other, ewh_kw), kwp, rise_limit_pu, quantile=p_min_quantile
         ).p_min_kw
 
     gaps = year.gap_report
