@@ -485,6 +485,13 @@ def reproduce_cmd(
             "work limit ends the solves well before it."
         ),
     ] = 300.0,
+    controller_modes: Annotated[
+        str,
+        typer.Option(
+            help="Controller modes compared, comma-separated (transformer, feeder_heads, voltage); the "
+            "paper's transformer mode is always the headline."
+        ),
+    ] = "transformer,feeder_heads,voltage",
 ) -> None:
     """Reproduce the paper: Tables I and II, the sweeps and every figure (docs/reproduction.md)."""
     from tqdm import tqdm
@@ -506,6 +513,7 @@ def reproduce_cmd(
             sensitivity_flexible_energy_kwh_per_day=tuple(flex_sensitivity_kwh_per_day or (360.0,)),
             sensitivity=sensitivity,
             deadline_s=deadline_s,
+            controller_modes=tuple(m.strip() for m in controller_modes.split(",") if m.strip()),
         )
     except ValueError as exc:
         raise _fail(str(exc)) from None

@@ -31,6 +31,7 @@ import numpy as np
 
 from plant_sim.devices.ewh import EwhParams
 from plant_sim.inputs.pv_minute import PV_MINUTE_MODELS
+from plant_sim.loop.registration import CONTROLLER_MODES
 from plant_sim.reproduce import sweeps
 from plant_sim.reproduce.cache import CachedRunner
 from plant_sim.reproduce.hosting import ScanResult, SearchResult, k_section, scan_refine
@@ -91,6 +92,9 @@ class Settings:
         ``solver_mip_max_nodes``) [branch-and-bound nodes per HiGHS MIP run]: a solve that has not
         proven its optimum by then answers with its incumbent (counted in ``controller_answers``).
         ``None``: no work limit; the deadline stops the solves and the numbers depend on the machine.
+    controller_modes : the controller modes compared (docs/controller.md "Controller modes"); the paper's
+        ``transformer`` mode is always the headline configuration, each other mode listed gets a DR search
+        of its own (the load-correlation capacity does not depend on the controller).
     k : penetrations per search round (default: the engine's workers) [-].
     """
 
@@ -105,6 +109,7 @@ class Settings:
     sensitivity: bool = True
     deadline_s: float = DEADLINE_S
     solver_mip_max_nodes: int | None = MIP_MAX_NODES
+    controller_modes: tuple[str, ...] = CONTROLLER_MODES
     k: int | None = None
 
     def __post_init__(self) -> None:
@@ -125,6 +130,9 @@ class Settings:
         flex = [self.flexible_energy_kwh_per_day, *self.sensitivity_flexible_energy_kwh_per_day]
         if any(x is not None and not (math.isfinite(x) and x > 0) for x in flex):
             problems.append(f"flexible energies must be > 0 kWh/day, got {flex}")
+        bad = [m for m in self.controller_modes if m not in CONTROLLER_MODES]
+        if bad:
+            problems.append(f"controller_modes must be among {list(CONTROLLER_MODES)}, got {bad}")
         if problems:
             raise ValueError("; ".join(problems))
 
@@ -146,6 +154,7 @@ class Configuration:
     lc_resolution : the load-correlation search's final bracket [-].
     scan_from_dachcz : the DR scan starts at the DACHCZ capacity (else at the first multiple of the step
         at or above it).
+    controller_mode : the controller's mode in the DR runs (:data:`CONTROLLER_MODES`).
     """
 
     name: str
@@ -158,6 +167,7 @@ class Configuration:
     margin_steps: int
     lc_resolution: float
     scan_from_dachcz: bool
+    controller_mode: str = "transformer"
 
     def demand_kwh_per_household_day(self) -> float:
         """Hot-water energy per household and day [kWh]."""
@@ -204,8 +214,12 @@ def configurations(st: Settings, v: Variant, households_with_ewh: int) -> list[C
         else demand_for_flexible_energy(flex, households_with_ewh)
     )
 
-    def cfg(model: str, fl: float, dem: float | None, headline: bool) -> Configuration:
+    def cfg(
+        model: str, fl: float, dem: float | None, headline: bool, mode: str = "transformer"
+    ) -> Configuration:
         name = model if flex_key(fl) == flex_key(flex) else f"{model}, {flex_key(fl)} kWh/day"
+        if mode != "transformer":
+            name = f"{name}, {mode}"
         if headline:
             step, margin = v.scan_step_pct, v.scan_margin_steps
             res = {c: v.secondary_resolution_pct for c in sweeps.DR_CRITERIA} | {"dr": v.resolution_pct}
@@ -223,9 +237,15 @@ def configurations(st: Settings, v: Variant, households_with_ewh: int) -> list[C
             margin,
             v.resolution_pct / 100.0,
             headline,
+            mode,
         )
 
     out = [cfg(st.pv_minute_model, flex, demand, True)]
+    out += [
+        cfg(st.pv_minute_model, flex, demand, False, mode)
+        for mode in st.controller_modes
+        if mode != "transformer"
+    ]
     if not st.sensitivity:
         return out
     out += [cfg(m, flex, demand, False) for m in PV_MINUTE_MODELS if m != st.pv_minute_model]
@@ -350,6 +370,76 @@ def table1_entry(
             "dr": {**dr.to_dict(), "monotone_by_physics": False, "runs": rows},
         },
     }
+
+
+#: Penetration of the controller modes' shed comparison [-] (the grouping and forecast studies' 70 %).
+MODE_SHED_PENETRATION = STUDY_PENETRATION
+#: How far above a mode's DR hosting capacity its voltage safety is probed [-] (5 percentage points).
+MODE_PROBE_ABOVE = 0.05
+
+
+def mode_points(p_dr: float) -> list[float]:
+    """The extra DR runs of a controller mode: at :data:`MODE_SHED_PENETRATION` and 5 points above its DR
+    hosting capacity ``p_dr`` (capped at 100 %) [-]."""
+    return [MODE_SHED_PENETRATION, min(1.0, round(p_dr + MODE_PROBE_ABOVE, 6))]
+
+
+def mode_limits(
+    mode: str, p_min: dict[str, Any], backflow: dict[str, Any] | None, st: Settings
+) -> dict[str, Any]:
+    """Scenario limits of a feeder-aware controller mode (docs/decisions.md, "controller modes in the
+    reproduction").
+
+    ``feeder_heads``: each head's limit from the same derivation as ``p_min_kw`` (the ``backflow_limit``
+    task's ``p_min_head_kw``); ``voltage``: the voltage rows protect the feeder. In both the transformer's
+    own limit is its rating in reverse (``-p_max_kw``): the head rows and the voltage rows take over what
+    ``p_min_kw`` stands in for in the paper's mode.
+    """
+    out: dict[str, Any] = {"controller_mode": mode, "p_min_kw": -float(st.p_max_kw)}
+    if mode == "feeder_heads":
+        if backflow is None or "p_min_head_kw" not in backflow:
+            raise ValueError(
+                "controller mode feeder_heads needs derived head limits; a given p_min_kw has none "
+                "(leave p_min_kw unset)"
+            )
+        out["p_min_head_kw"] = tuple(float(x) for x in backflow["p_min_head_kw"])
+    return out
+
+
+def controller_mode_entry(
+    entry: dict[str, Any], points: list[float], outs: list[dict[str, Any]], limit_pct: float
+) -> dict[str, Any]:
+    """One controller mode's line of the comparison (pure): Table I's numbers, the shed at 70 % and the
+    minutes over the 3 % rise 5 points above the DR hosting capacity."""
+    at70, above = outs
+    return {
+        "hosting_capacity_pct": entry["hosting_capacity_pct"],
+        "dr_shed_pct_at_hosting_capacity": entry["dr_shed_pct_at_hosting_capacity"],
+        "dr_shed_kwh_at_hosting_capacity": entry["dr_shed_kwh_at_hosting_capacity"],
+        "energy_shed_kwh_at_70_pct": float(at70["energy_shed_kwh"]),
+        "energy_shed_pct_at_70_pct": sweeps.shed_pct_of_available(at70),
+        "probe_penetration_pct": 100.0 * points[1],
+        "minutes_over_limit_5_points_above_hosting_capacity": int(above["violation_minutes"]),
+        "at_70_pct": sweeps.dr_run_row(points[0], at70, limit_pct),
+        "above_hosting_capacity": sweeps.dr_run_row(points[1], above, limit_pct),
+        "p_min_kw": entry["p_min_kw"],
+        "configuration": entry["configuration"],
+        "hosting_search": entry["hosting_search"]["dr"],
+    }
+
+
+def best_controller_mode(modes: dict[str, dict[str, Any]]) -> str:
+    """The mode with the highest DR hosting capacity; ties go to the least shed at 70 %, then to the
+    paper's mode."""
+    order = {m: i for i, m in enumerate(CONTROLLER_MODES)}
+    return min(
+        modes,
+        key=lambda m: (
+            -modes[m]["hosting_capacity_pct"]["dr"],
+            modes[m]["energy_shed_kwh_at_70_pct"],
+            order.get(m, len(order)),
+        ),
+    )
 
 
 @dataclass
@@ -479,6 +569,14 @@ def reproduce(
         flag = " (non-monotone outcomes)" if res.non_monotone else ""
         say(f"[{c.cfg.name}] DR search done: {vals}{flag}")
         p_dr = res.value("dr")
+        if c.cfg.headline or c.cfg.controller_mode != "transformer":
+            points = mode_points(p_dr)
+            say(f"[{c.cfg.name}] DR runs at " + ", ".join(f"{100 * p:.2f}" for p in points) + " %")
+            queue.add(
+                [make["dr"](c, p) for p in points],
+                c.priority,
+                lambda outs, c=c, points=points: c.found.__setitem__("mode_points", (points, outs)),
+            )
         if c.cfg.headline and p_dr > 0:
             tasks = sweeps.forecast_tasks(v.forecast_blocks, c.base, p_dr, v.forecast_seeds_at_dr)
             say(f"Table II at the DR hosting capacity ({100 * p_dr:.2f} %): {len(tasks)} tasks")
@@ -486,10 +584,18 @@ def reproduce(
 
     def start(c: _ConfigRun, bf: dict[str, Any] | None) -> None:
         c.p_min = p_min_entry(bf, st.p_min_kw)
-        c.base["p_min_kw"] = c.p_min["p_min_kw"]
+        mode = c.cfg.controller_mode
         how = "given" if st.p_min_kw is not None else f"derived, quantile {c.p_min['quantile']:g}"
+        c.base["p_min_kw"] = c.p_min["p_min_kw"]
+        if mode != "transformer":
+            c.base.update(mode_limits(mode, c.p_min, bf, st))
+            c.p_min["controller_mode_limits"] = {
+                key: c.base[key] for key in ("p_min_kw", "p_min_head_kw") if key in c.base
+            }
         say(f"[{c.cfg.name}] p_min = {c.p_min['p_min_kw']:g} kW ({how}); searches start")
-        c.searches["load_correlation"] = k_section(0.0, hi, c.cfg.lc_resolution, k)
+        names = ("dr", "load_correlation") if mode == "transformer" else ("dr",)
+        if "load_correlation" in names:
+            c.searches["load_correlation"] = k_section(0.0, hi, c.cfg.lc_resolution, k)
         c.searches["dr"] = scan_refine(
             sweeps.DR_CRITERIA,
             c.cfg.scan_start(c.dachcz_pct / 100.0),
@@ -501,7 +607,7 @@ def reproduce(
         )
         if c.cfg.headline:
             queue_independent(c)
-        for name in ("dr", "load_correlation"):
+        for name in names:
             search_round(c, name, next(c.searches[name]))
 
     independent: dict[str, list] = {}
@@ -519,7 +625,7 @@ def reproduce(
 
     say(f"{len(runs)} configuration(s): " + "; ".join(runs))
     for c in runs.values():
-        if st.p_min_kw is not None:
+        if st.p_min_kw is not None and c.cfg.controller_mode != "feeder_heads":
             start(c, None)
             continue
         task = sweeps.backflow_limit_task(v.backflow_blocks, c.base, st.p_min_quantile)
@@ -539,13 +645,25 @@ def reproduce(
     sw_r = ind[n["loss"] + n["group"] : n["loss"] + n["group"] + n["sw"]]
     fc70_r = ind[n["loss"] + n["group"] + n["sw"] :]
 
+    def lc_of(c: _ConfigRun) -> _ConfigRun:
+        """The run whose load-correlation search a configuration shares (the controller plays no part)."""
+        if "load_correlation" in c.found:
+            return c
+        return next(
+            o
+            for o in runs.values()
+            if "load_correlation" in o.found
+            and o.cfg.pv_minute_model == c.cfg.pv_minute_model
+            and flex_key(o.cfg.flexible_energy_kwh_per_day) == flex_key(c.cfg.flexible_energy_kwh_per_day)
+        )
+
     entries = {
         name: table1_entry(
             c.cfg,
             c.dachcz_pct,
             float(dachcz.kwp_per_household),
-            c.found["load_correlation"],
-            c.rows["load_correlation"],
+            lc_of(c).found["load_correlation"],
+            lc_of(c).rows["load_correlation"],
             c.found["dr"],
             c.rows["dr"],
             c.p_min or {},
@@ -572,15 +690,21 @@ def reproduce(
             "per_penetration": [fc70] + ([fc_dr] if fc_dr is not None else []),
         }
 
+    paper_mode = {name: e for name, e in entries.items() if runs[name].cfg.controller_mode == "transformer"}
     by_model = {
         e["pv_minute_model"]: e
-        for e in entries.values()
+        for e in paper_mode.values()
         if flex_key(e["flexible_energy_kwh_per_day"]) == flex_key(head.cfg.flexible_energy_kwh_per_day)
     }
     by_flex = {
         flex_key(e["flexible_energy_kwh_per_day"]): e
-        for e in entries.values()
+        for e in paper_mode.values()
         if e["pv_minute_model"] == head.cfg.pv_minute_model
+    }
+    modes = {
+        c.cfg.controller_mode: controller_mode_entry(entries[name], *c.found["mode_points"], limit)
+        for name, c in runs.items()
+        if c.cfg.headline or c.cfg.controller_mode != "transformer"
     }
     shed_free = [r["penetration_pct"] for r in loss_rows if r["energy_shed_kwh"] <= sweeps.ZERO_SHED_KWH]
     return {
@@ -596,6 +720,8 @@ def reproduce(
         "p_min_kw": {model: e["p_min_kw"] for model, e in by_model.items()},
         "hosting_search": top["hosting_search"],
         "sensitivity": {"pv_minute_model": by_model, "flexible_energy_kwh_per_day": by_flex},
+        "controller_modes": modes,
+        "best_controller_mode": best_controller_mode(modes),
         "losses": loss_rows,
         "losses_pct_at_zero_pv": float(zero[0]["losses_pct"]) if zero else float("nan"),
         "min_loss_penetration_pct": sweeps.min_loss_penetration_pct(loss_rows),
@@ -624,6 +750,7 @@ def reproduce(
             "zero_shed_kwh": sweeps.ZERO_SHED_KWH,
             "flexible_energy_kwh_per_day": head.cfg.flexible_energy_kwh_per_day,
             "sensitivity": st.sensitivity,
+            "controller_modes": list(st.controller_modes),
             "configurations": [c.cfg.to_dict() for c in runs.values()],
             "search_points_per_round": k,
             "days_simulated": int(sum(n_ for _, n_ in blocks)),

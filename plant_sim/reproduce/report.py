@@ -535,6 +535,65 @@ def _findings(r: dict) -> list[str]:
     return out
 
 
+MODE_NAMES = {
+    "transformer": "transformer (the paper's)",
+    "feeder_heads": "feeder_heads",
+    "voltage": "voltage",
+}
+
+
+def controller_mode_lines(r: dict) -> list[str]:
+    """Table I per controller mode (headline PV model and flexible energy), with the shed at 70 % and the
+    voltage safety 5 points above each mode's DR hosting capacity."""
+    modes = r.get("controller_modes") or {}
+    if not modes:
+        return []
+    best = r["best_controller_mode"]
+    lc = r["hosting_capacity_pct"]["load_correlation"]
+    paper_hc = r["paper"]["hosting_capacity_pct"]
+    lines = [
+        "### Table I per controller mode",
+        "",
+        'What the controller sees of the feeder (docs/controller.md, "Controller modes"): `transformer` '
+        "plans eq. (1) at the transformer with the derived p_min and its guard watches the transformer "
+        "power; `feeder_heads` plans eq. (1) per outgoing feeder with each head's limit derived the same "
+        "way, its guard watches each head; `voltage` plans the linearised voltage rise of every bus, its "
+        "guard watches the bus voltages. In the feeder-aware modes the transformer's own limit is its "
+        "rating. Headline PV model and flexible energy, perfect forecast; load correlation does not depend "
+        "on the controller. The DR searches of the feeder-aware modes are coarser (step / resolution in "
+        "the last column).",
+        "",
+        "| controller mode | limits | DR [%] | DR - load correlation [points] | DR, voltage only [%] | DR "
+        "without curtailment [%] | PV shed at DR [% / kWh] | PV shed at 70 % [kWh / % of available] | "
+        "minutes over 3 % at DR + 5 points | DR search step / resolution [points] |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for mode, e in modes.items():
+        h = e["hosting_capacity_pct"]
+        lim = e["p_min_kw"].get("controller_mode_limits") or {"p_min_kw": e["p_min_kw"]["p_min_kw"]}
+        lim_txt = ", ".join(
+            f"{k} {v:g}" if not isinstance(v, list | tuple) else f"{k} {'/'.join(f'{x:g}' for x in v)}"
+            for k, v in lim.items()
+        )
+        name = MODE_NAMES.get(mode, mode) + (" **best**" if mode == best else "")
+        over = e["minutes_over_limit_5_points_above_hosting_capacity"]
+        lines.append(
+            f"| {name} | {lim_txt} kW | {h['dr']:.2f} | {h['dr'] - lc:+.2f} | {h['dr_voltage_only']:.2f} | "
+            f"{h['dr_without_curtailment']:.2f} | {e['dr_shed_pct_at_hosting_capacity']:.2f} / "
+            f"{e['dr_shed_kwh_at_hosting_capacity']:.1f} | {e['energy_shed_kwh_at_70_pct']:.1f} / "
+            f"{e['energy_shed_pct_at_70_pct']:.2f} | {over} (at {e['probe_penetration_pct']:.1f} %) | "
+            f"{_search_text(e)} |"
+        )
+    lines += [
+        "",
+        f"Best mode by DR hosting capacity: **{best}**, "
+        f"{modes[best]['hosting_capacity_pct']['dr'] - lc:+.2f} points over load correlation (the paper: "
+        f"{paper_hc['dr'] - paper_hc['load_correlation']:+.2f}).",
+        "",
+    ]
+    return lines
+
+
 def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     """``report.md`` in ``out`` from ``results`` (figures already drawn)."""
     r, paper = results, results["paper"]
@@ -568,6 +627,7 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         "",
     ]
     lines += table1_lines(r)
+    lines += controller_mode_lines(r)
     lines += ["## Where DR's gain over load correlation comes from, and what limits it", ""]
     lines += [f"- {s}" for s in dr_findings(r)]
     lines += [""]

@@ -304,10 +304,12 @@ def run_backflow_limit(
     -------
     dict
         ``p_min_kw`` [kW], ``n_violating_minutes``, ``n_violating_above``, ``penetrations_pct``,
-        ``quantile``, ``p_transformer_min_kw``.
+        ``quantile``, ``p_transformer_min_kw``, and ``p_min_head_kw``: the same derivation per outgoing
+        feeder head, in feeder order [kW] (the limits of the ``feeder_heads`` controller mode).
     """
+    from plant_sim.grid.network_model import network_from_feeder
     from plant_sim.grid.powerflow import PowerFlowEngine
-    from plant_sim.studies.backflow_limit import derive_backflow_limit
+    from plant_sim.studies.backflow_limit import derive_backflow_limits
     from plant_sim.studies.dachcz import kwp_per_household_at_penetration
 
     year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
@@ -320,13 +322,15 @@ def run_backflow_limit(
         for p in BACKFLOW_LIMIT_PENETRATIONS
     ]
     q = float(params.get("p_min_quantile", 0.0))
-    limit = derive_backflow_limit(
+    network = network_from_feeder(feeder)
+    limit, heads = derive_backflow_limits(
         PowerFlowEngine(feeder),
         np.asarray(year.p_load_kw)[rows] + ewh_kw,
         np.asarray(year.q_load_kvar)[rows],
         np.asarray(year.pv_bus_p_kw_per_kwp)[rows],
         np.asarray(year.pv_bus_q_kvar_per_kwp)[rows],
         kwp,
+        network.feeder_of_bus[network.bus_ids != network.slack_bus],
         v_rise_limit_pu,
         quantile=q,
     )
@@ -337,6 +341,7 @@ def run_backflow_limit(
         "penetrations_pct": [100.0 * p for p in BACKFLOW_LIMIT_PENETRATIONS],
         "quantile": q,
         "p_transformer_min_kw": limit.p_transformer_min_kw,
+        "p_min_head_kw": [h.p_min_kw for h in heads],
     }
 
 

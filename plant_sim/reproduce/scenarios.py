@@ -52,6 +52,8 @@ SCENARIO_FIELDS = (
     "p_min_quantile",
     "deadline_s",
     "solver_mip_max_nodes",
+    "controller_mode",
+    "p_min_head_kw",
 )
 
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
@@ -141,6 +143,8 @@ def make_task(
         scenario["penetration"] = round(float(scenario["penetration"]), 6)
     if "c_sw_eur" in scenario:
         scenario["c_sw_eur"] = float(scenario["c_sw_eur"])
+    if "p_min_head_kw" in scenario:
+        scenario["p_min_head_kw"] = tuple(round(float(x), 9) for x in scenario["p_min_head_kw"])
     return Task(
         kind,
         tuple(sorted(scenario.items())),

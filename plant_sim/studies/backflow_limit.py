@@ -191,12 +191,27 @@ def derive_backflow_limits(
         np.concatenate(p_tr), np.concatenate(rise_tr), v_rise_limit_pu, quantile=quantile
     )
     heads = [
-        backflow_limit_from_samples(
-            np.concatenate(p_head[f]), np.concatenate(rise[f]), v_rise_limit_pu, quantile=quantile
-        )
+        _head_limit(np.concatenate(p_head[f]), np.concatenate(rise[f]), v_rise_limit_pu, quantile)
         for f in range(n_feeder)
     ]
     return transformer, heads
+
+
+def _head_limit(
+    p_kw: np.ndarray, rise_pu: np.ndarray, v_rise_limit_pu: float, quantile: float
+) -> BackflowLimit:
+    """One feeder head's limit; a feeder none of whose minutes exceeded the rise limit gets the lowest power
+    seen on it, rounded towards zero to 1 kW (every power above it was safe in the simulated years)."""
+    if np.any(rise_pu > v_rise_limit_pu):
+        return backflow_limit_from_samples(p_kw, rise_pu, v_rise_limit_pu, quantile=quantile)
+    low = float(p_kw.min())
+    return BackflowLimit(
+        p_min_kw=float(-np.floor(-low)) if low < 0 else low,
+        n_minutes=int(p_kw.size),
+        n_violating_minutes=0,
+        p_transformer_min_kw=low,
+        quantile=float(quantile),
+    )
 
 
 def _daylight_years(

@@ -439,6 +439,7 @@ def test_quick_reproduction_equals_the_golden_file(tmp_path):
 
 # ------------------------------------------------------------------------- pipeline (fabricated runs)
 _MODEL_SHIFT = {"wvm": 0.0, "point_sensor": -0.06, "interpolated": 0.02}
+_MODE_SHIFT = {"transformer": 0.0, "feeder_heads": 0.1, "voltage": 0.2}
 
 
 def _fabricated_run(task):
@@ -452,7 +453,9 @@ def _fabricated_run(task):
             "n_violating_minutes": 12,
             "penetrations_pct": [40.0, 70.0, 100.0],
             "quantile": float(p["p_min_quantile"]),
+            "p_min_head_kw": [-90.0, -110.0],
         }
+    shift += _MODE_SHIFT[p.get("controller_mode", "transformer")]
     pen = float(p["penetration"])
     minutes = max(0, round(1000 * (pen - 0.34 - shift)))
     if task.kind == "load_correlation":
@@ -542,11 +545,33 @@ def test_pipeline_on_fabricated_runs_gives_every_key_and_runs_each_task_once(tmp
         assert row["switches_commanded_per_ewh_per_day"] == pytest.approx(3.5 - c)
     assert r["no_dr_switches_commanded_per_ewh_per_day"] == pytest.approx(3.5)
     assert r["settings"]["deadline_s"] == 300.0 and r["settings"]["solver_mip_max_nodes"] == 300
+    # one entry per controller mode; the feeder-aware modes run DR only, with their own limits
+    modes = r["controller_modes"]
+    assert set(modes) == {"transformer", "feeder_heads", "voltage"}
+    assert modes["transformer"]["hosting_capacity_pct"] == r["hosting_capacity_pct"]
+    for m in ("feeder_heads", "voltage"):
+        assert modes[m]["hosting_capacity_pct"]["load_correlation"] == hc["load_correlation"]
+        assert modes[m]["hosting_capacity_pct"]["dr"] > hc["dr"]  # the fabricated modes shift DR up
+    assert r["best_controller_mode"] == "voltage"
+    lc_modes = {t.params.get("controller_mode") for t in eng.seen if t.kind == "load_correlation"}
+    assert lc_modes == {None}
+    heads = [t.params for t in eng.seen if t.params.get("controller_mode") == "feeder_heads"]
+    assert heads and all(h["p_min_head_kw"] == (-90.0, -110.0) and h["p_min_kw"] == -220.0 for h in heads)
+    for m, e in modes.items():
+        assert e["at_70_pct"]["penetration_pct"] == pytest.approx(70.0)
+        probe = e["hosting_capacity_pct"]["dr"] + 5.0
+        assert e["probe_penetration_pct"] == pytest.approx(min(probe, 100.0)), m
+        assert (
+            e["minutes_over_limit_5_points_above_hosting_capacity"]
+            == e["above_hosting_capacity"]["violation_minutes"]
+        )
     # the report and the figures from these numbers
     paths = write_all(r, tmp_path / "out")
     report = paths["report"].read_text()
     for text in (
         "Table I under each PV minute model",
+        "Table I per controller mode",
+        "Best mode by DR hosting capacity: **voltage**",
         "360",
         "non-monotone",
         "guard on",
@@ -567,13 +592,39 @@ def test_pipeline_with_a_given_p_min_and_no_sensitivity_runs_one_configuration_w
 
     eng = _CountingSerial()
     runner = CachedRunner(eng, None, fn=_fabricated_run)
-    st = Settings(p_min_kw=-200.0, sensitivity=False, pv_minute_model="point_sensor")
+    st = Settings(
+        p_min_kw=-200.0, sensitivity=False, pv_minute_model="point_sensor", controller_modes=("transformer",)
+    )
     r = reproduce("smoke", runner, st)
     assert all(t.kind != "backflow_limit" for t in eng.seen)
     assert {t.pv_minute_model for t in eng.seen} == {"point_sensor"}
     assert {t.params["p_min_kw"] for t in eng.seen} == {-200.0}
     assert r["p_min_kw"] == {"point_sensor": {"p_min_kw": -200.0, "derived": False, "quantile": None}}
     assert list(r["sensitivity"]["pv_minute_model"]) == ["point_sensor"]
+    assert list(r["controller_modes"]) == ["transformer"] and r["best_controller_mode"] == "transformer"
+
+
+def test_pipeline_with_a_given_p_min_still_derives_the_feeder_head_limits():
+    from plant_sim.reproduce.pipeline import Settings, reproduce
+
+    eng = _CountingSerial()
+    runner = CachedRunner(eng, None, fn=_fabricated_run)
+    st = Settings(p_min_kw=-200.0, sensitivity=False, controller_modes=("transformer", "feeder_heads"))
+    r = reproduce("smoke", runner, st)
+    assert [t.kind for t in eng.seen].count("backflow_limit") == 1
+    paper = {
+        t.params["p_min_kw"] for t in eng.seen if "controller_mode" not in t.params and "p_min_kw" in t.params
+    }
+    assert paper == {-200.0}
+    heads = r["controller_modes"]["feeder_heads"]["p_min_kw"]["controller_mode_limits"]
+    assert heads == {"p_min_kw": -220.0, "p_min_head_kw": (-90.0, -110.0)}
+
+
+def test_settings_reject_an_unknown_controller_mode():
+    from plant_sim.reproduce.pipeline import Settings
+
+    with pytest.raises(ValueError, match="controller_modes"):
+        Settings(controller_modes=("transformer", "voltages"))
 
 
 def test_configurations_map_the_flexible_energy_to_the_heater_demand():
@@ -586,9 +637,16 @@ def test_configurations_map_the_flexible_energy_to_the_heater_demand():
     from plant_sim.reproduce.scenarios import Variant
 
     v = Variant("x", ((0, 1),), ((0, 1),), ((0, 1),), ((0, 1),))
-    cfgs = configurations(Settings(), v, 200)
+    cfgs = configurations(Settings(controller_modes=("transformer",)), v, 200)
     assert [c.name for c in cfgs] == ["wvm", "point_sensor", "interpolated", "wvm, 360 kWh/day"]
     assert cfgs[0].headline and not any(c.headline for c in cfgs[1:])
+    modes = configurations(Settings(), v, 200)
+    assert [(c.name, c.controller_mode) for c in modes[:3]] == [
+        ("wvm", "transformer"),
+        ("wvm, feeder_heads", "feeder_heads"),
+        ("wvm, voltage", "voltage"),
+    ]
+    assert all(c.controller_mode == "transformer" for c in modes[3:])
     assert cfgs[0].ewh_demand_kwh_per_household_day is None  # the data's default, field not set
     assert cfgs[-1].ewh_demand_kwh_per_household_day == pytest.approx(1.8)
     assert cfgs[0].flexible_energy_kwh_per_day == pytest.approx(206.0) and flex_key(206.00000001) == "206"
@@ -599,7 +657,9 @@ def test_configurations_map_the_flexible_energy_to_the_heater_demand():
     assert dict(cfgs[0].resolution)["dr"] == pytest.approx(v.resolution_pct / 100)
     assert dict(cfgs[0].resolution)["dr_voltage_only"] == pytest.approx(v.secondary_resolution_pct / 100)
     assert demand_for_flexible_energy(360.0, 200) == pytest.approx(1.8)
-    head360 = configurations(Settings(flexible_energy_kwh_per_day=360.0), v, 200)
+    head360 = configurations(
+        Settings(flexible_energy_kwh_per_day=360.0, controller_modes=("transformer",)), v, 200
+    )
     # with 360 kWh/day as the headline there is no separate 360 kWh/day sensitivity
     assert [c.name for c in head360] == ["wvm", "point_sensor", "interpolated"]
     with pytest.raises(ValueError, match="pv_minute_model"):

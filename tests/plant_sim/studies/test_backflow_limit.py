@@ -26,3 +26,15 @@ def test_bad_input_is_an_error():
         backflow_limit_from_samples(np.array([np.nan, 5.0]), np.array([0.04, 0.0]))
     with pytest.raises(ValueError, match="values"):
         backflow_limit_from_samples(np.array([1.0, 5.0]), np.array([0.04]))
+
+
+def test_a_feeder_head_without_any_violation_gets_the_lowest_power_seen():
+    from plant_sim.studies.backflow_limit import _head_limit
+
+    safe = _head_limit(np.array([-40.2, -10.0, 5.0]), np.array([0.02, 0.01, 0.0]), 0.03, 0.0)
+    assert safe.p_min_kw == -40.0 and safe.n_violating_minutes == 0  # rounded towards zero
+    bad = _head_limit(np.array([-80.0, -60.5, 5.0]), np.array([0.035, 0.031, 0.0]), 0.03, 0.0)
+    assert (
+        bad.p_min_kw
+        == backflow_limit_from_samples(np.array([-80.0, -60.5, 5.0]), np.array([0.035, 0.031, 0.0])).p_min_kw
+    )
