@@ -420,6 +420,7 @@ def controller_mode_entry(
         "energy_shed_pct_at_70_pct": sweeps.shed_pct_of_available(at70),
         "probe_penetration_pct": 100.0 * points[1],
         "minutes_over_limit_5_points_above_hosting_capacity": int(above["violation_minutes"]),
+        "linear_rise_in_violations_5_points_above": above.get("linear_rise_in_violations"),
         "at_70_pct": sweeps.dr_run_row(points[0], at70, limit_pct),
         "above_hosting_capacity": sweeps.dr_run_row(points[1], above, limit_pct),
         "p_min_kw": entry["p_min_kw"],

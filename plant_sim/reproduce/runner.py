@@ -170,6 +170,10 @@ def combine_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
             sources[k] = sources.get(k, 0) + int(v)
     out["decision_sources"] = sources
     out["blocks"] = len(parts)
+    if "linear_rise_in_violations" in out:
+        from plant_sim.loop.linear_check import combine
+
+        out["linear_rise_in_violations"] = combine([p["linear_rise_in_violations"] for p in parts])
     return out
 
 
@@ -188,10 +192,20 @@ def _loop_results(task: Task, client_factory: ClientFactory, **override: Any):
 def run_loop(task: Task, client_factory: ClientFactory) -> dict[str, Any]:
     """Closed loop over every block of ``task`` against a controller of ``client_factory``; the combined
     summary."""
+    from plant_sim.loop.linear_check import linear_rise_in_violations
     from plant_sim.loop.summary import summarise
 
     feeder = _feeder()
-    parts = [summarise(res, feeder.has_ewh) for res in _loop_results(task, client_factory)]
+    voltage = task.params.get("controller_mode") == "voltage"
+    parts = []
+    for res in _loop_results(task, client_factory):
+        part = summarise(res, feeder.has_ewh)
+        if voltage:  # how close the plan's linear model came in the minutes over the limit
+            p_inj = res.plant.pv_kw - res.p_load_kw - res.plant.ewh_p_kw
+            part["linear_rise_in_violations"] = linear_rise_in_violations(
+                p_inj, res.plant.v_rise_max_pu, feeder
+            )
+        parts.append(part)
     return combine_summaries(parts)
 
 
