@@ -22,8 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.grid_rows import row_values, row_violations, stack_rows
+from controller.grid_rows import RowArrays, row_values, row_violations, stack_rows
 from controller.problem import ControlProblem, PvControl
+from controller.pv_peak import pv_spike_kw, rows_at_peak, transformer_spike_kw
 from controller.result import LimitViolation, Schedule
 
 #: Look-ahead of the SoC reserve of the safe rule [steps] (one hour at 10 minutes).
@@ -46,6 +47,20 @@ def _arrays(p: ControlProblem) -> dict[str, np.ndarray]:
         "on_before": np.asarray([g_.on_before for g_ in p.ewh_groups], dtype=bool).reshape(g),
         "ramp": np.asarray([g_.control == PvControl.RAMP for g_ in p.pv_groups], dtype=bool).reshape(s),
     }
+
+
+def _rows(p: ControlProblem, a: dict[str, np.ndarray]) -> RowArrays:
+    """The problem's grid rows stacked, their PV term at the peak where given (as the solver plans them)."""
+    rows = stack_rows(() if p.ignore_grid else p.grid_rows, a["p_ewh"].shape[0], a["pv"].shape[0], p.n_steps)
+    return rows if p.ignore_grid else rows_at_peak(rows, a["p_ewh"], a["pv"], pv_spike_kw(p))
+
+
+def _transformer_spike(p: ControlProblem, a: dict[str, np.ndarray]) -> np.ndarray:
+    """(N,) summed PV spike that eq. (1) is planned against [kW] (zeros without a peak or grid)."""
+    spike = None if p.ignore_grid else pv_spike_kw(p)
+    if spike is None:
+        return np.zeros(p.n_steps)
+    return transformer_spike_kw(a["load"], a["pv"], spike, float(p.p_min_kw))
 
 
 def curtail_pv(p_net_kw: float, pv_kw: np.ndarray, ramp: np.ndarray, p_min_kw: float) -> np.ndarray:
@@ -107,7 +122,8 @@ def _simulate(
     reserve_all[:, idx + RESERVE_STEPS >= n] += a["soc_end"][:, None]
     reserve_all = np.minimum(reserve_all, a["soc_max"][:, None])
     steps_left_e = (n - 1 - idx)[None, :] * e_step[:, None]  # heat still possible after step k
-    p_base = a["load"] - a["pv"].sum(axis=0)  # transformer power without EWH and shedding
+    # transformer power without EWH and shedding, at the PV eq. (1) is planned against
+    p_base = a["load"] - a["pv"].sum(axis=0) - _transformer_spike(p, a)
     pv_t = a["pv"].T
     grid = not p.ignore_grid
     for k in range(n):
@@ -140,7 +156,7 @@ def _simulate(
         nxt = sk + e_step * want - draw[:, k]
         soc[:, k + 1] = np.minimum(np.maximum(nxt, 0.0), a["soc_max"])
     prev = np.concatenate([a["on_before"][:, None], on[:, :-1]], axis=1)
-    rows = stack_rows(() if p.ignore_grid else p.grid_rows, g, s, n)
+    rows = _rows(p, a)
     return Schedule(
         ewh_on=on,
         switch_on=on & ~prev,
@@ -201,7 +217,7 @@ def grid_row_violations(problem: ControlProblem, schedule: Schedule) -> tuple[Li
     if problem.ignore_grid or not problem.grid_rows:
         return ()
     a = _arrays(problem)
-    rows = stack_rows(problem.grid_rows, a["p_ewh"].shape[0], a["pv"].shape[0], problem.n_steps)
+    rows = _rows(problem, a)
     values = row_values(rows, a["p_ewh"], schedule.ewh_on, a["pv"], schedule.pv_shed_kw)
     return row_violations(rows, values, problem.dt_h)
 

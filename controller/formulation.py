@@ -35,6 +35,7 @@ import numpy as np
 from controller.dp_kernels import propagate
 from controller.grid_rows import RowArrays, no_rows, row_excess, row_values, row_violations, stack_rows
 from controller.problem import PENALTY_GRID_EUR_PER_KWH, ControlProblem, PvControl
+from controller.pv_peak import pv_spike_kw, rows_at_peak, transformer_spike_kw
 from controller.result import LimitViolation, Schedule, SolveResult, SolveStatus
 
 #: Penalty on SoC below zero, per kWh and per step boundary [EUR/kWh] (only for groups that cannot avoid it).
@@ -54,7 +55,9 @@ class Prepared:
     n, g, s : horizon [steps], number of EWH and PV groups.
     dt_h : step length [h].
     price_eur_per_kwh : (N,) spot price [EUR/kWh].
-    p_load_kw, p_pv_kw : (N,) passive load and summed PV forecast [kW].
+    p_load_kw : (N,) passive load [kW].
+    p_pv_kw : (N,) summed PV that eq. (1) is planned against: the forecast mean plus ``p_pv_spike_kw``
+        [kW] (zeros with ``ignore_grid``).
     p_ewh_kw : (G,) rated power per group [kW].
     e_step_kwh : (G,) energy of one on-step, ``p_ewh_kw * dt_h`` [kWh].
     soc0_kwh, soc_max_kwh, soc_term_kwh : (G,) initial SoC, capacity, terminal minimum [kWh].
@@ -64,7 +67,10 @@ class Prepared:
     soc_soft, term_soft : (G,) bool, whether the group's SoC lower bound / terminal bound are soft.
     lo, hi : (G, N+1) int, bounds on the on-step count ``C[k]`` (see :func:`count_bounds`).
     ignore_grid : ``no_dr`` baseline.
-    rows : the grid rows (R = 0 with ``ignore_grid``).
+    rows : the grid rows (R = 0 with ``ignore_grid``), their PV term at the peak where one is given
+        (:func:`controller.pv_peak.rows_at_peak`).
+    p_pv_spike_kw : (N,) summed PV spike (peak - mean) that eq. (1) takes into account
+        (:func:`controller.pv_peak.transformer_spike_kw`) [kW]; zeros without a peak or with ``ignore_grid``.
     """
 
     n: int
@@ -94,6 +100,7 @@ class Prepared:
     c_sw_eur: float
     ignore_grid: bool
     rows: RowArrays
+    p_pv_spike_kw: np.ndarray
 
 
 def _propagate(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -192,14 +199,23 @@ def prepare(p: ControlProblem) -> Prepared:
     soc_soft = ~ok_soc
     term_soft = ~ok_all
     lo3, hi3 = count_bounds(soc0, smax, sterm, e_step, cum, ~soc_soft, ~term_soft)
+    p_load = np.asarray(p.p_load_kw, dtype=float)
+    rows = no_rows(g, s, n) if p.ignore_grid else stack_rows(p.grid_rows, g, s, n)
+    p_pv = pv.sum(axis=0) if (s and not p.ignore_grid) else np.zeros(n)
+    spike_tr = np.zeros(n)
+    spike = None if p.ignore_grid else pv_spike_kw(p)
+    if spike is not None:
+        spike_tr = transformer_spike_kw(p_load, pv, spike, float(p.p_min_kw))
+        p_pv = p_pv + spike_tr
+        rows = rows_at_peak(rows, p_ewh, pv, spike)
     return Prepared(
         n=n,
         g=g,
         s=s,
         dt_h=dt_h,
         price_eur_per_kwh=np.asarray(p.price_eur_per_mwh, dtype=float) / 1000.0,
-        p_load_kw=np.asarray(p.p_load_kw, dtype=float),
-        p_pv_kw=pv.sum(axis=0) if (s and not p.ignore_grid) else np.zeros(n),
+        p_load_kw=p_load,
+        p_pv_kw=p_pv,
         p_ewh_kw=p_ewh,
         e_step_kwh=e_step,
         soc0_kwh=soc0,
@@ -219,7 +235,8 @@ def prepare(p: ControlProblem) -> Prepared:
         c_shed_eur_per_kwh=float(p.c_shed_eur_per_kwh),
         c_sw_eur=float(p.c_sw_eur),
         ignore_grid=bool(p.ignore_grid),
-        rows=no_rows(g, s, n) if p.ignore_grid else stack_rows(p.grid_rows, g, s, n),
+        rows=rows,
+        p_pv_spike_kw=spike_tr,
     )
 
 
@@ -278,8 +295,9 @@ def evaluate(pp: Prepared, on: np.ndarray, shed_kw: np.ndarray) -> dict[str, obj
     s_off = ~on & prev
     soc = soc_trajectory(pp, on)
     e_ewh = pp.p_ewh_kw @ on
-    # planned transformer power (for no_dr with the PV forecast as given, although the plan ignores it)
-    p_tr = pp.p_load_kw - pp.pv_kw.sum(axis=0) + shed_kw.sum(axis=0) + e_ewh
+    # planned transformer power at the PV eq. (1) is planned against (for no_dr with the PV forecast as
+    # given, although the plan ignores it)
+    p_tr = pp.p_load_kw - pp.pv_kw.sum(axis=0) - pp.p_pv_spike_kw + shed_kw.sum(axis=0) + e_ewh
     spot = float(np.sum(pp.price_eur_per_kwh * e_ewh) * pp.dt_h)
     shed = float(pp.c_shed_eur_per_kwh * shed_kw.sum() * pp.dt_h)
     sw = float(pp.c_sw_eur * (s_on.sum() + s_off.sum()))

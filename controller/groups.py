@@ -89,6 +89,7 @@ def make_pv_groups(
     p_rated_kw: np.ndarray,
     p_forecast_kw: np.ndarray,
     control: PvControl | None = None,
+    p_peak_kw: np.ndarray | None = None,
 ) -> tuple[PvGroup, ...]:
     """Aggregate PV units into groups: summed rating and forecast.
 
@@ -99,11 +100,18 @@ def make_pv_groups(
     p_forecast_kw : (U, N) forecast available power per unit [kW].
     control : override; by default a single-member group ramps continuously and a larger group is
         switched off whole (paper III.B).
+    p_peak_kw : optional (U, N) largest power within each step per unit [kW]; a group's peak is the sum of
+        its members' (an upper bound of the peak of their sum).
     """
     p = np.asarray(p_rated_kw, dtype=float)
     f = np.asarray(p_forecast_kw, dtype=float)
     if f.ndim != 2 or f.shape[0] != p.shape[0]:
         raise ProblemValidationError([ValidationIssue("p_forecast_kw", f"must have shape ({p.shape[0]}, N)")])
+    peak = None if p_peak_kw is None else np.asarray(p_peak_kw, dtype=float)
+    if peak is not None and peak.shape != f.shape:
+        raise ProblemValidationError(
+            [ValidationIssue("p_peak_kw", f"must have shape {f.shape}, got {peak.shape}")]
+        )
     out = []
     for members in groups:
         idx = np.asarray(members, dtype=int)
@@ -114,6 +122,7 @@ def make_pv_groups(
                 p_forecast_kw=f[idx].sum(axis=0),
                 control=ctl,
                 members=tuple(int(i) for i in idx),
+                p_peak_kw=None if peak is None else peak[idx].sum(axis=0),
             )
         )
     return tuple(out)

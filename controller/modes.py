@@ -112,7 +112,11 @@ class ModePolicy:
             for i, e in enumerate(day_problem.ewh_groups)
         )
         pv = tuple(
-            dataclasses.replace(v, p_forecast_kw=np.asarray(v.p_forecast_kw, dtype=float)[k:])
+            dataclasses.replace(
+                v,
+                p_forecast_kw=np.asarray(v.p_forecast_kw, dtype=float)[k:],
+                p_peak_kw=None if v.p_peak_kw is None else np.asarray(v.p_peak_kw, dtype=float)[k:],
+            )
             for v in day_problem.pv_groups
         )
         rows = tuple(

@@ -62,15 +62,20 @@ class PvGroup:
     Attributes
     ----------
     p_rated_kw : summed rated power of the members [kWp].
-    p_forecast_kw : forecast available PV power per step, shape (N,) [kW].
+    p_forecast_kw : forecast available PV power per step (the step's mean), shape (N,) [kW].
     control : :class:`PvControl`; ``RAMP`` for individually controlled units, ``ON_OFF`` when grouped.
     members : indices of the member units, informative only.
+    p_peak_kw : optional largest available PV power within each step (e.g. its largest minute), shape (N,)
+        [kW], ``p_forecast_kw <= p_peak_kw <= max(p_rated_kw, p_forecast_kw)``. Eq. (1)'s backflow side and
+        the grid rows are then planned against the peak, the energy terms keep the mean
+        (:mod:`controller.pv_peak`). ``None``: the mean everywhere.
     """
 
     p_rated_kw: float
     p_forecast_kw: np.ndarray
     control: PvControl = PvControl.RAMP
     members: tuple[int, ...] = ()
+    p_peak_kw: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -246,8 +251,58 @@ def validate_problem(p: ControlProblem) -> list[ValidationIssue]:
         if not isinstance(pv.control, PvControl):
             issues.append(ValidationIssue(f"{f}.control", f"must be one of {[c.value for c in PvControl]}"))
     _check_arrays(issues, arrays, n)
+    for s, pv in enumerate(p.pv_groups):
+        if pv.p_peak_kw is not None:
+            _check_peak(issues, f"pv_groups[{s}]", pv, n)
     _check_grid_rows(issues, p, n)
     return issues
+
+
+#: Tolerance of the peak-versus-mean and peak-versus-rating checks [kW].
+_PEAK_TOL_KW = 1e-9
+
+
+def _check_peak(issues: list[ValidationIssue], f: str, pv: PvGroup, n: int) -> None:
+    """``pv.p_peak_kw``: shape (N,), finite, >= the forecast mean, <= the rating (or the mean above it)."""
+    name = f"{f}.p_peak_kw"
+    try:
+        peak = np.asarray(pv.p_peak_kw, dtype=float)
+    except (TypeError, ValueError):
+        issues.append(ValidationIssue(name, f"must be a numeric 1-D array of length {n}"))
+        return
+    if peak.ndim != 1 or peak.shape[0] != n:
+        issues.append(ValidationIssue(name, f"must have shape ({n},) (the horizon), got {peak.shape}"))
+        return
+    if not np.all(np.isfinite(peak)):
+        issues.append(ValidationIssue(name, "contains NaN or infinite values"))
+        return
+    try:
+        mean = np.asarray(pv.p_forecast_kw, dtype=float).reshape(n)
+        rated = float(pv.p_rated_kw)
+    except (TypeError, ValueError):
+        return  # reported on p_forecast_kw / p_rated_kw
+    if not (np.all(np.isfinite(mean)) and math.isfinite(rated)):
+        return
+    below = np.flatnonzero(peak < mean - _PEAK_TOL_KW)
+    if below.size:
+        k = int(below[0])
+        issues.append(
+            ValidationIssue(
+                name,
+                f"must be >= p_forecast_kw (the step mean) at every step: {below.size} step(s) below, "
+                f"first step {k}: {peak[k]:g} < {mean[k]:g}",
+            )
+        )
+    above = np.flatnonzero(peak > np.maximum(mean, rated) + _PEAK_TOL_KW)
+    if above.size:
+        k = int(above[0])
+        issues.append(
+            ValidationIssue(
+                name,
+                f"must be <= p_rated_kw ({rated:g} kWp) where the mean is not above it: {above.size} step(s) "
+                f"above, first step {k}: {peak[k]:g}",
+            )
+        )
 
 
 def _check_coef(issues: list[ValidationIssue], name: str, a: object, m: int, what: str) -> None:

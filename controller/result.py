@@ -30,9 +30,12 @@ class Schedule:
     switch_on, switch_off : (G, N) bool, S_on / S_off of eq. (7).
     pv_shed_kw : (S, N) shed PV power per group and step [kW].
     soc_kwh : (G, N+1) SoC at the start of each step and at the end of the horizon [kWh].
-    p_transformer_kw : (N,) planned transformer power P_load - P_PV + shed + EWH [kW].
+    p_transformer_kw : (N,) planned transformer power P_load - P_PV + shed + EWH [kW], with P_PV the PV
+        that eq. (1) is planned against (the step's peak where a group has one and the backflow limit can
+        bind at it, :mod:`controller.pv_peak`; else the forecast mean).
     grid_row_values : (R, N) planned value of every grid row of the problem
-        (:class:`~controller.problem.GridLimitRow`) [row unit]; (0, N) without rows.
+        (:class:`~controller.problem.GridLimitRow`) [row unit], likewise with the PV term at the peak
+        where it applies; (0, N) without rows.
     """
 
     ewh_on: np.ndarray
