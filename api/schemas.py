@@ -495,6 +495,16 @@ class FeederConfig(ApiModel):
     v_rise_limit_pu: float = Field(
         default=0.03, strict=True, gt=0.0, le=0.2, description="Voltage-rise limit of mode `voltage` [p.u.]."
     )
+    pv_spike_margin_kw_per_kwp: float = Field(
+        default=0.0,
+        strict=True,
+        ge=0.0,
+        le=1.0,
+        description="PV spike margin [kW/kWp]: for a PV forecast sent without p_peak_kw, the peak of each "
+        "step with PV is min(p_rated_kw, p_kw + margin x p_rated_kw) (p_kw where p_kw is 0 or above "
+        "p_rated_kw), and eq. (1)'s backflow side and the grid limits are planned against it. 0: the mean "
+        "(p_kw) everywhere.",
+    )
     v_margin_pu: float = Field(
         default=1e-4,
         strict=True,
@@ -634,8 +644,20 @@ class EwhState(ApiModel):
 class PvForecast(ApiModel):
     group_id: PvGroupId
     p_kw: HorizonKw = Field(
-        description=f"Available PV power per 10-minute step [kW]: {HORIZON_TEXT}.",
+        description=f"Available PV power per 10-minute step, the step's mean [kW]: {HORIZON_TEXT}.",
         json_schema_extra={"x-length": HORIZON_LENGTH_RULE},
+    )
+    p_peak_kw: HorizonKw | None = Field(
+        default=None,
+        description="Largest available PV power within each 10-minute step (e.g. its largest minute) [kW], "
+        "as many values as p_kw; each at least p_kw's value of the step and at most the group's p_rated_kw "
+        "(or p_kw's value where that is above it), 422 otherwise. Eq. (1)'s backflow side and the grid "
+        "limits are then planned against the peak, the shed energy and its cost on p_kw. Absent: the "
+        "feeder's pv_spike_margin_kw_per_kwp gives the peak (none at margin 0).",
+        json_schema_extra={
+            "x-length": "the length of p_kw",
+            "x-rule": "p_kw[k] <= p_peak_kw[k] <= max(p_rated_kw of the group, p_kw[k])",
+        },
     )
 
 
@@ -721,7 +743,9 @@ class PvCommand(ApiModel):
     group_id: PvGroupId
     control: PvControlKind
     setpoint_kw: list[float | None] = Field(
-        description="Maximum output per step [kW]; null = not curtailed, 0 for a group switched off."
+        description="Maximum output per step [kW]; null = not curtailed, 0 for a group switched off. A "
+        "ramp group's limit is the PV the step was planned against (the forecast's p_peak_kw where given or "
+        "derived from the feeder's spike margin, else p_kw) minus the planned shed."
     )
     off: list[bool] = Field(description="Group switched off whole in the step (on_off groups).")
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import datetime as dt
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar
 
 import numpy as np
@@ -27,6 +27,8 @@ StoredAnswer = dict[str, Any]
 
 #: Tolerance of the SoC-above-capacity check [kWh].
 _SOC_TOL_KWH = 1e-9
+#: Tolerance of the PV peak's checks against the mean and the rating [kW].
+_PEAK_TOL_KW = 1e-9
 
 
 class _GroupEntry(Protocol):
@@ -60,11 +62,13 @@ class RequestSeries:
     soc_kwh : measured SoC per EWH group [kWh].
     pv_kw : PV forecast per PV group, (N,) [kW].
     draw_kwh : draw forecast per EWH group given in the request, (N,) [kWh] (others use the profile).
+    pv_peak_kw : PV peak per step of the PV groups whose forecast gives one, (N,) [kW].
     """
 
     soc_kwh: dict[str, float]
     pv_kw: dict[str, list[float]]
     draw_kwh: dict[str, list[float]]
+    pv_peak_kw: dict[str, list[float]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -166,9 +170,14 @@ def check_request(
     if missing:
         issues.append((pointer(["ewh_states"]), f"missing SoC of EWH groups {missing}"))
     pv: dict[str, list[float]] = {}
+    peaks: dict[str, list[float]] = {}
     for i, fc in _known_groups(body.pv_forecasts, "pv_forecasts", pv_ids, "PV", issues):
         pv[fc.group_id] = fc.p_kw
         check_len(["pv_forecasts", i, "p_kw"], fc.p_kw)
+        if fc.p_peak_kw is not None:
+            peaks[fc.group_id] = fc.p_peak_kw
+            rated = cfg.pv_groups[pv_ids.index(fc.group_id)].p_rated_kw
+            issues.extend(_peak_issues(["pv_forecasts", i, "p_peak_kw"], fc.p_kw, fc.p_peak_kw, rated))
     missing = [gid for gid in pv_ids if gid not in pv]
     if missing:
         issues.append((pointer(["pv_forecasts"]), f"missing PV forecasts of groups {missing}"))
@@ -188,7 +197,57 @@ def check_request(
         check_len(["ewh_draw_forecasts", i, "draw_kwh"], d.draw_kwh)
     if issues:
         raise InvalidInput(f"{len(issues)} field(s) do not fit feeder {feeder_id!r}", issues)
-    return RequestSeries(soc_kwh=soc, pv_kw=pv, draw_kwh=draws)
+    return RequestSeries(soc_kwh=soc, pv_kw=pv, draw_kwh=draws, pv_peak_kw=peaks)
+
+
+def _peak_issues(
+    loc: list[str | int], mean_kw: list[float], peak_kw: list[float], p_rated_kw: float
+) -> list[tuple[str, str]]:
+    """Issues of one forecast's ``p_peak_kw``: its length is p_kw's, each value within
+    ``p_kw[k] .. max(p_rated_kw, p_kw[k])`` (the first misfit of each kind, at its index)."""
+    if len(peak_kw) != len(mean_kw):
+        return [(pointer(loc), f"{len(peak_kw)} values, p_kw has {len(mean_kw)}: one peak per step expected")]
+    mean = np.asarray(mean_kw, dtype=float)
+    peak = np.asarray(peak_kw, dtype=float)
+    out = []
+    below = np.flatnonzero(peak < mean - _PEAK_TOL_KW)
+    if below.size:
+        k = int(below[0])
+        out.append(
+            (
+                pointer([*loc, k]),
+                f"{peak[k]:g} kW is below the step's mean p_kw {mean[k]:g} kW ({below.size} step(s) below)",
+            )
+        )
+    above = np.flatnonzero(peak > np.maximum(mean, p_rated_kw) + _PEAK_TOL_KW)
+    if above.size:
+        k = int(above[0])
+        out.append(
+            (
+                pointer([*loc, k]),
+                f"{peak[k]:g} kW exceeds the group's p_rated_kw {p_rated_kw:g} kW "
+                f"({above.size} step(s) above)",
+            )
+        )
+    return out
+
+
+def margin_peak_kw(mean_kw: np.ndarray, p_rated_kw: float, margin_kw_per_kwp: float) -> np.ndarray | None:
+    """The peak per step that a spike margin gives, (N,) [kW]; ``None`` at margin 0.
+
+    ``min(p_rated_kw, mean + margin x p_rated_kw)`` at the steps with PV (mean > 0), the mean at the others
+    and where the mean is already above the rating.
+
+    Parameters
+    ----------
+    mean_kw : (N,) PV forecast, the step means [kW]. p_rated_kw : the group's rating [kWp].
+    margin_kw_per_kwp : spike margin [kW/kWp], >= 0.
+    """
+    if margin_kw_per_kwp <= 0.0:
+        return None
+    mean = np.asarray(mean_kw, dtype=float)
+    peak = np.minimum(mean + margin_kw_per_kwp * p_rated_kw, p_rated_kw)
+    return np.where(mean > 0.0, np.maximum(peak, mean), mean)
 
 
 def on_before(last: LastAnswer | None, interval_start_utc: dt.datetime, n_groups: int) -> list[bool]:
@@ -280,6 +339,7 @@ def control_problem(
                 p_forecast_kw=np.asarray(series.pv_kw[g.group_id], dtype=float),
                 control=PvControl(g.control),
                 members=tuple(g.members),
+                p_peak_kw=_group_peak(series, g, cfg.pv_spike_margin_kw_per_kwp),
             )
             for g in cfg.pv_groups
         ),
@@ -290,6 +350,14 @@ def control_problem(
         ignore_grid=body.objective == "no_dr",
         grid_rows=grid_rows(cfg, np.asarray(body.p_load_forecast_kw, dtype=float)),
     )
+
+
+def _group_peak(series: RequestSeries, g: s.PvGroupConfig, margin_kw_per_kwp: float) -> np.ndarray | None:
+    """The request's peak of PV group ``g``, else the feeder's margin's (:func:`margin_peak_kw`)."""
+    given = series.pv_peak_kw.get(g.group_id)
+    if given is not None:
+        return np.asarray(given, dtype=float)
+    return margin_peak_kw(np.asarray(series.pv_kw[g.group_id], dtype=float), g.p_rated_kw, margin_kw_per_kwp)
 
 
 def build_problem(

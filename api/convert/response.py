@@ -142,10 +142,12 @@ def control_response(
         ewh_cmds.append(s.EwhCommand(group_id=g.group_id, on=on[j, :h].tolist()))
     for j, pg in enumerate(cfg.pv_groups):
         fc = np.asarray(problem.pv_groups[j].p_forecast_kw, dtype=float)
+        peak = problem.pv_groups[j].p_peak_kw
         sh = np.clip(shed[j], 0.0, fc)
         curtailed = sh > SHED_EPS_KW
         if pg.control == "ramp":
-            left = round6_list(fc - sh)
+            # the power limit that holds the plan at the PV it was planned against (the peak where given)
+            left = round6_list((fc if peak is None else np.asarray(peak, dtype=float)) - sh)
             setpoint = [x if c else None for x, c in zip(left, curtailed.tolist(), strict=True)]
             off = [False] * n
         else:

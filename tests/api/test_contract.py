@@ -75,6 +75,27 @@ def test_typed_client_end_to_end_within_the_contract(checked):
     assert seen["requests"] >= 15 and seen["responses"] == seen["requests"]
 
 
+def test_pv_peak_and_spike_margin_within_the_contract(checked):
+    env, seen = checked
+    admin = ControllerClient(env.client, env.admin)
+    f1 = ControllerClient(env.client, env.tokens["f1_write"])
+    cfg = FeederCreate.model_validate(feeder_config("f1") | {"pv_spike_margin_kw_per_kwp": 0.12})
+    assert admin.register_feeder(cfg).pv_spike_margin_kw_per_kwp == 0.12
+    f1.put_prices("f1", DAY, PRICES)
+    body = control_body(8)
+    body["pv_forecasts"][0]["p_peak_kw"] = [
+        min(x + 3.0 * (x > 0), 60.0) for x in body["pv_forecasts"][0]["p_kw"]
+    ]
+    ans = f1.control("f1", ControlRequestCreate.model_validate(body))
+    assert ans.plan.start_step == 48
+    bad = control_body(9)
+    bad["pv_forecasts"][1]["p_peak_kw"] = [0.0] * 90
+    with pytest.raises(InvalidRequestError) as err:
+        f1.control("f1", ControlRequestCreate.model_validate(bad))
+    assert err.value.issues[0].pointer.startswith("#/pv_forecasts/1/p_peak_kw")
+    assert seen["requests"] >= 4 and seen["responses"] == seen["requests"]
+
+
 def test_client_retries_connection_errors_then_wraps_them():
     attempts = []
 
