@@ -221,6 +221,14 @@ def simulate(
             "(controller mode feeder_heads)."
         ),
     ] = None,
+    plan_pv: Annotated[
+        str,
+        typer.Option(
+            help="PV the controller plans eq. (1) and the grid limits against: mean (the step means), peak "
+            "(each step's largest minute; the step-mean forecasts of mpc/day_ahead use the spike margin "
+            "instead) or margin (step mean + the spike margin derived from the year, docs/controller.md)."
+        ),
+    ] = "mean",
 ) -> None:
     """Run the plant against the controller in closed loop (over HTTP, or in-process)."""
     run_simulation(
@@ -247,6 +255,7 @@ def simulate(
             pv_minute_model=pv_minute_model,
             controller_mode=controller_mode,
             p_min_head_kw=p_min_head_kw,
+            plan_pv=plan_pv,
         )
     )
 
@@ -277,6 +286,7 @@ class SimulateOptions:
     pv_minute_model: str = DEFAULT_PV_MINUTE_MODEL
     controller_mode: str = "transformer"
     p_min_head_kw: str | None = None
+    plan_pv: str = "mean"
 
 
 def _head_limits(text: str | None) -> tuple[float, ...]:
@@ -346,6 +356,7 @@ def run_simulation(o: SimulateOptions) -> None:
             feeder_id=o.feeder_id or f"sim-{o.mode.replace('_', '-')}-{secrets.token_hex(3)}",
             controller_mode=o.controller_mode,
             p_min_head_kw=_head_limits(o.p_min_head_kw),
+            plan_pv=o.plan_pv,
         )
     except (PlantSimError, ValueError, OSError) as exc:
         raise _fail(str(exc)) from None
@@ -373,6 +384,8 @@ def run_simulation(o: SimulateOptions) -> None:
             raise _fail(str(exc)) from None
     summary = summarise(result, feeder.has_ewh)
     summary["controller"] = o.controller_url or "in-process"
+    summary["plan_pv"] = o.plan_pv
+    summary["pv_spike_margin_kw_per_kwp"] = loop.pv_spike_margin_kw_per_kwp
     if o.out is not None:
         write_results(result, summary, o.out)
     if o.json_out:

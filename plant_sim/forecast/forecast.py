@@ -250,6 +250,46 @@ def step_means(x_1min: np.ndarray, dt_min: int = 10) -> np.ndarray:
     return arr.reshape((n, dt_min, *arr.shape[1:])).mean(axis=1)
 
 
+def step_maxima(x_1min: np.ndarray, dt_min: int = 10) -> np.ndarray:
+    """Maxima over consecutive ``dt_min``-minute steps along the first axis.
+
+    Parameters
+    ----------
+    x_1min : 1-min values of one day, shape (1440, ...) [any unit].
+    dt_min : step length [min], divides 1440.
+
+    Returns
+    -------
+    numpy.ndarray
+        Step maxima, shape (1440 // dt_min, ...) [same unit].
+    """
+    arr = _as_day(x_1min, "x_1min")
+    n = MINUTES_PER_DAY // dt_min
+    return arr.reshape((n, dt_min, *arr.shape[1:])).max(axis=1)
+
+
+def pv_perfect_peak(
+    actual_p_kw_1min: np.ndarray, issue_step: int = 0, params: ForecastParams = DEFAULT_FORECAST_PARAMS
+) -> np.ndarray:
+    """Perfect PV peak: the actual largest minute of each 10-min step from ``issue_step`` to midnight.
+
+    The companion of :func:`pv_perfect_forecast` (>= it at every step).
+
+    Parameters
+    ----------
+    actual_p_kw_1min : measured PV power of one day, shape (1440,) or (1440, m) [kW].
+    issue_step : first step, 0 .. steps_per_day-1.
+    params : model parameters (``dt_min`` only).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (steps_per_day - issue_step, ...) [kW], negative measurements set to zero.
+    """
+    _check_issue_step(issue_step, params)
+    return np.maximum(step_maxima(actual_p_kw_1min, params.dt_min), 0.0)[issue_step:]
+
+
 def smooth_pv(actual_p_kw_1min: np.ndarray, params: ForecastParams = DEFAULT_FORECAST_PARAMS) -> np.ndarray:
     """Smoothed measured PV curve that the forecast errors multiply.
 

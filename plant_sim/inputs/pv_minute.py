@@ -721,6 +721,38 @@ def _ten_minute_excess(x: np.ndarray) -> np.ndarray:
     return ex.reshape(-1, MINUTES_PER_DAY // 10).max(axis=1)
 
 
+#: Quantile of the step spikes that :func:`spike_margin_kw_per_kwp` returns by default [-].
+SPIKE_MARGIN_QUANTILE = 0.99
+
+
+def spike_margin_kw_per_kwp(
+    pv_min_kw_per_kwp: np.ndarray, quantile: float = SPIKE_MARGIN_QUANTILE, step_min: int = 10
+) -> float:
+    """A spike margin from minute PV: a quantile of (largest minute - mean) per step, at steps with PV.
+
+    Every column (bus) and every ``step_min``-minute step (aligned to midnight) whose mean is positive
+    gives one spike ``max - mean`` [kW/kWp]; the ``quantile`` of all of them is returned (0 without a step
+    with PV). ``mean + margin x kWp`` then bounds the step's largest minute at that share of the steps.
+
+    Parameters
+    ----------
+    pv_min_kw_per_kwp : minute PV per kWp, whole steps, shape (T,) or (T, n_bus) [kW/kWp].
+    quantile : in [0, 1] [-].
+    step_min : controller step [min], divides T.
+    """
+    x = np.asarray(pv_min_kw_per_kwp, dtype=np.float64)
+    x = x.reshape(x.shape[0], -1)
+    if x.shape[0] == 0 or x.shape[0] % step_min:
+        raise ValueError(f"pv_min_kw_per_kwp must have a multiple of {step_min} rows, got {x.shape[0]}")
+    if not 0.0 <= quantile <= 1.0:
+        raise ValueError(f"quantile must be in [0, 1], got {quantile}")
+    steps = x.reshape(-1, step_min, x.shape[1])
+    mean = steps.mean(axis=1)
+    spike = steps.max(axis=1) - mean
+    with_pv = spike[mean > 0.0]
+    return float(np.quantile(with_pv, quantile)) if with_pv.size else 0.0
+
+
 def minute_stats(pv_min_kw_per_kwp: np.ndarray, bus: int = 0, ac_limit_kw_per_kwp: float = 1.0) -> dict:
     """Minute-variability statistics of one bus and of the feeder mean.
 

@@ -43,9 +43,16 @@ from api.client import (
     TransportError,
 )
 from plant_sim.devices.ewh import EwhParams, draw_kwh_1min, draw_kwh_per_step, initial_soc_kwh
-from plant_sim.forecast.forecast import ForecastParams, load_forecast, pv_forecast, pv_perfect_forecast
+from plant_sim.forecast.forecast import (
+    ForecastParams,
+    load_forecast,
+    pv_forecast,
+    pv_perfect_forecast,
+    pv_perfect_peak,
+)
 from plant_sim.grid.feeder import Feeder
 from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.inputs.pv_minute import spike_margin_kw_per_kwp
 from plant_sim.inputs.reference_data import ReferenceYear
 from plant_sim.loop.guard import GuardParams
 from plant_sim.loop.plant import PlantConfig, PlantMinutes, run_block
@@ -68,6 +75,8 @@ from plant_sim.timebase import (
 )
 
 MODES = ("perfect", "day_ahead", "mpc", "no_dr")
+#: What PV eq. (1) and the grid rows are planned against (``Scenario.plan_pv``).
+PLAN_PV = ("mean", "peak", "margin")
 ControllerModeName = Literal["transformer", "feeder_heads", "voltage"]
 
 
@@ -97,6 +106,14 @@ class Scenario:
         every bus); the feeder-aware modes register the feeder's network and each group's buses.
     p_min_head_kw : backflow limit of each outgoing feeder head in feeder order [kW] (mode
         ``feeder_heads``; each head's peak limit is ``p_max_kw``).
+    plan_pv : what PV the controller plans eq. (1) and the grid rows against, one of :data:`PLAN_PV`:
+        ``mean`` (the forecast's step means only), ``peak`` (each request's PV forecast carries the step's
+        largest minute, ``p_peak_kw``, where the forecast has minutes: the actual ones in mode ``perfect``;
+        the step-mean forecasts of ``mpc`` and ``day_ahead`` have none, so the feeder is registered with
+        the spike margin instead) or ``margin`` (the feeder is registered with the spike margin
+        ``pv_spike_margin_kw_per_kwp``, the service adds it at the steps with PV).
+    pv_spike_margin_kw_per_kwp : the spike margin [kW/kWp]; ``None``: derived from the year's minute PV
+        (:func:`~plant_sim.inputs.pv_minute.spike_margin_kw_per_kwp`, the p99 over buses and steps with PV).
     """
 
     mode: str = "mpc"
@@ -118,6 +135,8 @@ class Scenario:
     feeder_id: str = "reference"
     controller_mode: str = "transformer"
     p_min_head_kw: tuple[float, ...] = ()
+    plan_pv: str = "mean"
+    pv_spike_margin_kw_per_kwp: float | None = None
     forecast: ForecastParams = field(default_factory=ForecastParams)
     ewh: EwhParams = field(default_factory=EwhParams)
     guard_params: GuardParams = field(default_factory=GuardParams)
@@ -140,6 +159,11 @@ class Scenario:
             problems.append(
                 f"controller_mode must be one of {list(CONTROLLER_MODES)}, got {self.controller_mode!r}"
             )
+        if self.plan_pv not in PLAN_PV:
+            problems.append(f"plan_pv must be one of {list(PLAN_PV)}, got {self.plan_pv!r}")
+        margin = self.pv_spike_margin_kw_per_kwp
+        if margin is not None and not (np.isfinite(margin) and 0.0 <= margin <= 1.0):
+            problems.append(f"pv_spike_margin_kw_per_kwp must be in [0, 1], got {margin!r}")
         if self.controller_mode == "feeder_heads" and not self.p_min_head_kw:
             problems.append("controller_mode feeder_heads needs p_min_head_kw (one limit per feeder head)")
         if problems:
@@ -244,6 +268,15 @@ class ClosedLoop:
         self.draw_day_kwh = draw_kwh_1min(year.hot_water_profile, self.demand_kwh_day)  # (1440, n)
         self.draw_step_kwh = draw_kwh_per_step(year.hot_water_profile, self.demand_kwh_day, STEP_MIN)
         self._plan_cache: tuple | None = None
+        # the spike margin registered with the feeder (0: the controller plans on the step means)
+        self.peak_from_minutes = sc.plan_pv == "peak" and sc.mode in ("perfect", "no_dr")
+        self.pv_spike_margin_kw_per_kwp = 0.0
+        if sc.plan_pv == "margin" or (sc.plan_pv == "peak" and not self.peak_from_minutes):
+            self.pv_spike_margin_kw_per_kwp = (
+                sc.pv_spike_margin_kw_per_kwp
+                if sc.pv_spike_margin_kw_per_kwp is not None
+                else spike_margin_kw_per_kwp(cast(np.ndarray, year.pv_bus_p_kw_per_kwp))
+            )
 
     # ----------------------------------------------------------------------------------------- feeder
     def feeder_config(self) -> FeederCreate:
@@ -287,6 +320,7 @@ class ClosedLoop:
             controller_mode=cast(ControllerModeName, sc.controller_mode),
             network=network_config(self.feeder, self.year.p_load_kw.mean(axis=0)) if aware else None,
             feeder_heads=heads,
+            pv_spike_margin_kw_per_kwp=self.pv_spike_margin_kw_per_kwp,
         )
 
     # ------------------------------------------------------------------------------------------- run
@@ -316,6 +350,10 @@ class ClosedLoop:
         else:  # no_dr: the controller ignores PV; send the perfect curve for the record
             fc = pv_perfect_forecast(actual, step, sc.forecast)
         fc = np.asarray(fc).reshape(STEPS_PER_DAY - step, -1)
+        peak = None
+        if self.peak_from_minutes:  # the actual largest minute of each step (>= the step mean sent)
+            peak = np.asarray(pv_perfect_peak(actual, step, sc.forecast)).reshape(fc.shape)
+            peak = np.minimum(peak, np.maximum(group_kwp[None, :], fc))  # the service's bound
         load_fc = load_forecast(year.p_load_kw[sl].sum(axis=1), step, sc.seed, d, sc.forecast)
         start = local_datetime(year.day_start[d], year.utc_offset_min) + dt.timedelta(hours=hour)
         draws = [
@@ -332,7 +370,11 @@ class ClosedLoop:
                 for g, m in enumerate(self.ewh_groups)
             ],
             pv_forecasts=[
-                PvForecast(group_id=f"pv-{s + 1}", p_kw=[float(x) for x in fc[:, s]])
+                PvForecast(
+                    group_id=f"pv-{s + 1}",
+                    p_kw=[float(x) for x in fc[:, s]],
+                    p_peak_kw=None if peak is None else [float(x) for x in peak[:, s]],
+                )
                 for s in range(fc.shape[1])
             ],
             p_load_forecast_kw=[float(x) for x in load_fc],
