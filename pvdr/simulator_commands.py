@@ -221,6 +221,13 @@ def simulate(
             "(controller mode feeder_heads)."
         ),
     ] = None,
+    guard_limit: Annotated[
+        str | None,
+        typer.Option(
+            help="What the real-time guard keeps within its limit: transformer, feeder_heads or voltage "
+            "(default: the controller mode's; docs/closed_loop.md)."
+        ),
+    ] = None,
 ) -> None:
     """Run the plant against the controller in closed loop (over HTTP, or in-process)."""
     run_simulation(
@@ -247,6 +254,7 @@ def simulate(
             pv_minute_model=pv_minute_model,
             controller_mode=controller_mode,
             p_min_head_kw=p_min_head_kw,
+            guard_limit=guard_limit,
         )
     )
 
@@ -277,6 +285,7 @@ class SimulateOptions:
     pv_minute_model: str = DEFAULT_PV_MINUTE_MODEL
     controller_mode: str = "transformer"
     p_min_head_kw: str | None = None
+    guard_limit: str | None = None
 
 
 def _head_limits(text: str | None) -> tuple[float, ...]:
@@ -346,6 +355,7 @@ def run_simulation(o: SimulateOptions) -> None:
             feeder_id=o.feeder_id or f"sim-{o.mode.replace('_', '-')}-{secrets.token_hex(3)}",
             controller_mode=o.controller_mode,
             p_min_head_kw=_head_limits(o.p_min_head_kw),
+            guard_limit=o.guard_limit,
         )
     except (PlantSimError, ValueError, OSError) as exc:
         raise _fail(str(exc)) from None

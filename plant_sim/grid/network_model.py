@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from controller.linear_voltage import voltage_sensitivity
 from controller.network import RadialNetwork
 from plant_sim.grid.feeder import Feeder
 
@@ -56,3 +57,27 @@ def injection_kw(p_load_kw: np.ndarray) -> np.ndarray:
         ``-p_load_kw`` [kW] or [kvar], same shape.
     """
     return -np.asarray(p_load_kw, dtype=float)
+
+
+def bus_feeder(feeder: Feeder) -> np.ndarray:
+    """Outgoing feeder of each load bus, numbered as the controller numbers the feeder heads
+    (:attr:`controller.network.RadialNetwork.head_bus_ids` order), shape (n_load_bus,) int64."""
+    network = network_from_feeder(feeder)
+    row = {int(b): i for i, b in enumerate(network.bus_ids.tolist())}
+    return np.array([network.feeder_of_bus[row[int(b)]] for b in feeder.load_bus_ids], dtype=np.int64)
+
+
+def rise_sensitivity_pu_per_kw(feeder: Feeder, v_rise_limit_pu: float) -> np.ndarray:
+    """LinDistFlow rise at each load bus per kW injected at each load bus, shape (n_load_bus, n_load_bus)
+    [p.u./kW] (rows: the bus whose rise, columns: the injection; both in ``feeder.load_bus_ids`` order).
+
+    Linearised at the voltage of a bus at the limit, ``v_slack_pu + v_rise_limit_pu``: the local slope
+    ``dv/dp = R [ohm] * 1e3 / v_nom_v**2 / v`` where the real-time guard acts
+    (:func:`controller.linear_voltage.voltage_sensitivity`).
+    """
+    network = network_from_feeder(feeder)
+    sens = voltage_sensitivity(
+        network, feeder.load_bus_ids, v_lin_pu=float(feeder.v_slack_pu) + float(v_rise_limit_pu)
+    )
+    cols = network.injection_columns(feeder.load_bus_ids)
+    return np.asarray(sens.r_pu_per_kw[:, cols], dtype=float)

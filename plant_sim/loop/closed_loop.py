@@ -45,10 +45,11 @@ from api.client import (
 from plant_sim.devices.ewh import EwhParams, draw_kwh_1min, draw_kwh_per_step, initial_soc_kwh
 from plant_sim.forecast.forecast import ForecastParams, load_forecast, pv_forecast, pv_perfect_forecast
 from plant_sim.grid.feeder import Feeder
+from plant_sim.grid.network_model import bus_feeder, rise_sensitivity_pu_per_kw
 from plant_sim.grid.powerflow import PowerFlowEngine
 from plant_sim.inputs.reference_data import ReferenceYear
-from plant_sim.loop.guard import GuardParams
-from plant_sim.loop.plant import PlantConfig, PlantMinutes, run_block
+from plant_sim.loop.guard import GUARD_LIMITS, GuardParams
+from plant_sim.loop.plant import V_RISE_LIMIT_PU, PlantConfig, PlantMinutes, run_block
 from plant_sim.loop.registration import (
     CONTROLLER_MODES,
     feeder_head_limits,
@@ -96,7 +97,11 @@ class Scenario:
         outgoing feeder head too, limits ``p_min_head_kw``) or ``voltage`` (linearised voltage-rise rows at
         every bus); the feeder-aware modes register the feeder's network and each group's buses.
     p_min_head_kw : backflow limit of each outgoing feeder head in feeder order [kW] (mode
-        ``feeder_heads``; each head's peak limit is ``p_max_kw``).
+        ``feeder_heads``; each head's peak limit is ``p_max_kw``; the ``feeder_heads`` guard's limits).
+    guard_limit : what the real-time guard keeps within its limit, one of
+        :data:`~plant_sim.loop.guard.GUARD_LIMITS`; ``None`` (default) follows ``controller_mode``
+        (``transformer`` -> ``transformer``, ``feeder_heads`` -> ``feeder_heads``, ``voltage`` ->
+        ``voltage``). After construction it holds the resolved name.
     """
 
     mode: str = "mpc"
@@ -118,6 +123,7 @@ class Scenario:
     feeder_id: str = "reference"
     controller_mode: str = "transformer"
     p_min_head_kw: tuple[float, ...] = ()
+    guard_limit: str | None = None
     forecast: ForecastParams = field(default_factory=ForecastParams)
     ewh: EwhParams = field(default_factory=EwhParams)
     guard_params: GuardParams = field(default_factory=GuardParams)
@@ -142,6 +148,12 @@ class Scenario:
             )
         if self.controller_mode == "feeder_heads" and not self.p_min_head_kw:
             problems.append("controller_mode feeder_heads needs p_min_head_kw (one limit per feeder head)")
+        if self.guard_limit is None and self.controller_mode in GUARD_LIMITS:
+            object.__setattr__(self, "guard_limit", self.controller_mode)
+        if self.guard_limit not in GUARD_LIMITS:
+            problems.append(f"guard_limit must be one of {list(GUARD_LIMITS)}, got {self.guard_limit!r}")
+        if self.guard_limit == "feeder_heads" and not self.p_min_head_kw:
+            problems.append("guard_limit feeder_heads needs p_min_head_kw (one limit per feeder head)")
         if problems:
             raise ValueError("; ".join(problems))
 
@@ -174,6 +186,7 @@ class LoopResult:
     group_soc_kwh : (T+1, G) SoC per EWH group [kWh].
     missed_hours, fallback_hours, control_hours : counts [-]; solve_seconds, http_seconds,
     powerflow_seconds, wall_seconds : timings [s].
+    bus_feeder : (n,) outgoing feeder of each load bus (:func:`plant_sim.grid.network_model.bus_feeder`).
     """
 
     scenario: Scenario
@@ -196,6 +209,24 @@ class LoopResult:
     powerflow_seconds: float
     wall_seconds: float
     decision_sources: dict[str, int]
+    bus_feeder: np.ndarray | None = None
+
+
+def _guard_limit_config(feeder: Feeder, sc: Scenario) -> dict:
+    """The :class:`PlantConfig` fields of ``sc.guard_limit``: the feeder heads' limits and each load bus's
+    feeder, or the LinDistFlow rise sensitivities of the load buses."""
+    if sc.guard_limit == "feeder_heads":
+        return {
+            "guard_limit": "feeder_heads",
+            "p_min_head_kw": sc.p_min_head_kw,
+            "bus_feeder": bus_feeder(feeder),
+        }
+    if sc.guard_limit == "voltage":
+        return {
+            "guard_limit": "voltage",
+            "v_sens_pu_per_kw": rise_sensitivity_pu_per_kw(feeder, V_RISE_LIMIT_PU),
+        }
+    return {}
 
 
 class ClosedLoop:
@@ -238,6 +269,7 @@ class ClosedLoop:
             guard=sc.guard,
             guard_params=sc.guard_params,
             bus_distance_km=feeder.path_length_km(),
+            **_guard_limit_config(feeder, sc),
         )
         self.engine = PowerFlowEngine(feeder)
         self.soc0 = initial_soc_kwh(cap, sc.seed, sc.ewh.soc_init_low_frac, sc.ewh.soc_init_high_frac)
@@ -476,4 +508,5 @@ class ClosedLoop:
             powerflow_seconds=pf_s,
             wall_seconds=time.perf_counter() - t_wall,
             decision_sources=sources,
+            bus_feeder=bus_feeder(self.feeder),
         )

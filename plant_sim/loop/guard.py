@@ -26,8 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Orders in which the guard picks heaters.
+#: Orders in which the transformer guard picks heaters.
 GUARD_ORDERS = ("emptiest", "farthest")
+#: The quantity the guard keeps within its limit (module docstring).
+GUARD_LIMITS = ("transformer", "feeder_heads", "voltage")
 #: Heaters are added until their estimated effect covers the deficit by this share more [-], so that
 #: the exact power flow (which the estimate approximates to about 1 %) rarely leaves a rest for PV.
 COVER_MARGIN = 0.05
@@ -44,8 +46,9 @@ class GuardParams:
     release_margin_kw : a guard heater is released only if the transformer power without it stays this
         far above ``p_min_kw`` [kW] (default: one reference heater, 4.5 kW).
     order : ``"emptiest"`` (lowest SoC share first) or ``"farthest"`` (farthest from the busbar first).
-    tol_kw : the guard acts when the transformer power is below ``p_min_kw - tol_kw`` and brings it back
-        to within ``tol_kw`` [kW].
+    tol_kw : the guard acts when the transformer power (or a feeder head's power) is below its limit
+        minus ``tol_kw`` and brings it back to within ``tol_kw`` [kW].
+    v_tol_pu : the voltage guard keeps every bus's rise at or below ``v_rise_limit_pu - v_tol_pu`` [p.u.].
     """
 
     heaters_first: bool = True
@@ -53,6 +56,7 @@ class GuardParams:
     release_margin_kw: float = 4.5
     order: str = "farthest"
     tol_kw: float = 0.01
+    v_tol_pu: float = 1e-4
 
     def __post_init__(self) -> None:
         problems = []
@@ -64,6 +68,8 @@ class GuardParams:
             problems.append(f"release_margin_kw must be >= 0, got {self.release_margin_kw!r}")
         if not (np.isfinite(self.tol_kw) and self.tol_kw > 0):
             problems.append(f"tol_kw must be > 0, got {self.tol_kw!r}")
+        if not (np.isfinite(self.v_tol_pu) and 0 < self.v_tol_pu < 0.01):
+            problems.append(f"v_tol_pu must be in (0, 0.01), got {self.v_tol_pu!r}")
         if problems:
             raise ValueError("; ".join(problems))
 
@@ -186,3 +192,201 @@ def load_sensitivity(p_transformer_kw: np.ndarray, p_loss_kw: np.ndarray) -> np.
         2.0 * np.asarray(p_loss_kw, dtype=float), p_net, out=np.zeros_like(p_net), where=np.abs(p_net) > 1e-6
     )
     return np.clip(k, 0.5, 1.5)
+
+
+# ------------------------------------------------------------------------------- the network guard's rows
+@dataclass(frozen=True, eq=False)
+class GuardRows:
+    """The linear rows a ``feeder_heads`` or ``voltage`` guard keeps non-negative.
+
+    Row k's margin is how far its quantity is inside the guard's target (``>= 0``: within): for
+    ``feeder_heads`` a feeder head's power minus its ``p_min_head_kw`` [kW], for ``voltage``
+    ``v_rise_limit_pu - v_tol_pu`` minus a bus's rise over the busbar [p.u.]. One more kW of load at bus j
+    (a heater switched on, PV shed) raises margin k by ``sens[k, j]``.
+
+    Attributes
+    ----------
+    sens : d margin / d load, shape (K, n) [kW/kW] or [p.u./kW], >= 0.
+    act_below : the guard acts on a row whose margin is below this (``-tol_kw`` for a head, 0 for a rise).
+    shed_cover : the PV shed covers a row's deficit by this share more [-] (0 where the rows are exact).
+    tie_distance : heaters of equal sensitivity: farther from the busbar first (then emptiest), else
+        emptiest first.
+    """
+
+    sens: np.ndarray
+    act_below: float
+    shed_cover: float
+    tie_distance: bool
+
+    @property
+    def n_rows(self) -> int:
+        return int(self.sens.shape[0])
+
+
+def head_rows(bus_feeder: np.ndarray, tol_kw: float) -> GuardRows:
+    """The rows of a ``feeder_heads`` guard: one per outgoing feeder, its buses' load at 1 kW/kW.
+
+    Parameters
+    ----------
+    bus_feeder : outgoing feeder (0, 1, ...) of each load bus, shape (n,).
+    tol_kw : :attr:`GuardParams.tol_kw` [kW].
+    """
+    f = np.asarray(bus_feeder, dtype=np.int64)
+    sens = (np.arange(int(f.max()) + 1)[:, None] == f[None, :]).astype(float)
+    return GuardRows(sens=sens, act_below=-float(tol_kw), shed_cover=0.0, tie_distance=True)
+
+
+def voltage_rows(v_sens_pu_per_kw: np.ndarray) -> GuardRows:
+    """The rows of a ``voltage`` guard: one per load bus, the LinDistFlow sensitivities ``R`` [p.u./kW].
+
+    Parameters
+    ----------
+    v_sens_pu_per_kw : rise at each load bus (rows) per kW injected at each load bus (columns), shape
+        (n, n) [p.u./kW] (:func:`plant_sim.grid.network_model.rise_sensitivity_pu_per_kw`).
+    """
+    sens = np.asarray(v_sens_pu_per_kw, dtype=float)
+    return GuardRows(sens=sens, act_below=0.0, shed_cover=COVER_MARGIN, tie_distance=False)
+
+
+def sensitivity_order(sens: np.ndarray, share: np.ndarray, distance_km: np.ndarray | None) -> np.ndarray:
+    """Indices by descending ``sens``; ties: farther first (if ``distance_km`` is given), then lowest
+    ``share``, shape (n,).
+
+    Parameters
+    ----------
+    sens : sensitivity of the worst row to each bus's load, shape (n,) [kW/kW] or [p.u./kW].
+    share : heater SoC as a share of its capacity, shape (n,) [-].
+    distance_km : cable distance of each bus from the busbar, shape (n,) [km], or ``None``.
+    """
+    if distance_km is None:
+        return np.lexsort((share, -sens))
+    return np.lexsort((share, -distance_km, -sens))
+
+
+def switch_on_rows(
+    margin: np.ndarray,
+    rows: GuardRows,
+    candidate: np.ndarray,
+    absorb_kw: np.ndarray,
+    share: np.ndarray,
+    distance_km: np.ndarray,
+) -> np.ndarray:
+    """Heaters to switch on so that every violated row's estimated margin is covered, shape (n,) [bool].
+
+    Takes the worst row (lowest margin below ``rows.act_below``), adds candidates in
+    :func:`sensitivity_order` of that row until ``sens * absorb_kw`` covers its deficit by
+    :data:`COVER_MARGIN` more, updates every row's margin by the heaters' estimated effect and goes on
+    with the next worst violated row; a row no candidate affects is left (PV covers it).
+
+    Parameters
+    ----------
+    margin : estimated margin of each row this minute, shape (K,) [kW] or [p.u.].
+    rows : the guard's rows.
+    candidate : heaters that may be switched on (off, present, not full), shape (n,) [bool].
+    absorb_kw : what each would take this minute, shape (n,) [kW].
+    share : heater SoC as a share of its capacity, shape (n,) [-].
+    distance_km : cable distance of each bus from the busbar, shape (n,) [km].
+    """
+    margin = np.asarray(margin, dtype=float).copy()
+    pick = np.zeros(candidate.shape, dtype=bool)
+    free = candidate & (absorb_kw > 0.0)
+    hopeless = np.zeros(margin.shape, dtype=bool)
+    distance = distance_km if rows.tie_distance else None
+    for _ in range(2 * rows.n_rows):  # a row is picked at most twice (then covered or hopeless)
+        viol = (margin < rows.act_below) & ~hopeless
+        if not viol.any() or not free.any():
+            break
+        k = int(np.flatnonzero(viol)[np.argmin(margin[viol])])
+        s = rows.sens[k]
+        if not np.any(free & (s > 0.0)):
+            hopeless[k] = True
+            continue
+        need = -margin[k] * (1.0 + COVER_MARGIN)
+        got = 0.0
+        for i in sensitivity_order(s, share, distance):
+            if not free[i] or s[i] <= 0.0:
+                continue
+            pick[i], free[i] = True, False
+            got += s[i] * absorb_kw[i]
+            margin += rows.sens[:, i] * absorb_kw[i]
+            if got >= need:
+                break
+    return pick
+
+
+def release_rows(
+    margin: np.ndarray,
+    rows: GuardRows,
+    held: np.ndarray,
+    held_min: np.ndarray,
+    p_kw: np.ndarray,
+    soc_kwh: np.ndarray,
+    capacity_kwh: np.ndarray,
+    params: GuardParams,
+) -> np.ndarray:
+    """At most one guard heater to release this minute, shape (n,) [bool].
+
+    The fullest heater held for at least ``min_on_min`` is released if every row it affects keeps, without
+    it, a margin of what ``release_margin_kw`` more at its bus would cause (a head: ``release_margin_kw``;
+    a bus's rise: the rise one reference heater at the heater's bus causes there).
+
+    Parameters
+    ----------
+    margin : margin of each row with the held heaters on, shape (K,) [kW] or [p.u.].
+    rows : the guard's rows.
+    held, held_min, p_kw, soc_kwh, capacity_kwh, params : as :func:`release`.
+    """
+    out = np.zeros(held.shape, dtype=bool)
+    ready = np.flatnonzero(held & (held_min >= params.min_on_min))
+    if ready.size == 0:
+        return out
+    share = np.divide(
+        soc_kwh[ready], capacity_kwh[ready], out=np.ones(ready.size), where=capacity_kwh[ready] > 0
+    )
+    i = int(ready[np.argmax(share)])
+    s = rows.sens[:, i]
+    hit = s > 0.0
+    if np.all(margin[hit] - s[hit] * (p_kw[i] + params.release_margin_kw) >= 0.0):
+        out[i] = True
+    return out
+
+
+def shed_rows(margin: np.ndarray, rows: GuardRows, pv_kw: np.ndarray) -> np.ndarray:
+    """PV to shed so that every violated row's estimated margin is covered, shape (n,) [kW].
+
+    Takes the worst violated row and sheds from the PV units most sensitive to it first; units of equal
+    sensitivity give the same share of their output (for a feeder head: every unit of that feeder in
+    proportion to its output). The shed covers the deficit by ``rows.shed_cover`` more; the next worst
+    violated row follows with the margins updated. A row no unit with output affects is left.
+
+    Parameters
+    ----------
+    margin : margin of each row, shape (K,) [kW] or [p.u.].
+    rows : the guard's rows.
+    pv_kw : each unit's output this minute, shape (n,) [kW].
+    """
+    margin = np.asarray(margin, dtype=float).copy()
+    left = np.asarray(pv_kw, dtype=float).copy()
+    hopeless = np.zeros(margin.shape, dtype=bool)
+    for _ in range(2 * rows.n_rows):  # a row is picked at most twice (then covered or hopeless)
+        viol = (margin < rows.act_below) & ~hopeless
+        if not viol.any():
+            break
+        k = int(np.flatnonzero(viol)[np.argmin(margin[viol])])
+        s = rows.sens[k]
+        units = (left > 0.0) & (s > 0.0)
+        if not units.any():
+            hopeless[k] = True
+            continue
+        need = -margin[k] * (1.0 + rows.shed_cover)
+        for level in np.unique(s[units])[::-1]:
+            tier = units & (s == level)
+            effect = level * left[tier].sum()
+            frac = min(1.0, need / effect)
+            take = left[tier] * frac
+            left[tier] -= take
+            margin += rows.sens[:, tier] @ take
+            need -= level * take.sum()
+            if frac < 1.0:
+                break
+    return np.asarray(pv_kw, dtype=float) - left
