@@ -197,34 +197,51 @@ def load_sensitivity(p_transformer_kw: np.ndarray, p_loss_kw: np.ndarray) -> np.
 # ------------------------------------------------------------------------------- the network guard's rows
 @dataclass(frozen=True, eq=False)
 class GuardRows:
-    """The linear rows a ``feeder_heads`` or ``voltage`` guard keeps non-negative.
+    """The linear rows a ``feeder_heads`` or ``voltage`` guard keeps non-negative, all in kW.
 
-    Row k's margin is how far its quantity is inside the guard's target (``>= 0``: within): for
-    ``feeder_heads`` a feeder head's power minus its ``p_min_head_kw`` [kW], for ``voltage``
-    ``v_rise_limit_pu - v_tol_pu`` minus a bus's rise over the busbar [p.u.]. One more kW of load at bus j
-    (a heater switched on, PV shed) raises margin k by ``sens[k, j]``.
+    Row k's margin is how far its quantity is inside the guard's target, expressed as load at one bus
+    [kW] (``>= 0``: within). A feeder head's row: its power minus its ``p_min_head_kw``. A bus's rise row:
+    ``(v_rise_limit_pu - v_tol_pu - rise) / R[k, k]``, the load at that bus that would bring its rise to the
+    target. The last row is the transformer's: ``p_transformer_kw - p_min_kw``. One more kW of load at
+    bus j (a heater switched on, PV shed) raises margin k by about ``sens[k, j]`` (heads: exactly; rises:
+    the LinDistFlow estimate ``R[k, j] / R[k, k]``; transformer: 1, the losses left out).
 
     Attributes
     ----------
-    sens : d margin / d load, shape (K, n) [kW/kW] or [p.u./kW], >= 0.
-    act_below : the guard acts on a row whose margin is below this (``-tol_kw`` for a head, 0 for a rise).
-    shed_cover : the PV shed covers a row's deficit by this share more [-] (0 where the rows are exact).
-    tie_distance : heaters of equal sensitivity: farther from the busbar first (then emptiest), else
-        emptiest first.
+    sens : d margin / d load, shape (K, n) [kW/kW], in [0, 1].
+    act_below : the guard acts on row k when its margin is below ``act_below[k]`` (``-tol_kw`` for a head
+        and the transformer, 0 for a rise, whose target already lies ``v_tol_pu`` inside the limit),
+        shape (K,) [kW].
+    shed_cover : the PV shed covers row k's deficit by ``shed_cover[k]`` more, shape (K,) [-] (0 where the
+        row is exact or the losses shrink a shed's effect only slightly).
+    tie_distance : heaters of equal sensitivity to row k: farther from the busbar first, then emptiest
+        (``True``), or emptiest first, shape (K,) [bool].
     """
 
     sens: np.ndarray
-    act_below: float
-    shed_cover: float
-    tie_distance: bool
+    act_below: np.ndarray
+    shed_cover: np.ndarray
+    tie_distance: np.ndarray
 
     @property
     def n_rows(self) -> int:
         return int(self.sens.shape[0])
 
 
+def _with_transformer(sens: np.ndarray, act_below: float, shed_cover: float, tie: bool, tol_kw: float):
+    """``sens`` (K, n) and the row settings, with the transformer's row appended."""
+    n_rows, n = sens.shape
+    return GuardRows(
+        sens=np.vstack([sens, np.ones((1, n))]),
+        act_below=np.append(np.full(n_rows, act_below), -float(tol_kw)),
+        shed_cover=np.append(np.full(n_rows, shed_cover), 0.0),
+        tie_distance=np.append(np.full(n_rows, tie), True),
+    )
+
+
 def head_rows(bus_feeder: np.ndarray, tol_kw: float) -> GuardRows:
-    """The rows of a ``feeder_heads`` guard: one per outgoing feeder, its buses' load at 1 kW/kW.
+    """The rows of a ``feeder_heads`` guard: one per outgoing feeder (its buses' load at 1 kW/kW), then
+    the transformer's.
 
     Parameters
     ----------
@@ -233,19 +250,21 @@ def head_rows(bus_feeder: np.ndarray, tol_kw: float) -> GuardRows:
     """
     f = np.asarray(bus_feeder, dtype=np.int64)
     sens = (np.arange(int(f.max()) + 1)[:, None] == f[None, :]).astype(float)
-    return GuardRows(sens=sens, act_below=-float(tol_kw), shed_cover=0.0, tie_distance=True)
+    return _with_transformer(sens, -float(tol_kw), 0.0, True, tol_kw)
 
 
-def voltage_rows(v_sens_pu_per_kw: np.ndarray) -> GuardRows:
-    """The rows of a ``voltage`` guard: one per load bus, the LinDistFlow sensitivities ``R`` [p.u./kW].
+def voltage_rows(v_sens_pu_per_kw: np.ndarray, tol_kw: float) -> GuardRows:
+    """The rows of a ``voltage`` guard: one per load bus (``R[k, :] / R[k, k]``), then the transformer's.
 
     Parameters
     ----------
-    v_sens_pu_per_kw : rise at each load bus (rows) per kW injected at each load bus (columns), shape
-        (n, n) [p.u./kW] (:func:`plant_sim.grid.network_model.rise_sensitivity_pu_per_kw`).
+    v_sens_pu_per_kw : LinDistFlow rise ``R`` at each load bus (rows) per kW injected at each load bus
+        (columns), shape (n, n) [p.u./kW], positive diagonal
+        (:func:`plant_sim.grid.network_model.rise_sensitivity_pu_per_kw`).
+    tol_kw : :attr:`GuardParams.tol_kw` [kW] (the transformer's row).
     """
-    sens = np.asarray(v_sens_pu_per_kw, dtype=float)
-    return GuardRows(sens=sens, act_below=0.0, shed_cover=COVER_MARGIN, tie_distance=False)
+    r = np.asarray(v_sens_pu_per_kw, dtype=float)
+    return _with_transformer(r / np.diag(r)[:, None], 0.0, COVER_MARGIN, False, tol_kw)
 
 
 def sensitivity_order(sens: np.ndarray, share: np.ndarray, distance_km: np.ndarray | None) -> np.ndarray:
@@ -273,14 +292,14 @@ def switch_on_rows(
 ) -> np.ndarray:
     """Heaters to switch on so that every violated row's estimated margin is covered, shape (n,) [bool].
 
-    Takes the worst row (lowest margin below ``rows.act_below``), adds candidates in
+    Takes the worst row (lowest margin of those below their ``rows.act_below``), adds candidates in
     :func:`sensitivity_order` of that row until ``sens * absorb_kw`` covers its deficit by
     :data:`COVER_MARGIN` more, updates every row's margin by the heaters' estimated effect and goes on
     with the next worst violated row; a row no candidate affects is left (PV covers it).
 
     Parameters
     ----------
-    margin : estimated margin of each row this minute, shape (K,) [kW] or [p.u.].
+    margin : estimated margin of each row this minute, shape (K,) [kW].
     rows : the guard's rows.
     candidate : heaters that may be switched on (off, present, not full), shape (n,) [bool].
     absorb_kw : what each would take this minute, shape (n,) [kW].
@@ -291,7 +310,6 @@ def switch_on_rows(
     pick = np.zeros(candidate.shape, dtype=bool)
     free = candidate & (absorb_kw > 0.0)
     hopeless = np.zeros(margin.shape, dtype=bool)
-    distance = distance_km if rows.tie_distance else None
     for _ in range(2 * rows.n_rows):  # a row is picked at most twice (then covered or hopeless)
         viol = (margin < rows.act_below) & ~hopeless
         if not viol.any() or not free.any():
@@ -303,7 +321,7 @@ def switch_on_rows(
             continue
         need = -margin[k] * (1.0 + COVER_MARGIN)
         got = 0.0
-        for i in sensitivity_order(s, share, distance):
+        for i in sensitivity_order(s, share, distance_km if rows.tie_distance[k] else None):
             if not free[i] or s[i] <= 0.0:
                 continue
             pick[i], free[i] = True, False
@@ -332,7 +350,7 @@ def release_rows(
 
     Parameters
     ----------
-    margin : margin of each row with the held heaters on, shape (K,) [kW] or [p.u.].
+    margin : margin of each row with the held heaters on, shape (K,) [kW].
     rows : the guard's rows.
     held, held_min, p_kw, soc_kwh, capacity_kwh, params : as :func:`release`.
     """
@@ -356,12 +374,13 @@ def shed_rows(margin: np.ndarray, rows: GuardRows, pv_kw: np.ndarray) -> np.ndar
 
     Takes the worst violated row and sheds from the PV units most sensitive to it first; units of equal
     sensitivity give the same share of their output (for a feeder head: every unit of that feeder in
-    proportion to its output). The shed covers the deficit by ``rows.shed_cover`` more; the next worst
+    proportion to its output; for the transformer: every unit). The shed covers the deficit by
+    ``rows.shed_cover[k]`` more; the next worst
     violated row follows with the margins updated. A row no unit with output affects is left.
 
     Parameters
     ----------
-    margin : margin of each row, shape (K,) [kW] or [p.u.].
+    margin : margin of each row, shape (K,) [kW].
     rows : the guard's rows.
     pv_kw : each unit's output this minute, shape (n,) [kW].
     """
@@ -378,7 +397,7 @@ def shed_rows(margin: np.ndarray, rows: GuardRows, pv_kw: np.ndarray) -> np.ndar
         if not units.any():
             hopeless[k] = True
             continue
-        need = -margin[k] * (1.0 + rows.shed_cover)
+        need = -margin[k] * (1.0 + rows.shed_cover[k])
         for level in np.unique(s[units])[::-1]:
             tier = units & (s == level)
             effect = level * left[tier].sum()

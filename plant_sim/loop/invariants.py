@@ -14,7 +14,14 @@ mode says in its output whether every invariant held:
   forced on by its safety thermostat, which only happens while neither), at full rated power unless its
   tank is full; members of a group get the group's command;
 - ``guard_heaters_first``: the guard switches on only heaters the plan left off, and sheds PV in a
-  minute only when no heater was left off with room in its tank (heaters before PV).
+  minute only when no heater was left off with room in its tank (heaters before PV); for the
+  ``feeder_heads`` and ``voltage`` guards, per outgoing feeder: PV shed on a feeder only when no heater
+  of that feeder was left off with room (the heaters of other feeders do not relieve its head or its
+  buses' rise);
+- ``guard_limit_held``: with the guard on, what it watches stays within its limits every minute: the
+  transformer power >= ``p_min_kw - tol_kw`` (every guard limit), and every feeder head's power (sum
+  of its buses' net load) >= its ``p_min_head_kw - tol_kw`` (``feeder_heads``) or no load bus over the
+  rise limit (``voltage``) [kW, or minutes for ``voltage``].
 """
 
 from __future__ import annotations
@@ -93,16 +100,50 @@ def check_invariants(res: LoopResult, has_ewh: np.ndarray) -> list[Invariant]:
         bad += int(np.sum(res.ewh_cmd[:, members] != res.ewh_cmd[:, members[:1]]))
     out.append(Invariant("commands_applied", bad == 0, float(bad), "heater-minutes"))
 
+    out.append(_guard_limit_held(res))
     if not (res.scenario.guard and res.scenario.guard_params.heaters_first):
         out.append(Invariant("guard_heaters_first", True, 0.0, "minutes"))
         return out
     both = int(np.sum(guard & res.ewh_cmd[:, has]))
-    shed_rt = plant.shed_realtime_kw.sum(axis=1) > 1e-9
     room = plant.soc_kwh[:-1, has] < cap[None, :] - 1e-6
-    left_off = (room & ~cmd & (rated[None, :] > 0)).any(axis=1)
-    skipped = int(np.sum(shed_rt & left_off))
+    left_off = room & ~cmd & (rated[None, :] > 0)
+    if res.scenario.guard_limit == "transformer":
+        shed_rt = plant.shed_realtime_kw.sum(axis=1) > 1e-9
+        skipped = int(np.sum(shed_rt & left_off.any(axis=1)))
+    else:
+        feeders = _feeder_matrix(res)  # (F, n)
+        shed_f = (plant.shed_realtime_kw @ feeders.T) > 1e-9  # (T, F)
+        off_f = (left_off.astype(float) @ feeders[:, has].T) > 0  # (T, F)
+        skipped = int(np.sum((shed_f & off_f).any(axis=1)))
     out.append(Invariant("guard_heaters_first", both + skipped == 0, float(both + skipped), "minutes"))
     return out
+
+
+def _feeder_matrix(res: LoopResult) -> np.ndarray:
+    """(F, n) 0/1 membership of each load bus in each outgoing feeder (``LoopResult.bus_feeder``)."""
+    if res.bus_feeder is None:
+        raise ValueError("the run records no bus_feeder: the feeder guards' invariants need it")
+    f = np.asarray(res.bus_feeder, dtype=np.int64)
+    return (np.arange(int(f.max()) + 1)[:, None] == f[None, :]).astype(float)
+
+
+def _guard_limit_held(res: LoopResult) -> Invariant:
+    """``guard_limit_held`` of the module docstring: the largest excess over the guard's limits [kW], or
+    for the voltage guard the minutes over the rise limit or the transformer's."""
+    sc, plant = res.scenario, res.plant
+    if not sc.guard:
+        return Invariant("guard_limit_held", True, 0.0, "kW")
+    tol = sc.guard_params.tol_kw + 1e-6
+    excess = (sc.p_min_kw - plant.p_transformer_kw)[:, None]  # (T, 1) [kW]
+    if sc.guard_limit == "voltage":
+        over = int(np.sum((plant.n_nodes_over_limit > 0) | (excess[:, 0] > tol)))
+        return Invariant("guard_limit_held", over == 0, float(over), "minutes")
+    if sc.guard_limit == "feeder_heads":
+        p_net = res.p_load_kw + plant.ewh_p_kw - plant.pv_kw
+        head_kw = p_net @ _feeder_matrix(res).T  # (T, F)
+        excess = np.column_stack([np.asarray(sc.p_min_head_kw, dtype=float)[None, :] - head_kw, excess])
+    worst = float(max(np.max(excess, initial=0.0), 0.0))
+    return Invariant("guard_limit_held", worst <= tol, worst, "kW")
 
 
 def invariants_report(res: LoopResult, has_ewh: np.ndarray) -> dict[str, object]:

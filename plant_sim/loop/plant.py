@@ -106,8 +106,8 @@ class PlantConfig:
                 problems.append(
                     f"v_sens_pu_per_kw must have shape ({n}, {n}) for guard_limit voltage, got {got}"
                 )
-            elif not (np.all(np.isfinite(r)) and np.all(r >= 0)):
-                problems.append("v_sens_pu_per_kw must be finite and >= 0")
+            elif not (np.all(np.isfinite(r)) and np.all(r >= 0) and np.all(np.diag(r) > 0)):
+                problems.append("v_sens_pu_per_kw must be finite, >= 0, with a positive diagonal")
             if not (np.isfinite(self.v_rise_limit_pu) and self.v_rise_limit_pu > self.guard_params.v_tol_pu):
                 problems.append(
                     f"v_rise_limit_pu must be > guard_params.v_tol_pu ({self.guard_params.v_tol_pu}), "
@@ -121,7 +121,7 @@ class PlantConfig:
         if self.guard_limit == "feeder_heads":
             return head_rows(np.asarray(self.bus_feeder), self.guard_params.tol_kw)
         if self.guard_limit == "voltage":
-            return voltage_rows(np.asarray(self.v_sens_pu_per_kw))
+            return voltage_rows(np.asarray(self.v_sens_pu_per_kw), self.guard_params.tol_kw)
         return None
 
     @property
@@ -553,6 +553,8 @@ def run_block(
 
     rows_model = config.guard_rows() if config.guard else None
     if rows_model is not None:
+        if config.guard_limit == "voltage":
+            r_self_pu_per_kw = np.diag(np.asarray(config.v_sens_pu_per_kw, dtype=float))
         heaters = _Heaters(p_heat.copy(), soc.copy(), ewh_on.copy(), forced.copy(), unmet.copy(), guard_on)
         p_heat, soc, ewh_on, forced, unmet = (
             heaters.p_kw,
@@ -563,11 +565,15 @@ def run_block(
         )
 
         def margins(rows: np.ndarray) -> np.ndarray:
-            """(len(rows), K) margin of every guard row in ``rows`` from the current solution."""
+            """(len(rows), K) margin of every guard row in the minutes ``rows`` from the current solution
+            [kW] (:class:`~plant_sim.loop.guard.GuardRows`; the transformer's row last)."""
             if config.guard_limit == "voltage":
-                return (config.v_rise_limit_pu - gp.v_tol_pu) - (v_bus[rows] - engine.feeder.v_slack_pu)
-            p_net = p_load_kw[rows] + p_heat[rows] - pv_final[rows]
-            return p_net @ rows_model.sens.T - np.asarray(config.p_min_head_kw, dtype=float)[None, :]
+                rise = v_bus[rows] - engine.feeder.v_slack_pu
+                own = ((config.v_rise_limit_pu - gp.v_tol_pu) - rise) / r_self_pu_per_kw[None, :]
+            else:
+                p_net = p_load_kw[rows] + p_heat[rows] - pv_final[rows]
+                own = p_net @ rows_model.sens[:-1].T - np.asarray(config.p_min_head_kw, dtype=float)[None, :]
+            return np.column_stack([own, p_tr[rows] - config.p_min_kw])
 
         held_min = _row_guard(
             config, rows_model, cmd, draw, heaters, pv_final, margins, resolve, held_min, max_guard_iterations

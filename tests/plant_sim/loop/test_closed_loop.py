@@ -250,3 +250,9 @@ def test_invariants_module_detects_broken_results(runs, feeder):
     pv[t, 0] -= 0.5
     broken = _with_plant(res, shed_realtime_kw=shed, pv_kw=pv)
     assert not invariants_report(broken, feeder.has_ewh)["guard_heaters_first"]["ok"]
+    # a minute whose backflow passes p_min_kw with the guard on
+    p_tr = res.plant.p_transformer_kw.copy()
+    p_tr[t] = P_MIN_KW - 1.0
+    report = invariants_report(_with_plant(res, p_transformer_kw=p_tr), feeder.has_ewh)
+    assert not report["guard_limit_held"]["ok"]
+    assert report["guard_limit_held"]["max_violation"] == pytest.approx(1.0)

@@ -11,7 +11,7 @@ import pytest
 from plant_sim.grid.feeder_io import load_reference_feeder
 from plant_sim.grid.network_model import bus_feeder, rise_sensitivity_pu_per_kw
 from plant_sim.grid.powerflow import PowerFlowEngine
-from plant_sim.loop.guard import GuardParams, GuardRows, head_rows, sensitivity_order, shed_rows, voltage_rows
+from plant_sim.loop.guard import GuardParams, head_rows, sensitivity_order, shed_rows, voltage_rows
 from plant_sim.loop.plant import PlantConfig, run_block
 
 CAP_KWH = 10.3
@@ -194,18 +194,22 @@ def test_voltage_guard_holds_its_heaters_through_a_spike_train(engine):
 def test_the_rows_of_the_guards():
     f = np.array([0, 0, 1, 1])
     rows = head_rows(f, 0.01)
-    np.testing.assert_array_equal(rows.sens, [[1, 1, 0, 0], [0, 0, 1, 1]])
+    np.testing.assert_array_equal(rows.sens, [[1, 1, 0, 0], [0, 0, 1, 1], [1, 1, 1, 1]])  # transformer last
+    np.testing.assert_array_equal(rows.act_below, [-0.01, -0.01, -0.01])
     # a feeder head 2 kW past its limit: its units give in proportion to their output
-    shed = shed_rows(np.array([5.0, -2.0]), rows, np.array([4.0, 4.0, 1.0, 3.0]))
+    shed = shed_rows(np.array([5.0, -2.0, 50.0]), rows, np.array([4.0, 4.0, 1.0, 3.0]))
     np.testing.assert_allclose(shed, [0.0, 0.0, 0.5, 1.5])
     # more than the feeder has: all of it, and nothing from the other feeder
-    shed = shed_rows(np.array([5.0, -6.0]), rows, np.array([4.0, 4.0, 1.0, 3.0]))
+    shed = shed_rows(np.array([5.0, -6.0, 50.0]), rows, np.array([4.0, 4.0, 1.0, 3.0]))
     np.testing.assert_allclose(shed, [0.0, 0.0, 1.0, 3.0])
-    # a rise: the most sensitive unit first, the next one only for the rest
-    r = np.array([[2.0, 1.0], [1.0, 1.0]])
-    v = voltage_rows(r)
-    shed = shed_rows(np.array([-3.0, 1.0]), GuardRows(v.sens, 0.0, 0.0, False), np.array([1.0, 5.0]))
-    np.testing.assert_allclose(shed, [1.0, 1.0])
+    # the transformer 3 kW past its limit: every unit in proportion to its output
+    shed = shed_rows(np.array([5.0, 5.0, -3.0]), rows, np.array([4.0, 4.0, 1.0, 3.0]))
+    np.testing.assert_allclose(shed, [1.0, 1.0, 0.25, 0.75])
+    # a rise, in kW at its own bus (R / R[k, k]): the most sensitive unit first, the next for the rest
+    v = voltage_rows(np.array([[2.0, 1.0], [1.0, 1.0]]), 0.01)
+    np.testing.assert_allclose(v.sens, [[1.0, 0.5], [1.0, 1.0], [1.0, 1.0]])
+    shed = shed_rows(np.array([-1.5, 1.0, 50.0]), v, np.array([1.0, 5.0]))  # need 1.5 kW x 1.05
+    np.testing.assert_allclose(shed, [1.0, (1.5 * 1.05 - 1.0) / 0.5])
 
 
 @pytest.mark.parametrize(
