@@ -1,20 +1,40 @@
-"""The plant's real-time backflow guard: heaters first, PV only for what they cannot absorb (pure numpy).
+"""The plant's real-time guard: heaters first, PV only for what they cannot absorb (pure numpy).
 
-The guard watches the transformer power every minute. When the backflow passes the limit
-(``p_transformer_kw < p_min_kw``), it acts within the minute, in the paper's order ("limiting the
-backflows ... by directly switching flexible loads, and in extreme situations also some PV generation"):
+The guard watches, every minute, what its limit (:data:`GUARD_LIMITS`, ``PlantConfig.guard_limit``) names
+and acts within the minute, in the paper's order ("limiting the backflows ... by directly switching
+flexible loads, and in extreme situations also some PV generation"):
 
-1. **Heaters.** It switches on heaters that are off and not full, emptiest tank first (lowest state of
-   charge as a share of the capacity; ties: the heater farther from the busbar first), until their
-   expected absorption covers the deficit. A heater's absorption in a minute is its rated power, or less
-   when the tank fills within the minute (the thermostat stops it, :mod:`plant_sim.devices.ewh`). The expected
-   effect on the transformer power is the heaters' power times ``kappa``, the sensitivity of the
-   transformer power to load (below 1 in backflow: every kW of load also lowers the feeder losses).
-2. **PV.** Whatever the heaters cannot absorb is shed from PV (:mod:`plant_sim.loop.plant`).
+``transformer``
+    The transformer power: when the backflow passes the limit (``p_transformer_kw < p_min_kw``)
 
-A guard heater stays on for at least ``min_on_min`` minutes and is then released only when the
-transformer power without it would still be ``release_margin_kw`` above the limit, one heater per minute,
-fullest first. Together this is a hysteresis: a heater switched on for a spike is not switched off and on
+    1. **Heaters.** It switches on heaters that are off and not full, in the order ``GuardParams.order``
+       (``farthest``: farther from the busbar first, ties emptiest; ``emptiest``: lowest state of charge as
+       a share of the capacity first, ties farthest), until their expected absorption covers the deficit.
+       A heater's absorption in a minute is its rated power, or less when the tank fills within the minute
+       (the thermostat stops it, :mod:`plant_sim.devices.ewh`). The expected effect on the transformer
+       power is the heaters' power times ``kappa``, the sensitivity of the transformer power to load
+       (below 1 in backflow: every kW of load also lowers the feeder losses).
+    2. **PV.** Whatever the heaters cannot absorb is shed from every PV unit in proportion to its output
+       (:mod:`plant_sim.loop.plant`).
+
+``feeder_heads`` and ``voltage``
+    Linear rows (:class:`GuardRows`), each row's margin expressed as load at one bus [kW]: every outgoing
+    feeder head's power (the sum of its buses' net load) minus its ``p_min_head_kw``, or every load bus's
+    rise below ``v_rise_limit_pu - v_tol_pu`` (from the AC power flow of the minute) divided by its own
+    LinDistFlow sensitivity ``R[k, k]``; the transformer's ``p_transformer_kw - p_min_kw`` is the last row.
+
+    1. **Heaters** (:func:`switch_on_rows`) in descending sensitivity to the worst violated row (a rise:
+       ``R[worst, j]``, ties emptiest; a head: that feeder's heaters, farthest first, ties emptiest),
+       until sensitivity times absorbable power covers its deficit by :data:`COVER_MARGIN` more, then
+       the next worst violated row.
+    2. **PV** (:func:`shed_rows`) from the units most sensitive to the worst violated row first, units of
+       equal sensitivity by the same share of their output (a head: that feeder's units in proportion);
+       the plant checks the result with the AC power flow and sheds again where needed.
+
+A guard heater stays on for at least ``min_on_min`` minutes and is then released, one heater per minute,
+fullest first, only when the watched quantity without it would stay a margin inside the limit
+(``release_margin_kw`` for the transformer and a head, the rise one reference heater of that power causes
+for a bus). Together this is a hysteresis: a heater switched on for a spike is not switched off and on
 again from minute to minute. The thermostat stops a guard heater whose tank is full; that releases it.
 The guard never switches a heater off against the controller's command, so hot water is never short
 because of it, and the thermostat keeps every tank within its capacity.

@@ -2,22 +2,27 @@
 
 EWHs follow the commanded on/off states and their own physical SoC (draws at minute resolution); PV follows
 the commanded curtailment; the AC power flow gives every node's voltage and the feeder losses each minute.
-A real-time guard (:mod:`plant_sim.loop.guard`) acts within the minute when the transformer backflow passes
-``p_min_kw``: it first switches on heaters that are off and not full, and sheds PV only for what they
-cannot absorb. Planned shed, guard heater energy and guard shed are reported apart.
+A real-time guard (:mod:`plant_sim.loop.guard`) acts within the minute when what its limit
+(``PlantConfig.guard_limit``) watches passes it: the transformer backflow past ``p_min_kw``, a feeder head
+past its ``p_min_head_kw``, or a load bus's voltage rise past ``v_rise_limit_pu``. It first switches on
+heaters that are off and not full, and sheds PV only for what they cannot absorb. Planned shed, guard
+heater energy and guard shed are reported apart.
 
 Curtailment commands are active-power limits per PV group [kW] (what an inverter accepts); a member's
-limit is its share of the group limit by rated power. PV shed by the guard is taken from every PV unit in
-proportion to its current output (units that are off stay off) until the transformer power is back at
-``p_min_kw`` within ``GuardParams.tol_kw``.
+limit is its share of the group limit by rated power. PV shed by the transformer guard is taken from every
+PV unit in proportion to its current output (units that are off stay off) until the transformer power is
+back at ``p_min_kw`` within ``GuardParams.tol_kw``; the row guards shed from the units most sensitive to
+the worst violated row (:func:`plant_sim.loop.guard.shed_rows`).
 
-How a block is computed: the heaters are first simulated under the commands alone and the power flow is
-solved for every minute at once. From the first minute whose backflow passes the limit, the guard runs
-minute by minute (heater states and SoC depend on the previous minute), estimating the transformer power
-from the first solution and the change in heater power (:func:`plant_sim.loop.guard.load_sensitivity`), until
-it holds no heater any more; the commanded physics is then re-simulated from the actual SoC and the search
-goes on. Finally every minute whose heater power changed is solved again, and PV is shed where the exact
-transformer power still passes the limit.
+How a block is computed: the heaters are first simulated under the commands and the power flow is
+solved for every minute at once. From the first minute whose limit is passed, the guard runs
+minute by minute (heater states and SoC depend on the previous minute), estimating the watched quantity
+from the first solution and the change in heater power (the transformer:
+:func:`plant_sim.loop.guard.load_sensitivity`; the rows: their sensitivities), until it holds no heater
+any more; the commanded physics is then re-simulated from the actual SoC and the search goes on. Finally
+every minute whose heater power changed is solved again, and PV is shed where the exact power flow still
+passes the limit (the row guards: at most ``max_guard_iterations`` passes, then every unit affecting a
+violated row is switched off).
 """
 
 from __future__ import annotations
