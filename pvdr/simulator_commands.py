@@ -229,6 +229,13 @@ def simulate(
             "instead) or margin (step mean + the spike margin derived from the year, docs/controller.md)."
         ),
     ] = "mean",
+    guard_limit: Annotated[
+        str | None,
+        typer.Option(
+            help="What the real-time guard keeps within its limit: transformer, feeder_heads or voltage "
+            "(default: the controller mode's; docs/closed_loop.md)."
+        ),
+    ] = None,
 ) -> None:
     """Run the plant against the controller in closed loop (over HTTP, or in-process)."""
     run_simulation(
@@ -256,6 +263,7 @@ def simulate(
             controller_mode=controller_mode,
             p_min_head_kw=p_min_head_kw,
             plan_pv=plan_pv,
+            guard_limit=guard_limit,
         )
     )
 
@@ -287,6 +295,7 @@ class SimulateOptions:
     controller_mode: str = "transformer"
     p_min_head_kw: str | None = None
     plan_pv: str = "mean"
+    guard_limit: str | None = None
 
 
 def _head_limits(text: str | None) -> tuple[float, ...]:
@@ -357,6 +366,7 @@ def run_simulation(o: SimulateOptions) -> None:
             controller_mode=o.controller_mode,
             p_min_head_kw=_head_limits(o.p_min_head_kw),
             plan_pv=o.plan_pv,
+            guard_limit=o.guard_limit,
         )
     except (PlantSimError, ValueError, OSError) as exc:
         raise _fail(str(exc)) from None

@@ -51,11 +51,12 @@ from plant_sim.forecast.forecast import (
     pv_perfect_peak,
 )
 from plant_sim.grid.feeder import Feeder
+from plant_sim.grid.network_model import bus_feeder, rise_sensitivity_pu_per_kw
 from plant_sim.grid.powerflow import PowerFlowEngine
 from plant_sim.inputs.pv_minute import spike_margin_kw_per_kwp
 from plant_sim.inputs.reference_data import ReferenceYear
-from plant_sim.loop.guard import GuardParams
-from plant_sim.loop.plant import PlantConfig, PlantMinutes, run_block
+from plant_sim.loop.guard import GUARD_LIMITS, GuardParams
+from plant_sim.loop.plant import V_RISE_LIMIT_PU, PlantConfig, PlantMinutes, run_block
 from plant_sim.loop.registration import (
     CONTROLLER_MODES,
     feeder_head_limits,
@@ -114,6 +115,11 @@ class Scenario:
         ``pv_spike_margin_kw_per_kwp``, the service adds it at the steps with PV).
     pv_spike_margin_kw_per_kwp : the spike margin [kW/kWp]; ``None``: derived from the year's minute PV
         (:func:`~plant_sim.inputs.pv_minute.spike_margin_kw_per_kwp`, the p99 over buses and steps with PV).
+        ``feeder_heads``; each head's peak limit is ``p_max_kw``; the ``feeder_heads`` guard's limits).
+    guard_limit : what the real-time guard keeps within its limit, one of
+        :data:`~plant_sim.loop.guard.GUARD_LIMITS`; ``None`` (default) follows ``controller_mode``
+        (``transformer`` -> ``transformer``, ``feeder_heads`` -> ``feeder_heads``, ``voltage`` ->
+        ``voltage``). After construction it holds the resolved name.
     """
 
     mode: str = "mpc"
@@ -137,6 +143,7 @@ class Scenario:
     p_min_head_kw: tuple[float, ...] = ()
     plan_pv: str = "mean"
     pv_spike_margin_kw_per_kwp: float | None = None
+    guard_limit: str | None = None
     forecast: ForecastParams = field(default_factory=ForecastParams)
     ewh: EwhParams = field(default_factory=EwhParams)
     guard_params: GuardParams = field(default_factory=GuardParams)
@@ -166,6 +173,12 @@ class Scenario:
             problems.append(f"pv_spike_margin_kw_per_kwp must be in [0, 1], got {margin!r}")
         if self.controller_mode == "feeder_heads" and not self.p_min_head_kw:
             problems.append("controller_mode feeder_heads needs p_min_head_kw (one limit per feeder head)")
+        if self.guard_limit is None and self.controller_mode in GUARD_LIMITS:
+            object.__setattr__(self, "guard_limit", self.controller_mode)
+        if self.guard_limit not in GUARD_LIMITS:
+            problems.append(f"guard_limit must be one of {list(GUARD_LIMITS)}, got {self.guard_limit!r}")
+        if self.guard_limit == "feeder_heads" and not self.p_min_head_kw:
+            problems.append("guard_limit feeder_heads needs p_min_head_kw (one limit per feeder head)")
         if problems:
             raise ValueError("; ".join(problems))
 
@@ -198,6 +211,7 @@ class LoopResult:
     group_soc_kwh : (T+1, G) SoC per EWH group [kWh].
     missed_hours, fallback_hours, control_hours : counts [-]; solve_seconds, http_seconds,
     powerflow_seconds, wall_seconds : timings [s].
+    bus_feeder : (n,) outgoing feeder of each load bus (:func:`plant_sim.grid.network_model.bus_feeder`).
     """
 
     scenario: Scenario
@@ -220,6 +234,24 @@ class LoopResult:
     powerflow_seconds: float
     wall_seconds: float
     decision_sources: dict[str, int]
+    bus_feeder: np.ndarray | None = None
+
+
+def _guard_limit_config(feeder: Feeder, sc: Scenario) -> dict:
+    """The :class:`PlantConfig` fields of ``sc.guard_limit``: the feeder heads' limits and each load bus's
+    feeder, or the LinDistFlow rise sensitivities of the load buses."""
+    if sc.guard_limit == "feeder_heads":
+        return {
+            "guard_limit": "feeder_heads",
+            "p_min_head_kw": sc.p_min_head_kw,
+            "bus_feeder": bus_feeder(feeder),
+        }
+    if sc.guard_limit == "voltage":
+        return {
+            "guard_limit": "voltage",
+            "v_sens_pu_per_kw": rise_sensitivity_pu_per_kw(feeder, V_RISE_LIMIT_PU),
+        }
+    return {}
 
 
 class ClosedLoop:
@@ -262,6 +294,7 @@ class ClosedLoop:
             guard=sc.guard,
             guard_params=sc.guard_params,
             bus_distance_km=feeder.path_length_km(),
+            **_guard_limit_config(feeder, sc),
         )
         self.engine = PowerFlowEngine(feeder)
         self.soc0 = initial_soc_kwh(cap, sc.seed, sc.ewh.soc_init_low_frac, sc.ewh.soc_init_high_frac)
@@ -518,4 +551,5 @@ class ClosedLoop:
             powerflow_seconds=pf_s,
             wall_seconds=time.perf_counter() - t_wall,
             decision_sources=sources,
+            bus_feeder=bus_feeder(self.feeder),
         )
