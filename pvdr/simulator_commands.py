@@ -197,7 +197,10 @@ def simulate(
     c_sw: Annotated[float, typer.Option("--c-sw", help="Switching penalty per action [EUR].")] = 0.0,
     p_min_kw: Annotated[
         float | None,
-        typer.Option(help="Backflow limit [kW] (default: the one derived for the PV minute model)."),
+        typer.Option(
+            help="Transformer backflow limit [kW] (default: the one derived for the PV minute model; "
+            "-p_max_kw in the controller modes feeder_heads and voltage)."
+        ),
     ] = None,
     p_max_kw: Annotated[float, typer.Option(help="Peak limit [kW].")] = 220.0,
     ewh_groups: Annotated[int, typer.Option(help="Number of EWH groups.")] = 20,
@@ -308,6 +311,15 @@ def _head_limits(text: str | None) -> tuple[float, ...]:
         raise _fail(f"--p-min-head-kw: comma-separated numbers [kW] expected, got {text!r}") from None
 
 
+def _default_p_min_kw(o: SimulateOptions) -> float:
+    """The transformer's backflow limit when none is given [kW]: the reference feeder's derived ``p_min``
+    for the PV minute model in the paper's mode; the transformer's rating reversed (``-p_max_kw``) in the
+    feeder-aware modes, whose head rows or voltage rows protect the feeder (docs/decisions.md #19)."""
+    if o.controller_mode in ("feeder_heads", "voltage"):
+        return -float(o.p_max_kw)
+    return REFERENCE_P_MIN_KW[o.pv_minute_model]
+
+
 def run_simulation(o: SimulateOptions) -> None:
     """``pvdr simulate``: the closed loop with options ``o``, its summary printed and written to ``o.out``.
 
@@ -337,7 +349,7 @@ def run_simulation(o: SimulateOptions) -> None:
         year = load_reference_year(
             seed=o.seed, pv_minute_model=o.pv_minute_model, site_positions_m=rooftop_positions_m(feeder)
         )
-        p_min_kw = REFERENCE_P_MIN_KW[o.pv_minute_model] if o.p_min_kw is None else o.p_min_kw
+        p_min_kw = _default_p_min_kw(o) if o.p_min_kw is None else o.p_min_kw
         start_day = 0
         if o.start is not None:
             try:
