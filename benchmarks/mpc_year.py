@@ -14,7 +14,17 @@ load, daily price cycle) is used and ``inputs`` says so.
 Every MPC re-solve (24 a day, horizon to midnight) is timed. A sample of the same problems (every
 ``--naive-every``-th) is solved again by the plain bulk-HiGHS route to compare time and objective.
 
-    python benchmarks/mpc_year.py --json [--days N] [--penetration 0.7] [--c-sw 0.1] [--p-min -150]
+``--controller-mode`` adds the grid rows of a controller mode (docs/controller.md, "Controller modes"),
+built exactly as the service builds them (:func:`api.convert.grid_rows.grid_rows`) for the reference feeder
+(``plant_sim.grid.feeder_io.load_reference_feeder``) as the plant registers it
+(:mod:`plant_sim.loop.registration`: ``network_config`` with each bus's mean passive load, ``group_buses``,
+``feeder_head_limits``): EWH and PV unit ``i`` sit at the feeder's ``i``-th injection bus. ``transformer``
+has no rows; ``feeder_heads`` one row per outgoing feeder, ``p_min`` of each head ``--p-min-head`` (default
+half of ``--p-min`` each), ``p_max`` 220 kW each; ``voltage`` one voltage-rise row per bus, limit
+``--v-rise-limit`` minus ``--v-margin``. The transformer keeps eq. (1) with ``--p-min`` in every mode.
+
+    python benchmarks/mpc_year.py --json [--days N] [--controller-mode transformer|feeder_heads|voltage]
+        [--penetration 0.7] [--c-sw 0.1] [--p-min -150]
 
 ``--days N`` runs N days spread evenly over the year (default: all days).
 """
@@ -22,6 +32,7 @@ Every MPC re-solve (24 a day, horizon to midnight) is timed. A sample of the sam
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -31,6 +42,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from api import schemas as sch
+from api.convert.grid_rows import grid_rows
 from controller.modes import Mode, ModePolicy, run_day
 from controller.problem import ControlProblem, EwhGroup, PvControl, PvGroup, SolverOptions
 from controller.result import SolveResult
@@ -52,7 +65,16 @@ def load_year() -> dict[str, object]:
         price = np.repeat(np.asarray(y.price_eur_per_mwh).reshape(d, 24), 6, axis=1)
         share = np.asarray(y.hot_water_profile).reshape(STEPS_PER_DAY, STEP_MIN).sum(axis=1)
         hh = float(y.hot_water_kwh_per_household_day) * int(y.households_per_bus)
-        return dict(load=load, pv=pv, price=price, share=share, draw_kwh_day=hh, inputs="reference_year")
+        bus_mean = np.asarray(y.p_load_kw).mean(axis=0)
+        return dict(
+            load=load,
+            pv=pv,
+            price=price,
+            share=share,
+            draw_kwh_day=hh,
+            load_bus_mean_kw=bus_mean,
+            inputs="reference_year",
+        )
     except Exception as exc:  # noqa: BLE001 - the benchmark falls back to synthetic data, whatever failed
         return synthetic_year(str(exc))
 
@@ -81,6 +103,7 @@ def synthetic_year(reason: str) -> dict[str, object]:
         price=price,
         share=prof / prof.sum(),
         draw_kwh_day=10.3,
+        load_bus_mean_kw=np.zeros(N_BUS),
         inputs=f"synthetic ({reason})",
     )
 
@@ -111,6 +134,71 @@ def day_problem(
     )
 
 
+CONTROLLER_MODES = ("transformer", "feeder_heads", "voltage")
+
+
+def feeder_config(data: dict[str, object], args: argparse.Namespace) -> sch.FeederConfig:
+    """The reference feeder as the plant registers it in ``args.controller_mode`` (module docstring)."""
+    from plant_sim.grid.feeder_io import load_reference_feeder
+    from plant_sim.loop.registration import feeder_head_limits, group_buses, head_buses, network_config
+
+    feeder = load_reference_feeder()
+    if feeder.load_bus_ids.size != N_BUS:
+        raise ValueError(f"the reference feeder has {feeder.load_bus_ids.size} injection buses, not {N_BUS}")
+    kwp = args.penetration * 2607.0 * 10 / (8760 * 0.0983)
+    p_ewh = np.full(N_BUS, 4.5)
+    p_pv = np.full(N_BUS, kwp)
+    profile = [float(x) for x in np.asarray(data["share"]) * float(data["draw_kwh_day"])]  # type: ignore[arg-type]
+    ewh = [
+        sch.EwhGroupConfig(
+            group_id=f"ewh-{i + 1}",
+            members=[i],
+            p_rated_kw=4.5,
+            soc_max_kwh=float(data["draw_kwh_day"]),  # type: ignore[arg-type]
+            draw_profile_kwh=profile,
+            buses=group_buses(feeder, np.array([i]), p_ewh),
+        )
+        for i in range(N_BUS)
+    ]
+    pv = [
+        sch.PvGroupConfig(
+            group_id=f"pv-{i + 1}",
+            members=[i],
+            p_rated_kw=kwp,
+            buses=group_buses(feeder, np.array([i]), p_pv),
+        )
+        for i in range(N_BUS)
+    ]
+    heads = []
+    if args.controller_mode == "feeder_heads":
+        n_heads = len(head_buses(feeder))
+        lows = args.p_min_head if args.p_min_head else [args.p_min / 2] * n_heads
+        heads = feeder_head_limits(feeder, [float(x) for x in lows], 220.0)
+    return sch.FeederConfig(
+        p_min_kw=args.p_min,
+        p_max_kw=220.0,
+        c_sw_eur=args.c_sw,
+        ewh_groups=ewh,
+        pv_groups=pv,
+        controller_mode=args.controller_mode,
+        network=network_config(feeder, np.asarray(data["load_bus_mean_kw"])),
+        feeder_heads=heads,
+        v_rise_limit_pu=args.v_rise_limit,
+        v_margin_pu=args.v_margin,
+    )
+
+
+def stage_of(termination: str) -> str:
+    """Which stage of the fast route answered (:mod:`controller.fast_route`), from its termination text."""
+    if termination.startswith("dp"):
+        return "dp"
+    if termination.startswith("compact milp"):
+        return "compact_milp"
+    if termination.startswith("colgen"):
+        return "colgen+pruned_milp" if "milp" in termination else "colgen"
+    return termination.split(":")[0]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -124,9 +212,17 @@ def main() -> None:
         "--naive-every", type=int, default=25, help="solve every n-th problem also by plain HiGHS"
     )
     ap.add_argument("--naive-time-limit", type=float, default=20.0)
+    ap.add_argument("--controller-mode", choices=CONTROLLER_MODES, default="transformer")
+    ap.add_argument(
+        "--p-min-head", type=float, nargs="+", default=None, help="p_min per feeder head [kW] (feeder order)"
+    )
+    ap.add_argument("--v-rise-limit", type=float, default=0.03, help="voltage-rise limit [p.u.]")
+    ap.add_argument("--v-margin", type=float, default=1e-4, help="planning margin below the limit [p.u.]")
+    ap.add_argument("--profile-out", default=None, help="write cProfile stats of the solves to this file")
     args = ap.parse_args()
 
     data = load_year()
+    cfg = feeder_config(data, args) if args.controller_mode != "transformer" else None
     n_days = np.asarray(data["load"]).shape[0]
     days = (
         np.arange(n_days)
@@ -150,6 +246,8 @@ def main() -> None:
     rel_diff: list[float] = []
     signed: list[float] = []
     naive_status: dict[str, int] = {}
+    cpu_by: dict[str, float] = {}
+    fallbacks: list[int] = []
     count = 0
 
     def timed_solve(p: ControlProblem, o: SolverOptions) -> SolveResult:
@@ -162,11 +260,10 @@ def main() -> None:
         times.append(dt)
         gaps.append(r.mip_gap)
         kinds["dp" if r.termination.startswith("dp") else "milp"] += 1
-        kind = (
-            "dp"
-            if r.termination.startswith("dp")
-            else ("colgen+pruned_milp" if "milp" in r.termination else r.termination.split(":")[0])
-        )
+        kind = stage_of(r.termination)
+        if r.schedule is None:
+            fallbacks.append(count)
+        cpu_by[kind] = cpu_by.get(kind, 0.0) + cpu[-1]
         prof_n[kind] = prof_n.get(kind, 0) + 1
         prof_s[kind] = prof_s.get(kind, 0.0) + dt
         statuses[r.status.value] = statuses.get(r.status.value, 0) + 1
@@ -187,12 +284,30 @@ def main() -> None:
         count += 1
         return r
 
+    def problem_of(d: int) -> ControlProblem:
+        p = day_problem(data, d, soc, onb, args)
+        if cfg is None:
+            return p
+        return dataclasses.replace(p, grid_rows=grid_rows(cfg, np.asarray(p.p_load_kw, dtype=float)))
+
+    profiler = None
+    if args.profile_out:
+        import cProfile
+
+        profiler = cProfile.Profile()
+        profiler.enable()
     t_all = time.perf_counter()
+    c_all = time.process_time()
     for d in days:
-        run = run_day(policy, lambda _k, d=d: day_problem(data, int(d), soc, onb, args), opts, timed_solve)  # noqa: B023
+        day_p = problem_of(int(d))
+        run = run_day(policy, lambda _k, day_p=day_p: day_p, opts, timed_solve)
         soc = run.soc_kwh[:, -1].clip(0.0, None)
         onb = run.ewh_on[:, -1].copy()
     wall = time.perf_counter() - t_all
+    cpu_all = time.process_time() - c_all
+    if profiler is not None:
+        profiler.disable()
+        profiler.dump_stats(args.profile_out)
     ms = np.array(times) * 1000.0
     solve_total = float(np.sum(times))
     naive_per = float(np.mean(naive_t)) if naive_t else float("nan")
@@ -204,17 +319,26 @@ def main() -> None:
         "solves": len(times),
         "total_seconds": round(solve_total, 3),
         "year_seconds_estimate": round(solve_total / len(days) * n_days, 1),
+        "controller_mode": args.controller_mode,
+        "grid_rows": 0 if cfg is None else len(grid_rows(cfg, np.zeros(STEPS_PER_DAY))),
         "wall_seconds_incl_naive": round(wall, 3),
+        "cpu_seconds_incl_naive": round(cpu_all, 3),
         "cpu_total_seconds": round(float(np.sum(cpu)), 3),
         "cpu_year_seconds_estimate": round(float(np.sum(cpu)) / len(days) * n_days, 1),
+        "cpu_p50_ms": round(float(np.percentile(np.array(cpu) * 1000.0, 50)), 2),
         "cpu_p99_ms": round(float(np.percentile(np.array(cpu) * 1000.0, 99)), 2),
+        "cpu_max_ms": round(float(np.max(cpu)) * 1000.0, 2),
         "p50_ms": round(float(np.percentile(ms, 50)), 2),
         "p99_ms": round(float(np.percentile(ms, 99)), 2),
         "max_ms": round(float(ms.max()), 2),
         "max_gap": float(np.max(gaps)),
         "share_dp": round(kinds["dp"] / len(times), 4),
         "statuses": statuses,
-        "profile": {k: {"solves": prof_n[k], "seconds": round(prof_s[k], 2)} for k in sorted(prof_n)},
+        "fallbacks": len(fallbacks),
+        "profile": {
+            k: {"solves": prof_n[k], "seconds": round(prof_s[k], 2), "cpu_seconds": round(cpu_by[k], 2)}
+            for k in sorted(prof_n)
+        },
         "naive_samples": len(naive_t),
         "naive_statuses": naive_status,
         "naive_seconds_per_solve": round(naive_per, 4),
@@ -235,6 +359,10 @@ def main() -> None:
             "time_limit_s": args.time_limit,
             "mip_rel_gap": args.gap,
             "naive_time_limit_s": args.naive_time_limit,
+            "controller_mode": args.controller_mode,
+            "p_min_head_kw": args.p_min_head,
+            "v_rise_limit_pu": args.v_rise_limit,
+            "v_margin_pu": args.v_margin,
         },
     }
     if args.json:
