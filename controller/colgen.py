@@ -37,6 +37,7 @@ from controller.formulation import (
 )
 from controller.highs_adapter import INF, LinearProgram, new_solver
 from controller.rounding_cuts import RoundingCuts, rounding_cuts
+from controller.row_screen import Screen, full_screen
 
 #: Penalty of a hard grid row's slack in the column-generation master [EUR per row unit and hour].
 HARD_ROW_PENALTY_EUR_PER_UNIT_H = 1e6
@@ -90,6 +91,7 @@ def solve_colgen(
     max_rounds: int = 200,
     cuts: RoundingCuts | None = None,
     mip_max_nodes: int | None = None,
+    screen: Screen | None = None,
 ) -> ColgenOutcome:
     """Column generation with DP pricing, then the master MIP over the generated columns.
 
@@ -105,45 +107,58 @@ def solve_colgen(
     mip_max_nodes : work limit of the master MIP [branch-and-bound nodes] (``None``: none).
     cuts : the rounding cuts of ``(pp, steps_max, steps_min)`` when the caller has them already
         (computed here otherwise).
+    screen : the exact screen of :mod:`controller.row_screen` (grid rows only): only the sides of eq. (1)
+        and the grid rows that can bind enter the master, shedding only where it can pay off.
     """
     t0 = time.perf_counter()
     g, n, dt = pp.g, pp.n, pp.dt_h
+    rw = pp.rows
+    scr = screen if screen is not None else (full_screen(pp) if rw.n_rows else None)
+    if rw.n_rows and screen is None and (not np.all(steps_min) or not np.all(steps_max)):
+        raise ValueError("with grid rows, eq. (1) must be in the master at every step (or pass a screen)")
+    if scr is not None:
+        steps_min = np.asarray(steps_min, dtype=bool) & scr.tr_min
+        steps_max = np.asarray(steps_max, dtype=bool) & scr.tr_max
     km = np.flatnonzero(steps_min)
     kx = np.flatnonzero(steps_max)
     base = pp.p_load_kw - pp.p_pv_kw
     ramp = np.flatnonzero(~pp.pv_on_off)
     onoff = np.flatnonzero(pp.pv_on_off)
-    rw = pp.rows
-    if rw.n_rows and (km.size < n or kx.size < n):
-        raise ValueError("with grid rows, eq. (1) must be in the master at every step")
     # rows: G convexity, |km| min rows, |kx| max rows, the rounding cuts (equal powers only), grid rows
     r_min0 = g
     r_max0 = g + km.size
     r_cut0 = r_max0 + kx.size
     if cuts is None:
-        # with grid rows every step is in the master, the cuts stay on the steps where eq. (1) can bind
+        # the cuts stay on the steps where eq. (1) can bind
         cuts = rounding_cuts(pp, *binding_steps(pp)) if rw.n_rows else rounding_cuts(pp, steps_max, steps_min)
     cm, cx = cuts.step_min.size, cuts.step_max.size
     r_grid0 = r_cut0 + cm + cx
-    n_rows = r_grid0 + rw.n_rows * n
+    # grid rows: one per row and step with a side that can bind (every step without a screen)
+    g_on = scr.grid if scr is not None else np.zeros((0, n), dtype=bool)
+    g_r, g_k = np.nonzero(g_on)
+    gidx = np.full((rw.n_rows, n), -1, dtype=np.int64)
+    gidx[g_r, g_k] = r_grid0 + np.arange(g_r.size)
+    n_rows = r_grid0 + g_r.size
     grid_base = rw.constant + rw.coef_pv_per_kw @ pp.pv_kw  # (R, N) row value with nothing on, nothing shed
+    g_lo = np.where(scr.lower, rw.lower[:, None] - grid_base, -INF)[g_r, g_k] if scr is not None else []
+    g_hi = np.where(scr.upper, rw.upper[:, None] - grid_base, INF)[g_r, g_k] if scr is not None else []
     row_lo = np.concatenate(
         [
             np.ones(g), pp.p_min_kw - base[km], np.full(kx.size, -INF), cuts.rhs_min_kw, np.full(cx, -INF),
-            (rw.lower[:, None] - grid_base).ravel(),
+            np.asarray(g_lo, dtype=float),
         ]
     )  # fmt: skip
     row_hi = np.concatenate(
         [
             np.ones(g), np.full(km.size, INF), pp.p_max_kw - base[kx], np.full(cm, INF), cuts.rhs_max_kw,
-            (rw.upper[:, None] - grid_base).ravel(),
+            np.asarray(g_hi, dtype=float),
         ]
     )  # fmt: skip
 
     def grid_entries(k: int, coef_per_row: np.ndarray) -> tuple[list[int], list[float]]:
         """Entries of a column with (R,) coefficients ``coef_per_row`` in the grid rows of step ``k``."""
-        nz = np.flatnonzero(coef_per_row)
-        return (r_grid0 + nz * n + k).tolist(), coef_per_row[nz].tolist()
+        nz = np.flatnonzero((coef_per_row != 0.0) & (gidx[:, k] >= 0))
+        return gidx[nz, k].tolist(), coef_per_row[nz].tolist()
 
     cut_min_row = {int(k): r_cut0 + c for c, k in enumerate(cuts.step_min)}
     cut_max_row = {int(k): r_cut0 + cm + c for c, k in enumerate(cuts.step_max)}
@@ -153,50 +168,61 @@ def solve_colgen(
     cut_coef = np.concatenate([cuts.coef_min_kw, cuts.coef_max_kw])
     h = new_solver(threads=1)
     h.pass_model(LinearProgram.of_rows(row_lo, row_hi))
+    pos_min = {int(k): r_min0 + i for i, k in enumerate(km)}
     pos_max = {int(k): r_max0 + i for i, k in enumerate(kx)}
     # shedding (ramp, aggregated), on_off binaries, grid slacks
     aux_cost: list[float] = []
     aux_up: list[float] = []
     aux_cols: list[tuple[list[int], list[float]]] = []
-    # (column, step, ramp groups it sheds): all ramp groups together, or one each with grid rows
-    ramp_sets = [ramp] if not rw.n_rows else [np.array([s_]) for s_ in ramp]
+
+    def tr_rows(k: int) -> list[int]:
+        """Eq. (1) rows and lower-limit cut of step ``k`` that shedding enters."""
+        out = [pos_min[k]] if k in pos_min else []
+        out += [pos_max[k]] if k in pos_max else []
+        return out + ([cut_min_row[k]] if k in cut_min_row else [])
+
+    # (column, step, ramp groups it sheds): all ramp groups together at the eq. (1) steps, or one each at
+    # the steps of the screen with grid rows
     ramp_cols: list[tuple[int, int, np.ndarray]] = []
-    for i, k in enumerate(km):
-        # shedding and the under-slack enter the min row, the max row (shed only) and the min cut
-        cut = [cut_min_row[int(k)]] if int(k) in cut_min_row else []
-        rows = [r_min0 + i] + ([pos_max[int(k)]] if int(k) in pos_max else []) + cut
-        for rs in ramp_sets if ramp.size else []:
-            ramp_cols.append((len(aux_cost), int(k), rs))
+    shed_at = (
+        [(np.array([s_]), np.flatnonzero(scr.shed[s_])) for s_ in ramp]
+        if scr is not None
+        else ([(ramp, km)] if ramp.size else [])
+    )
+    for rs, steps in shed_at:
+        for k in steps.tolist():
+            rows = tr_rows(k)
+            ramp_cols.append((len(aux_cost), k, rs))
             aux_cost.append(pp.c_shed_eur_per_kwh * dt)
             aux_up.append(float(pp.pv_kw[rs, k].sum()))
-            g_rows, g_vals = grid_entries(int(k), -rw.coef_pv_per_kw[:, rs[0]]) if rw.n_rows else ([], [])
+            g_rows, g_vals = grid_entries(k, -rw.coef_pv_per_kw[:, rs[0]]) if rw.n_rows else ([], [])
             aux_cols.append((rows + g_rows, [1.0] * len(rows) + g_vals))
+    for i, k in enumerate(km):
+        cut = [cut_min_row[int(k)]] if int(k) in cut_min_row else []
         aux_cost.append(PENALTY_GRID_EUR_PER_KWH * dt)  # under
         aux_up.append(INF)
         aux_cols.append(([r_min0 + i, *cut], [1.0] * (1 + len(cut))))
     z_index: list[tuple[int, int, int]] = []
     for s in onoff:
-        for i, k in enumerate(km):
-            cut = [cut_min_row[int(k)]] if int(k) in cut_min_row else []
-            rows = [r_min0 + i] + ([pos_max[int(k)]] if int(k) in pos_max else []) + cut
-            z_index.append((len(aux_cost), int(s), int(k)))
+        for k in (np.flatnonzero(scr.shed[s]) if scr is not None else km).tolist():
+            rows = tr_rows(k)
+            z_index.append((len(aux_cost), int(s), k))
             aux_cost.append(pp.c_shed_eur_per_kwh * dt * float(pp.pv_kw[s, k]))
             aux_up.append(1.0)
-            g_rows, g_vals = grid_entries(int(k), -rw.coef_pv_per_kw[:, s] * pp.pv_kw[s, k])
+            g_rows, g_vals = grid_entries(k, -rw.coef_pv_per_kw[:, s] * pp.pv_kw[s, k])
             aux_cols.append((rows + g_rows, [float(pp.pv_kw[s, k])] * len(rows) + g_vals))
     for j, k in enumerate(kx):
         cut = [cut_max_row[int(k)]] if int(k) in cut_max_row else []
         aux_cost.append(PENALTY_GRID_EUR_PER_KWH * dt)  # over
         aux_up.append(INF)
         aux_cols.append(([r_max0 + j, *cut], [-1.0] * (1 + len(cut))))
-    for ir in range(rw.n_rows):
+    for ir in range(rw.n_rows if scr is not None else 0):
         pen = float(rw.penalty_eur_per_unit_h[ir]) if rw.soft[ir] else HARD_ROW_PENALTY_EUR_PER_UNIT_H
-        for bound, sign in ((rw.upper[ir], -1.0), (rw.lower[ir], 1.0)):  # over, under slack of the row
-            if np.isfinite(bound):
-                for step in range(n):
-                    aux_cost.append(pen * dt)
-                    aux_up.append(INF)
-                    aux_cols.append(([r_grid0 + int(ir) * n + step], [sign]))
+        for side, sign in ((scr.upper[ir], -1.0), (scr.lower[ir], 1.0)):  # over, under slack of the row
+            for step in np.flatnonzero(side).tolist():
+                aux_cost.append(pen * dt)
+                aux_up.append(INF)
+                aux_cols.append(([int(gidx[ir, step])], [sign]))
     ewh_grid = rw.coef_ewh_per_kw * pp.p_ewh_kw[None, :]  # (R, G) grid-row coefficient of being on [unit]
 
     def add_cols(costs: list[float], ups: list[float], cols: list[tuple[list[int], list[float]]]) -> None:
@@ -234,10 +260,11 @@ def solve_colgen(
             on_cut = b[cut_steps]
             rows += cut_rows[on_cut].tolist()
             vals += cut_coef[on_cut].tolist()
-            for k in np.flatnonzero(b) if rw.n_rows else ():
-                g_rows, g_vals = grid_entries(int(k), ewh_grid[:, gg])
-                rows += g_rows
-                vals += g_vals
+            if rw.n_rows:
+                gi = gidx[:, b]  # (R, steps on)
+                keep = (gi >= 0) & (ewh_grid[:, gg] != 0.0)[:, None]
+                rows += gi[keep].tolist()
+                vals += np.broadcast_to(ewh_grid[:, gg][:, None], gi.shape)[keep].tolist()
             cs.append(float(c))
             us.append(
                 INF
@@ -267,7 +294,9 @@ def solve_colgen(
         # numpy's stubs reject a (slice, array) index for ufunc.at, which numpy accepts
         np.subtract.at(extra_on, (slice(None), cut_steps), (cut_coef * y[r_cut0:r_grid0])[None, :])  # type: ignore[arg-type]
         if rw.n_rows:
-            extra_on -= ewh_grid.T @ y[r_grid0:].reshape(rw.n_rows, n)
+            y_grid = np.zeros((rw.n_rows, n))
+            y_grid[g_r, g_k] = y[r_grid0:]
+            extra_on -= ewh_grid.T @ y_grid
         extra = np.stack([np.zeros((g, n)), extra_on], axis=2)
         on_new, c_red = dp.solve_groups(pp, extra)
         rc = c_red - mu

@@ -43,6 +43,7 @@ from controller.milp_model import build
 from controller.problem import SolverOptions
 from controller.result import SolveResult, SolveStatus
 from controller.rounding_cuts import rounding_cuts
+from controller.row_screen import screen
 
 #: Tolerance of the a-posteriori screen on eq. (1) [kW].
 P_TOL_KW = 1e-7
@@ -104,9 +105,13 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             time.perf_counter() - t0, "fast",
         )  # fmt: skip
     can_max, can_min = binding_steps(pp)
+    scr = screen(pp) if pp.rows.n_rows else None
+    if scr is not None:
+        can_max, can_min = can_max & scr.tr_max, can_min & scr.tr_min
     cuts = rounding_cuts(pp, can_max, can_min)
     aggregate = not pp.rows.n_rows
     if pp.rows.n_rows:
+        # the model layout keeps eq. (1) and shedding at every step; the screen says what is written
         can_max = can_min = np.ones(pp.n, dtype=bool)
     starts = [on_dp]
     if options.mip_start_ewh_on is not None:
@@ -118,7 +123,13 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
         # the rounding cuts HiGHS usually proves the coupled optimum at the root; the state graph (built for
         # switching) would be large and degenerate here
         model = build(
-            pp, rounded=True, rows_max=can_max, rows_min=can_min, aggregate_ramp=aggregate, cuts=cuts
+            pp,
+            rounded=True,
+            rows_max=can_max,
+            rows_min=can_min,
+            aggregate_ramp=aggregate,
+            cuts=cuts,
+            screen=scr,
         )
         compact = solve_model(
             model,
@@ -145,6 +156,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
         options.mip_rel_gap,
         cuts=cuts,
         mip_max_nodes=options.mip_max_nodes,
+        screen=scr,
     )
     if cg.on is not None and cg.shed_kw is not None and not _hard_rows_met(pp, cg.on, cg.shed_kw):
         # the master softens hard rows (a relaxation): its bound holds, its plan is no solution
@@ -179,11 +191,18 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             rows_min=can_min,
             aggregate_ramp=aggregate,
             cuts=cuts,
+            screen=scr,
         )
         label = f"pruned state graph ({graph.arc_src.size} arcs)"
     else:
         model = build(
-            pp, rounded=True, rows_max=can_max, rows_min=can_min, aggregate_ramp=aggregate, cuts=cuts
+            pp,
+            rounded=True,
+            rows_max=can_max,
+            rows_min=can_min,
+            aggregate_ramp=aggregate,
+            cuts=cuts,
+            screen=scr,
         )
         label = "compact"
     remaining = options.time_limit_s - (time.perf_counter() - t0)

@@ -43,6 +43,7 @@ from controller.formulation import (
 from controller.grid_rows import row_excess, row_values
 from controller.highs_adapter import INF, LinearProgram
 from controller.rounding_cuts import RoundingCuts, hull_class
+from controller.row_screen import Screen
 
 
 @dataclass
@@ -200,10 +201,12 @@ def _ewh_columns(pp: Prepared, lay: Layout, graph: StateGraph | None, rounded: b
     cols.upper[lay.son : lay.x] = 1.0
 
 
-def _pv_and_slack_columns(pp: Prepared, lay: Layout, cols: _Columns) -> None:
-    """Shedding (ramp columns, or the on_off binaries ``z``) and the slacks of eq. (1), (4) and (5)."""
+def _pv_and_slack_columns(pp: Prepared, lay: Layout, cols: _Columns, scr: Screen | None = None) -> None:
+    """Shedding (ramp columns, or the on_off binaries ``z``) and the slacks of eq. (1), (4) and (5); with a
+    screen the shedding it rules out is fixed at 0."""
     nb, dt = lay.steps_min.size, pp.dt_h
-    ramp_pv = pp.pv_kw[lay.ramp_idx][:, lay.steps_min]
+    pv_use = pp.pv_kw if scr is None else np.where(scr.shed, pp.pv_kw, 0.0)
+    ramp_pv = pv_use[lay.ramp_idx][:, lay.steps_min]
     if lay.n_ramp_cols < lay.ramp_idx.size:
         ramp_pv = ramp_pv.sum(axis=0, keepdims=True)
     for j in range(lay.n_ramp_cols):
@@ -213,7 +216,7 @@ def _pv_and_slack_columns(pp: Prepared, lay: Layout, cols: _Columns) -> None:
     for j, s in enumerate(lay.onoff_idx):
         sl = slice(lay.z + j * nb, lay.z + (j + 1) * nb)
         cols.cost[sl] = pp.c_shed_eur_per_kwh * dt * pp.pv_kw[s, lay.steps_min]
-        cols.upper[sl] = 1.0
+        cols.upper[sl] = 1.0 if scr is None else scr.shed[s, lay.steps_min].astype(float)
         cols.integer[sl] = True
     cols.cost[lay.over : lay.short] = PENALTY_GRID_EUR_PER_KWH * dt
     cols.cost[lay.short : lay.tshort] = PENALTY_SOC_EUR_PER_KWH
@@ -331,49 +334,62 @@ def _shed_entries(
         rows.add(rr, lay.z + j * nb + jj, np.asarray(z_coef(s), dtype=float))
 
 
-def _transformer_rows(pp: Prepared, lay: Layout, rows: _Rows) -> None:
-    """Eq. (1): ``p_min - base <= sum P B + shed + under - over <= p_max - base`` at the covered steps."""
+def _transformer_rows(pp: Prepared, lay: Layout, rows: _Rows, scr: Screen | None = None) -> None:
+    """Eq. (1): ``p_min - base <= sum P B + shed + under - over <= p_max - base`` at the covered steps
+    (with a screen only the sides that can bind, :mod:`controller.row_screen`)."""
     g, n = pp.g, pp.n
-    steps_tr = np.flatnonzero(lay.rows_max | lay.rows_min)
+    emax = lay.rows_max if scr is None else lay.rows_max & scr.tr_max
+    emin = lay.rows_min if scr is None else lay.rows_min & scr.tr_min
+    steps_tr = np.flatnonzero(emax | emin)
     if not steps_tr.size:
         return
     base = pp.p_load_kw - pp.p_pv_kw
-    m, nb, nx = steps_tr.size, lay.steps_min.size, lay.steps_max.size
+    m = steps_tr.size
     rr = rows.next(m)
     pos = np.full(n, -1, dtype=np.int64)
     pos[steps_tr] = np.arange(m)
     for ig in range(g):
         rows.add(rr, lay.b + ig * n + steps_tr, np.full(m, pp.p_ewh_kw[ig]))
-    rmin, rmax = rr[pos[lay.steps_min]], rr[pos[lay.steps_max]]
-    _shed_entries(lay, rows, rmin, np.arange(nb), lambda s: pp.pv_kw[s, lay.steps_min])
-    rows.add(rmin, lay.under + np.arange(nb), np.ones(nb))
-    rows.add(rmax, lay.over + np.arange(nx), -np.ones(nx))
-    lo = np.where(lay.rows_min[steps_tr], pp.p_min_kw - base[steps_tr], -INF)
-    hi = np.where(lay.rows_max[steps_tr], pp.p_max_kw - base[steps_tr], INF)
+    jj = np.flatnonzero(pos[lay.steps_min] >= 0)  # shed columns of the steps with a row
+    km = lay.steps_min[jj]
+    _shed_entries(lay, rows, rr[pos[km]], jj, lambda s: pp.pv_kw[s, km])
+    ju = np.flatnonzero(emin[lay.steps_min])
+    rows.add(rr[pos[lay.steps_min[ju]]], lay.under + ju, np.ones(ju.size))
+    jo = np.flatnonzero(emax[lay.steps_max])
+    rows.add(rr[pos[lay.steps_max[jo]]], lay.over + jo, -np.ones(jo.size))
+    lo = np.where(emin[steps_tr], pp.p_min_kw - base[steps_tr], -INF)
+    hi = np.where(emax[steps_tr], pp.p_max_kw - base[steps_tr], INF)
     rows.close(lo, hi)
 
 
-def _grid_rows(pp: Prepared, lay: Layout, rows: _Rows) -> None:
+def _grid_rows(pp: Prepared, lay: Layout, rows: _Rows, scr: Screen | None = None) -> None:
     """Grid rows, one per row and step: ``lower - c - b pv <= sum a P B - b shed + under - over
-    <= upper - c - b pv`` (``shed = P_PV z`` for on_off groups; slacks only on soft rows)."""
+    <= upper - c - b pv`` (``shed = P_PV z`` for on_off groups; slacks only on soft rows; with a screen only
+    the sides that can bind, :mod:`controller.row_screen`)."""
     rw, n = pp.rows, pp.n
-    steps = np.arange(n)
     for r in range(rw.n_rows):
-        rr = rows.next(n)
+        steps = np.arange(n) if scr is None else np.flatnonzero(scr.grid[r])
+        m = steps.size
+        if not m:
+            continue
+        rr = rows.next(m)
         for ig in np.flatnonzero(rw.coef_ewh_per_kw[r]):
-            rows.add(rr, lay.b + ig * n + steps, np.full(n, rw.coef_ewh_per_kw[r, ig] * pp.p_ewh_kw[ig]))
+            rows.add(rr, lay.b + ig * n + steps, np.full(m, rw.coef_ewh_per_kw[r, ig] * pp.p_ewh_kw[ig]))
         for j, s in enumerate(lay.ramp_idx):
             if rw.coef_pv_per_kw[r, s] != 0.0:
-                rows.add(rr, lay.shed + j * n + steps, np.full(n, -rw.coef_pv_per_kw[r, s]))
+                rows.add(rr, lay.shed + j * n + steps, np.full(m, -rw.coef_pv_per_kw[r, s]))
         for j, s in enumerate(lay.onoff_idx):
             if rw.coef_pv_per_kw[r, s] != 0.0:
-                rows.add(rr, lay.z + j * n + steps, -rw.coef_pv_per_kw[r, s] * pp.pv_kw[s])
+                rows.add(rr, lay.z + j * n + steps, -rw.coef_pv_per_kw[r, s] * pp.pv_kw[s, steps])
+        up = np.ones(m, dtype=bool) if scr is None else scr.upper[r, steps]
+        dn = np.ones(m, dtype=bool) if scr is None else scr.lower[r, steps]
         if lay.row_over[r] >= 0:
-            rows.add(rr, lay.row_over[r] + steps, -np.ones(n))
+            rows.add(rr[up], lay.row_over[r] + steps[up], -np.ones(int(up.sum())))
         if lay.row_under[r] >= 0:
-            rows.add(rr, lay.row_under[r] + steps, np.ones(n))
+            rows.add(rr[dn], lay.row_under[r] + steps[dn], np.ones(int(dn.sum())))
         base = rw.constant[r] + rw.coef_pv_per_kw[r] @ pp.pv_kw if pp.s else rw.constant[r].copy()
-        rows.close(rw.lower[r] - base, rw.upper[r] - base)
+        base = base[steps]
+        rows.close(np.where(dn, rw.lower[r] - base, -INF), np.where(up, rw.upper[r] - base, INF))
 
 
 def _cut_block(
@@ -460,6 +476,7 @@ def build(
     flow: bool = False,
     graph: StateGraph | None = None,
     cuts: RoundingCuts | None = None,
+    screen: Screen | None = None,
 ) -> MilpModel:
     """Build the bulk MILP of a prepared problem.
 
@@ -475,12 +492,14 @@ def build(
         the switching and SoC columns.
     cuts : rounding cuts on eq. (1) (:mod:`controller.rounding_cuts`) to add as rows; their steps must be
         among ``rows_min`` / ``rows_max``. Valid for every integer plan, so the optimum is unchanged.
+    screen : the exact screen of :mod:`controller.row_screen`: only the eq. (1) and grid row sides that can
+        bind are written, the shedding it rules out is fixed at 0 (the optimum is unchanged).
     """
     graph = (build_graph(pp) if graph is None else graph) if flow else None
     lay = layout(pp, rows_max, rows_min, aggregate_ramp, graph)
     cols = _Columns.empty(lay.n_cols)
     _ewh_columns(pp, lay, graph, rounded, cols)
-    _pv_and_slack_columns(pp, lay, cols)
+    _pv_and_slack_columns(pp, lay, cols, screen)
     rows = _Rows()
     if lay.soff > lay.son:
         _switching_rows(pp, lay, rows)
@@ -489,10 +508,10 @@ def build(
     else:
         _dynamics_rows(pp, lay, rows)
     _soft_soc_rows(pp, lay, rows)
-    _transformer_rows(pp, lay, rows)
+    _transformer_rows(pp, lay, rows, screen)
     if cuts is not None and cuts.size:
         _cut_rows(pp, lay, cuts, rows)
-    _grid_rows(pp, lay, rows)
+    _grid_rows(pp, lay, rows, screen)
     a = rows.matrix(lay.n_cols)
     row_lower = np.concatenate(rows.lower) if rows.lower else np.zeros(0)
     row_upper = np.concatenate(rows.upper) if rows.upper else np.zeros(0)
