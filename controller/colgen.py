@@ -36,7 +36,7 @@ from controller.formulation import (
     soc_trajectory,
 )
 from controller.highs_adapter import INF, LinearProgram, new_solver
-from controller.rounding_cuts import RoundingCuts, rounding_cuts
+from controller.rounding_cuts import RoundingCuts, RowCuts, rounding_cuts
 from controller.row_screen import Screen, full_screen
 
 #: Penalty of a hard grid row's slack in the column-generation master [EUR per row unit and hour].
@@ -92,6 +92,7 @@ def solve_colgen(
     cuts: RoundingCuts | None = None,
     mip_max_nodes: int | None = None,
     screen: Screen | None = None,
+    row_cuts: RowCuts | None = None,
 ) -> ColgenOutcome:
     """Column generation with DP pricing, then the master MIP over the generated columns.
 
@@ -109,6 +110,8 @@ def solve_colgen(
         (computed here otherwise).
     screen : the exact screen of :mod:`controller.row_screen` (grid rows only): only the sides of eq. (1)
         and the grid rows that can bind enter the master, shedding only where it can pay off.
+    row_cuts : MIR cuts on grid-row sides (:func:`controller.rounding_cuts.row_rounding_cuts`), master rows
+        like the rounding cuts (their duals priced in the DP).
     """
     t0 = time.perf_counter()
     g, n, dt = pp.g, pp.n, pp.dt_h
@@ -138,27 +141,48 @@ def solve_colgen(
     g_r, g_k = np.nonzero(g_on)
     gidx = np.full((rw.n_rows, n), -1, dtype=np.int64)
     gidx[g_r, g_k] = r_grid0 + np.arange(g_r.size)
-    n_rows = r_grid0 + g_r.size
+    # MIR cuts on the grid-row sides whose heaters share one coefficient (feeder heads)
+    rc = row_cuts if row_cuts is not None and rw.n_rows else None
+    r_rc0 = r_grid0 + g_r.size
+    n_rc = rc.size if rc is not None else 0
+    n_rows = r_rc0 + n_rc
+    rc_e = (
+        np.maximum(np.where(rc.upper_side[:, None], 1.0, -1.0) * rw.coef_pv_per_kw[rc.row], 0.0)
+        if rc is not None
+        else np.zeros((0, pp.s))
+    )  # (C, S) shedding coefficient of each cut
+    rc_at = {}  # step -> cut indices
+    if rc is not None:
+        for c_i, k_c in enumerate(rc.step.tolist()):
+            rc_at.setdefault(k_c, []).append(c_i)
     grid_base = rw.constant + rw.coef_pv_per_kw @ pp.pv_kw  # (R, N) row value with nothing on, nothing shed
     g_lo = np.where(scr.lower, rw.lower[:, None] - grid_base, -INF)[g_r, g_k] if scr is not None else []
     g_hi = np.where(scr.upper, rw.upper[:, None] - grid_base, INF)[g_r, g_k] if scr is not None else []
     row_lo = np.concatenate(
         [
             np.ones(g), pp.p_min_kw - base[km], np.full(kx.size, -INF), cuts.rhs_min_kw, np.full(cx, -INF),
-            np.asarray(g_lo, dtype=float),
+            np.asarray(g_lo, dtype=float), rc.rhs if rc is not None else np.zeros(0),
         ]
     )  # fmt: skip
     row_hi = np.concatenate(
         [
             np.ones(g), np.full(km.size, INF), pp.p_max_kw - base[kx], np.full(cm, INF), cuts.rhs_max_kw,
-            np.asarray(g_hi, dtype=float),
+            np.asarray(g_hi, dtype=float), np.full(n_rc, INF),
         ]
     )  # fmt: skip
 
-    def grid_entries(k: int, coef_per_row: np.ndarray) -> tuple[list[int], list[float]]:
-        """Entries of a column with (R,) coefficients ``coef_per_row`` in the grid rows of step ``k``."""
+    def grid_entries(
+        k: int, coef_per_row: np.ndarray, s_: int = -1, scale: float = 1.0
+    ) -> tuple[list[int], list[float]]:
+        """Entries of a column with (R,) coefficients ``coef_per_row`` in the grid rows of step ``k``; with a
+        PV group ``s_`` also its shedding (times ``scale``) in the row cuts of the step."""
         nz = np.flatnonzero((coef_per_row != 0.0) & (gidx[:, k] >= 0))
-        return gidx[nz, k].tolist(), coef_per_row[nz].tolist()
+        rows_, vals_ = gidx[nz, k].tolist(), coef_per_row[nz].tolist()
+        for c_i in rc_at.get(k, []) if s_ >= 0 else []:
+            if rc_e[c_i, s_] > 0.0:
+                rows_.append(r_rc0 + c_i)
+                vals_.append(float(rc_e[c_i, s_]) * scale)
+        return rows_, vals_
 
     cut_min_row = {int(k): r_cut0 + c for c, k in enumerate(cuts.step_min)}
     cut_max_row = {int(k): r_cut0 + cm + c for c, k in enumerate(cuts.step_max)}
@@ -195,7 +219,9 @@ def solve_colgen(
             ramp_cols.append((len(aux_cost), k, rs))
             aux_cost.append(pp.c_shed_eur_per_kwh * dt)
             aux_up.append(float(pp.pv_kw[rs, k].sum()))
-            g_rows, g_vals = grid_entries(k, -rw.coef_pv_per_kw[:, rs[0]]) if rw.n_rows else ([], [])
+            g_rows, g_vals = (
+                grid_entries(k, -rw.coef_pv_per_kw[:, rs[0]], int(rs[0])) if rw.n_rows else ([], [])
+            )
             aux_cols.append((rows + g_rows, [1.0] * len(rows) + g_vals))
     for i, k in enumerate(km):
         cut = [cut_min_row[int(k)]] if int(k) in cut_min_row else []
@@ -209,7 +235,9 @@ def solve_colgen(
             z_index.append((len(aux_cost), int(s), k))
             aux_cost.append(pp.c_shed_eur_per_kwh * dt * float(pp.pv_kw[s, k]))
             aux_up.append(1.0)
-            g_rows, g_vals = grid_entries(k, -rw.coef_pv_per_kw[:, s] * pp.pv_kw[s, k])
+            g_rows, g_vals = grid_entries(
+                k, -rw.coef_pv_per_kw[:, s] * pp.pv_kw[s, k], int(s), float(pp.pv_kw[s, k])
+            )
             aux_cols.append((rows + g_rows, [float(pp.pv_kw[s, k])] * len(rows) + g_vals))
     for j, k in enumerate(kx):
         cut = [cut_max_row[int(k)]] if int(k) in cut_max_row else []
@@ -222,7 +250,15 @@ def solve_colgen(
             for step in np.flatnonzero(side).tolist():
                 aux_cost.append(pen * dt)
                 aux_up.append(INF)
-                aux_cols.append(([int(gidx[ir, step])], [sign]))
+                cut_r = [
+                    r_rc0 + c_i
+                    for c_i in rc_at.get(step, [])
+                    if rc is not None and rc.row[c_i] == ir and bool(rc.upper_side[c_i]) == (sign < 0)
+                ]
+                aux_cols.append(([int(gidx[ir, step]), *cut_r], [sign] + [1.0] * len(cut_r)))
+    rc_mem = rc.members[rc.row] if rc is not None else np.zeros((0, g), dtype=bool)  # (C, G)
+    rc_step = rc.step if rc is not None else np.zeros(0, dtype=int)
+    rc_coef = rc.coef_kw if rc is not None else np.zeros(0)
     ewh_grid = rw.coef_ewh_per_kw * pp.p_ewh_kw[None, :]  # (R, G) grid-row coefficient of being on [unit]
 
     def add_cols(costs: list[float], ups: list[float], cols: list[tuple[list[int], list[float]]]) -> None:
@@ -265,6 +301,10 @@ def solve_colgen(
                 keep = (gi >= 0) & (ewh_grid[:, gg] != 0.0)[:, None]
                 rows += gi[keep].tolist()
                 vals += np.broadcast_to(ewh_grid[:, gg][:, None], gi.shape)[keep].tolist()
+            if n_rc:
+                hit = np.flatnonzero(rc_mem[:, gg] & b[rc_step])
+                rows += (r_rc0 + hit).tolist()
+                vals += rc_coef[hit].tolist()
             cs.append(float(c))
             us.append(
                 INF
@@ -295,8 +335,12 @@ def solve_colgen(
         np.subtract.at(extra_on, (slice(None), cut_steps), (cut_coef * y[r_cut0:r_grid0])[None, :])  # type: ignore[arg-type]
         if rw.n_rows:
             y_grid = np.zeros((rw.n_rows, n))
-            y_grid[g_r, g_k] = y[r_grid0:]
+            y_grid[g_r, g_k] = y[r_grid0:r_rc0]
             extra_on -= ewh_grid.T @ y_grid
+            if n_rc:
+                # cut c adds coef_c to group g's on-cost at step_c for its member groups
+                contrib = rc_mem * (rc_coef * y[r_rc0:])[:, None]  # (C, G)
+                np.subtract.at(extra_on.T, rc_step, contrib)
         extra = np.stack([np.zeros((g, n)), extra_on], axis=2)
         on_new, c_red = dp.solve_groups(pp, extra)
         rc = c_red - mu

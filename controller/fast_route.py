@@ -42,7 +42,7 @@ from controller.highs_route import solve_model
 from controller.milp_model import build
 from controller.problem import SolverOptions
 from controller.result import SolveResult, SolveStatus
-from controller.rounding_cuts import rounding_cuts
+from controller.rounding_cuts import rounding_cuts, row_rounding_cuts
 from controller.row_screen import screen
 
 #: Tolerance of the a-posteriori screen on eq. (1) [kW].
@@ -109,6 +109,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
     if scr is not None:
         can_max, can_min = can_max & scr.tr_max, can_min & scr.tr_min
     cuts = rounding_cuts(pp, can_max, can_min)
+    rcuts = row_rounding_cuts(pp, scr.upper, scr.lower) if scr is not None else None
     aggregate = not pp.rows.n_rows
     if pp.rows.n_rows:
         # the model layout keeps eq. (1) and shedding at every step; the screen says what is written
@@ -130,6 +131,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             aggregate_ramp=aggregate,
             cuts=cuts,
             screen=scr,
+            row_cuts=rcuts,
         )
         compact = solve_model(
             model,
@@ -157,6 +159,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
         cuts=cuts,
         mip_max_nodes=options.mip_max_nodes,
         screen=scr,
+        row_cuts=rcuts,
     )
     if cg.on is not None and cg.shed_kw is not None and not _hard_rows_met(pp, cg.on, cg.shed_kw):
         # the master softens hard rows (a relaxation): its bound holds, its plan is no solution
@@ -192,6 +195,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             aggregate_ramp=aggregate,
             cuts=cuts,
             screen=scr,
+            row_cuts=rcuts,
         )
         label = f"pruned state graph ({graph.arc_src.size} arcs)"
     else:
@@ -203,6 +207,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             aggregate_ramp=aggregate,
             cuts=cuts,
             screen=scr,
+            row_cuts=rcuts,
         )
         label = "compact"
     remaining = options.time_limit_s - (time.perf_counter() - t0)

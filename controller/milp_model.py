@@ -42,7 +42,7 @@ from controller.formulation import (
 )
 from controller.grid_rows import row_excess, row_values
 from controller.highs_adapter import INF, LinearProgram
-from controller.rounding_cuts import RoundingCuts, hull_class
+from controller.rounding_cuts import RoundingCuts, RowCuts, hull_class
 from controller.row_screen import Screen
 
 
@@ -467,6 +467,29 @@ def _cut_rows(pp: Prepared, lay: Layout, cuts: RoundingCuts, rows: _Rows) -> Non
     _cut_block(pp, lay, rows, ch, coef_hull, (cuts.rhs_hull_kw, np.full(ch.size, INF)), False, hull_coef)
 
 
+def _row_cut_rows(pp: Prepared, lay: Layout, rc: RowCuts, rows: _Rows) -> None:
+    """The MIR cuts on grid-row sides of :func:`controller.rounding_cuts.row_rounding_cuts` (``>= rhs``)."""
+    n, c = pp.n, rc.size
+    if c == 0:
+        return
+    rr = rows.next(c)
+    mem = rc.members[rc.row]  # (C, G)
+    ci, gi = np.nonzero(mem)
+    rows.add(rr[ci], lay.b + gi * n + rc.step[ci], rc.coef_kw[ci])
+    e = np.where(rc.upper_side[:, None], 1.0, -1.0) * pp.rows.coef_pv_per_kw[rc.row]  # (C, S)
+    e = np.maximum(e, 0.0)
+    for j, s in enumerate(lay.ramp_idx):
+        on = np.flatnonzero(e[:, s] > 0.0)
+        rows.add(rr[on], lay.shed + j * n + rc.step[on], e[on, s])
+    for j, s in enumerate(lay.onoff_idx):
+        on = np.flatnonzero(e[:, s] > 0.0)
+        rows.add(rr[on], lay.z + j * n + rc.step[on], e[on, s] * pp.pv_kw[s, rc.step[on]])
+    slack0 = np.where(rc.upper_side, lay.row_over[rc.row], lay.row_under[rc.row])
+    has = np.flatnonzero(slack0 >= 0)
+    rows.add(rr[has], slack0[has] + rc.step[has], np.ones(has.size))
+    rows.close(rc.rhs.copy(), np.full(c, INF))
+
+
 def build(
     pp: Prepared,
     rounded: bool = False,
@@ -477,6 +500,7 @@ def build(
     graph: StateGraph | None = None,
     cuts: RoundingCuts | None = None,
     screen: Screen | None = None,
+    row_cuts: RowCuts | None = None,
 ) -> MilpModel:
     """Build the bulk MILP of a prepared problem.
 
@@ -494,6 +518,8 @@ def build(
         among ``rows_min`` / ``rows_max``. Valid for every integer plan, so the optimum is unchanged.
     screen : the exact screen of :mod:`controller.row_screen`: only the eq. (1) and grid row sides that can
         bind are written, the shedding it rules out is fixed at 0 (the optimum is unchanged).
+    row_cuts : MIR cuts on grid-row sides (:func:`controller.rounding_cuts.row_rounding_cuts`), valid for
+        every integer plan (needs the per-group shedding of grid rows, ``aggregate_ramp=False``).
     """
     graph = (build_graph(pp) if graph is None else graph) if flow else None
     lay = layout(pp, rows_max, rows_min, aggregate_ramp, graph)
@@ -512,6 +538,8 @@ def build(
     if cuts is not None and cuts.size:
         _cut_rows(pp, lay, cuts, rows)
     _grid_rows(pp, lay, rows, screen)
+    if row_cuts is not None and row_cuts.size:
+        _row_cut_rows(pp, lay, row_cuts, rows)
     a = rows.matrix(lay.n_cols)
     row_lower = np.concatenate(rows.lower) if rows.lower else np.zeros(0)
     row_upper = np.concatenate(rows.upper) if rows.upper else np.zeros(0)

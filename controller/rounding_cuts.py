@@ -271,4 +271,111 @@ def rounding_cuts(pp: Prepared, steps_max: np.ndarray, steps_min: np.ndarray) ->
     )
 
 
-__all__ = ["RoundingCuts", "envelope_facets", "hull_class", "hull_cuts", "rounding_cuts", "shed_cuts"]
+@dataclass(frozen=True)
+class RowCuts:
+    """MIR cuts on grid-row sides whose heaters all have the same coefficient (:func:`row_rounding_cuts`).
+
+    Cut ``c`` on row ``row[c]`` at step ``step[c]``, in the model's terms (``shed`` per PV group, the row's
+    slacks)::
+
+        coef_kw[c] * sum_{g in row} B[g, k] + sum_{s: e[c, s] > 0} e[c, s] shed[s, k] + slack >= rhs[c]
+
+    with ``e = -coef_pv[row]`` and ``slack = under`` on a lower side (``upper_side`` False),
+    ``e = coef_pv[row]`` and ``slack = over`` on an upper side.
+
+    Attributes
+    ----------
+    row, step : (C,) int.
+    upper_side : (C,) bool.
+    coef_kw, rhs : (C,) [row unit].
+    members : (R, G) bool, the heaters of each row (nonzero coefficient).
+    """
+
+    row: np.ndarray
+    step: np.ndarray
+    upper_side: np.ndarray
+    coef_kw: np.ndarray
+    rhs: np.ndarray
+    members: np.ndarray
+
+    @property
+    def size(self) -> int:
+        """Number of cuts."""
+        return int(self.row.size)
+
+    def shed_coef(self, c: int, pv_coef: np.ndarray) -> np.ndarray:
+        """(S,) coefficient ``e`` of each PV group's shedding in cut ``c`` (0 where dropped);
+        ``pv_coef`` is the rows' (R, S) ``coef_pv_per_kw``."""
+        e = pv_coef[self.row[c]] if self.upper_side[c] else -pv_coef[self.row[c]]
+        return np.maximum(e, 0.0)
+
+
+def row_rounding_cuts(pp: Prepared, upper: np.ndarray, lower: np.ndarray) -> RowCuts:
+    """MIR cuts on the grid-row sides ``upper`` / ``lower`` (R, N) whose heaters share one coefficient.
+
+    A side written as ``>=`` (an upper side negated) reads ``alpha * K + W+ - W- >= need`` with the count
+    ``K`` of the row's heaters on (each with the same coefficient ``alpha = coef_ewh * P``, row unit), the
+    shedding and slack terms of positive coefficient ``W+ >= 0`` and the others ``W- >= 0``. Dropping
+    ``W-`` is a relaxation (it only lowers the left side). With ``q = need / alpha``, ``f = q - floor(q)``:
+
+    - ``alpha > 0``: every integer ``K`` satisfies ``alpha f K + W+ >= alpha f ceil(q)`` (the MIR cut of the
+      lower limit of eq. (1), :func:`rounding_cuts`);
+    - ``alpha < 0`` (``|alpha| K - W+ <= -need``, ``q = -need / |alpha|``): every integer ``K`` satisfies
+      ``|alpha| (1 - f) K - W+ <= |alpha| (1 - f) floor(q)`` (the cut of the upper limit of eq. (1)).
+
+    Both hold for every integer plan whatever the other rows (the argument is the one for eq. (1) with
+    ``W+`` in place of the shedding and slack). A feeder-head row (every heater of the feeder with
+    coefficient 1) gets them at every step where a side can bind; voltage rows with unequal coefficients
+    get none. A cut is made only where it is not redundant (``0 < f < 1``, ``0 <= q <`` the row's heaters).
+    """
+    rw = pp.rows
+    a = rw.coef_ewh_per_kw * pp.p_ewh_kw[None, :]
+    members = a != 0.0
+    out: list[list[float]] = [[], [], [], [], []]
+    base = rw.constant + rw.coef_pv_per_kw @ pp.pv_kw if pp.s else rw.constant
+    for r in range(rw.n_rows):
+        al = a[r, members[r]]
+        if al.size == 0 or not np.allclose(al, al[0], rtol=1e-12, atol=0.0):
+            continue
+        m = al.size
+        for is_upper, mask, limit in ((False, lower[r], rw.lower[r]), (True, upper[r], rw.upper[r])):
+            if not np.isfinite(limit) or not mask.any():
+                continue
+            ks = np.flatnonzero(mask)
+            sign = -1.0 if is_upper else 1.0
+            alpha = sign * float(al[0])
+            need = sign * (limit - base[r, ks])
+            q = need / abs(alpha)
+            if alpha < 0:
+                q = -q
+            f = q - np.floor(q)
+            keep = (f > MIN_FRACTION) & (f < 1 - MIN_FRACTION) & (q < m) & (q >= 0)
+            ks, q, f = ks[keep], q[keep], f[keep]
+            if alpha > 0:
+                coef, rhs = alpha * f, alpha * f * np.ceil(q)
+            else:
+                coef, rhs = alpha * (1 - f), alpha * (1 - f) * np.floor(q)
+            for col, val in zip(
+                out, (np.full(ks.size, r), ks, np.full(ks.size, float(is_upper)), coef, rhs), strict=True
+            ):
+                col.extend(np.asarray(val, dtype=float).tolist())
+    return RowCuts(
+        row=np.asarray(out[0], dtype=int),
+        step=np.asarray(out[1], dtype=int),
+        upper_side=np.asarray(out[2], dtype=float) > 0.5,
+        coef_kw=np.asarray(out[3], dtype=float),
+        rhs=np.asarray(out[4], dtype=float),
+        members=members,
+    )
+
+
+__all__ = [
+    "RoundingCuts",
+    "RowCuts",
+    "envelope_facets",
+    "hull_class",
+    "hull_cuts",
+    "rounding_cuts",
+    "row_rounding_cuts",
+    "shed_cuts",
+]
