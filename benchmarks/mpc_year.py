@@ -203,6 +203,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--days", type=int, default=0, help="days spread over the year (0: all)")
+    ap.add_argument("--day-list", type=int, nargs="+", default=None, help="these days of the year instead")
     ap.add_argument("--penetration", type=float, default=0.7)
     ap.add_argument("--c-sw", type=float, default=0.1)
     ap.add_argument("--p-min", type=float, default=-150.0)
@@ -225,7 +226,9 @@ def main() -> None:
     cfg = feeder_config(data, args) if args.controller_mode != "transformer" else None
     n_days = np.asarray(data["load"]).shape[0]
     days = (
-        np.arange(n_days)
+        np.asarray(args.day_list)
+        if args.day_list
+        else np.arange(n_days)
         if args.days <= 0
         else np.unique(np.linspace(0, n_days - 1, args.days).round().astype(int))
     )
@@ -300,7 +303,11 @@ def main() -> None:
     c_all = time.process_time()
     for d in days:
         day_p = problem_of(int(d))
-        run = run_day(policy, lambda _k, day_p=day_p: day_p, opts, timed_solve)
+
+        def day_at(_k: int, day_p: ControlProblem = day_p) -> ControlProblem:
+            return day_p
+
+        run = run_day(policy, day_at, opts, timed_solve)
         soc = run.soc_kwh[:, -1].clip(0.0, None)
         onb = run.ewh_on[:, -1].copy()
     wall = time.perf_counter() - t_all

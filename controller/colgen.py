@@ -11,8 +11,10 @@ the gap to the bound is proven.
 
 With grid rows the ramp PV groups get one shedding column each per step (the rows weigh them differently),
 each grid row and step is a master row (with over / under slacks when soft), and its dual enters the
-pricing as ``-coef_ewh[r, g] * P[g] * dual[r, k]`` on being on; the caller passes every step as
-``steps_min`` / ``steps_max``, since shedding for a grid row may raise the transformer power anywhere.
+pricing as ``-coef_ewh[r, g] * P[g] * dual[r, k]`` on being on. The exact screen of
+:mod:`controller.row_screen` (``screen``) keeps only the sides of eq. (1) and the grid rows that can bind and
+the shedding that can pay off; without one, every step is in the master. The MIR cuts on grid-row sides
+(``row_cuts``) are master rows like the rounding cuts of eq. (1).
 Hard rows get slacks in the master too, at :data:`HARD_ROW_PENALTY_EUR_PER_UNIT_H`, so the master LP always
 has a solution; that softened master is a relaxation, so its bound stays valid, but an incumbent that uses
 such a slack is no solution of the problem (the caller checks the hard rows).
@@ -151,23 +153,26 @@ def solve_colgen(
         if rc is not None
         else np.zeros((0, pp.s))
     )  # (C, S) shedding coefficient of each cut
-    rc_at = {}  # step -> cut indices
+    rc_at: dict[int, list[int]] = {}  # step -> cut indices
     if rc is not None:
         for c_i, k_c in enumerate(rc.step.tolist()):
             rc_at.setdefault(k_c, []).append(c_i)
     grid_base = rw.constant + rw.coef_pv_per_kw @ pp.pv_kw  # (R, N) row value with nothing on, nothing shed
-    g_lo = np.where(scr.lower, rw.lower[:, None] - grid_base, -INF)[g_r, g_k] if scr is not None else []
-    g_hi = np.where(scr.upper, rw.upper[:, None] - grid_base, INF)[g_r, g_k] if scr is not None else []
+    g_lo: np.ndarray = np.zeros(0)
+    g_hi: np.ndarray = np.zeros(0)
+    if scr is not None:
+        g_lo = np.where(scr.lower, rw.lower[:, None] - grid_base, -INF)[g_r, g_k]
+        g_hi = np.where(scr.upper, rw.upper[:, None] - grid_base, INF)[g_r, g_k]
     row_lo = np.concatenate(
         [
             np.ones(g), pp.p_min_kw - base[km], np.full(kx.size, -INF), cuts.rhs_min_kw, np.full(cx, -INF),
-            np.asarray(g_lo, dtype=float), rc.rhs if rc is not None else np.zeros(0),
+            g_lo, rc.rhs if rc is not None else np.zeros(0),
         ]
     )  # fmt: skip
     row_hi = np.concatenate(
         [
             np.ones(g), np.full(km.size, INF), pp.p_max_kw - base[kx], np.full(cm, INF), cuts.rhs_max_kw,
-            np.asarray(g_hi, dtype=float), np.full(n_rc, INF),
+            g_hi, np.full(n_rc, INF),
         ]
     )  # fmt: skip
 
@@ -223,8 +228,8 @@ def solve_colgen(
                 grid_entries(k, -rw.coef_pv_per_kw[:, rs[0]], int(rs[0])) if rw.n_rows else ([], [])
             )
             aux_cols.append((rows + g_rows, [1.0] * len(rows) + g_vals))
-    for i, k in enumerate(km):
-        cut = [cut_min_row[int(k)]] if int(k) in cut_min_row else []
+    for i, k_min in enumerate(km.tolist()):
+        cut = [cut_min_row[k_min]] if k_min in cut_min_row else []
         aux_cost.append(PENALTY_GRID_EUR_PER_KWH * dt)  # under
         aux_up.append(INF)
         aux_cols.append(([r_min0 + i, *cut], [1.0] * (1 + len(cut))))
@@ -239,14 +244,15 @@ def solve_colgen(
                 k, -rw.coef_pv_per_kw[:, s] * pp.pv_kw[s, k], int(s), float(pp.pv_kw[s, k])
             )
             aux_cols.append((rows + g_rows, [float(pp.pv_kw[s, k])] * len(rows) + g_vals))
-    for j, k in enumerate(kx):
-        cut = [cut_max_row[int(k)]] if int(k) in cut_max_row else []
+    for j, k_max in enumerate(kx.tolist()):
+        cut = [cut_max_row[k_max]] if k_max in cut_max_row else []
         aux_cost.append(PENALTY_GRID_EUR_PER_KWH * dt)  # over
         aux_up.append(INF)
         aux_cols.append(([r_max0 + j, *cut], [-1.0] * (1 + len(cut))))
-    for ir in range(rw.n_rows if scr is not None else 0):
+    sides = (scr.upper, scr.lower) if scr is not None else (np.zeros((0, n), bool), np.zeros((0, n), bool))
+    for ir in range(sides[0].shape[0]):
         pen = float(rw.penalty_eur_per_unit_h[ir]) if rw.soft[ir] else HARD_ROW_PENALTY_EUR_PER_UNIT_H
-        for side, sign in ((scr.upper[ir], -1.0), (scr.lower[ir], 1.0)):  # over, under slack of the row
+        for side, sign in ((sides[0][ir], -1.0), (sides[1][ir], 1.0)):  # over, under slack of the row
             for step in np.flatnonzero(side).tolist():
                 aux_cost.append(pen * dt)
                 aux_up.append(INF)

@@ -17,13 +17,15 @@
    of the DP plan and the caller's start (e.g. the previous MPC plan shifted by one hour), each improved by
    exact best-response DP moves, and solved by HiGHS to the requested gap.
 
-With grid rows (:class:`~controller.problem.GridLimitRow`) every step is exact as above, with three
+With grid rows (:class:`~controller.problem.GridLimitRow`) every step is exact as above, with these
 changes: the DP plan of step 2 is optimal only when it meets eq. (1) *and* every grid row with nothing shed
-(the same relaxation argument); eq. (1) is written at every step instead of the screened ones (shedding for
-a grid row may pay off at any step and raises the transformer power there); and the ramp PV groups keep one
-shedding column each (the rows weigh them differently). The grid rows enter the compact MILP, the
+(the same relaxation argument); the exact screen of :mod:`controller.row_screen` decides which sides of the
+grid rows and of eq. (1) are written and where shedding can pay off (the rest is fixed at 0; the module
+proves both); the ramp PV groups keep one shedding column each (the rows weigh them differently); the row
+sides whose heaters share one coefficient (feeder heads) get the MIR cuts of
+:func:`controller.rounding_cuts.row_rounding_cuts`. The grid rows and their cuts enter the compact MILP, the
 column-generation master (their duals priced in the DP) and the pruned state-graph MILP. The rounding cuts
-stay on the steps where eq. (1) can bind; they hold for every integer plan whatever the other rows.
+of eq. (1) stay on the steps where it can bind; they hold for every integer plan whatever the other rows.
 """
 
 from __future__ import annotations

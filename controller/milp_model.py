@@ -21,7 +21,9 @@ is the one of eq. (1)-(7) alone. With grid rows the shedding columns must be per
 step (``aggregate_ramp=False``, ``rows_min`` every step), since the rows weigh the groups differently.
 ``rounded=True`` replaces the SoC bounds by the reachable levels of
 :func:`controller.formulation.count_bounds`; ``rows_max`` / ``rows_min`` restrict eq. (1) to the steps that
-can bind (the fast route's screen). Both leave the optimum unchanged.
+can bind (the fast route's screen); with grid rows ``screen`` (:mod:`controller.row_screen`) writes only
+the sides of eq. (1) and of the grid rows that can bind and fixes the shedding it rules out at 0, and
+``row_cuts`` adds MIR cuts on grid-row sides. All of them leave the optimum unchanged.
 """
 
 from __future__ import annotations
