@@ -251,6 +251,8 @@ def main() -> None:
     naive_status: dict[str, int] = {}
     cpu_by: dict[str, float] = {}
     fallbacks: list[int] = []
+    where: list[tuple[int, int, str, str]] = []  # (day, hour, status, termination) per solve
+    current_day = [0]
     count = 0
 
     def timed_solve(p: ControlProblem, o: SolverOptions) -> SolveResult:
@@ -262,6 +264,9 @@ def main() -> None:
         cpu.append(time.process_time() - c)
         times.append(dt)
         gaps.append(r.mip_gap)
+        where.append(
+            (int(current_day[0]), int(p.start_step) // STEPS_PER_HOUR, r.status.value, r.termination)
+        )
         kinds["dp" if r.termination.startswith("dp") else "milp"] += 1
         kind = stage_of(r.termination)
         if r.schedule is None:
@@ -303,6 +308,7 @@ def main() -> None:
     c_all = time.process_time()
     for d in days:
         day_p = problem_of(int(d))
+        current_day[0] = int(d)
 
         def day_at(_k: int, day_p: ControlProblem = day_p) -> ControlProblem:
             return day_p
@@ -342,6 +348,18 @@ def main() -> None:
         "share_dp": round(kinds["dp"] / len(times), 4),
         "statuses": statuses,
         "fallbacks": len(fallbacks),
+        "hardest": [
+            {
+                "day": where[i][0],
+                "hour": where[i][1],
+                "ms": round(float(ms[i]), 1),
+                "cpu_ms": round(cpu[i] * 1000.0, 1),
+                "status": where[i][2],
+                "gap": float(gaps[i]),
+                "stage": stage_of(where[i][3]),
+            }
+            for i in np.argsort(-np.asarray(cpu))[:12]
+        ],
         "profile": {
             k: {"solves": prof_n[k], "seconds": round(prof_s[k], 2), "cpu_seconds": round(cpu_by[k], 2)}
             for k in sorted(prof_n)
