@@ -17,13 +17,15 @@
    of the DP plan and the caller's start (e.g. the previous MPC plan shifted by one hour), each improved by
    exact best-response DP moves, and solved by HiGHS to the requested gap.
 
-With grid rows (:class:`~controller.problem.GridLimitRow`) every step is exact as above, with three
+With grid rows (:class:`~controller.problem.GridLimitRow`) every step is exact as above, with these
 changes: the DP plan of step 2 is optimal only when it meets eq. (1) *and* every grid row with nothing shed
-(the same relaxation argument); eq. (1) is written at every step instead of the screened ones (shedding for
-a grid row may pay off at any step and raises the transformer power there); and the ramp PV groups keep one
-shedding column each (the rows weigh them differently). The grid rows enter the compact MILP, the
+(the same relaxation argument); the exact screen of :mod:`controller.row_screen` decides which sides of the
+grid rows and of eq. (1) are written and where shedding can pay off (the rest is fixed at 0; the module
+proves both); the ramp PV groups keep one shedding column each (the rows weigh them differently); the row
+sides whose heaters share one coefficient (feeder heads) get the MIR cuts of
+:func:`controller.rounding_cuts.row_rounding_cuts`. The grid rows and their cuts enter the compact MILP, the
 column-generation master (their duals priced in the DP) and the pruned state-graph MILP. The rounding cuts
-stay on the steps where eq. (1) can bind; they hold for every integer plan whatever the other rows.
+of eq. (1) stay on the steps where it can bind; they hold for every integer plan whatever the other rows.
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ from controller.highs_route import solve_model
 from controller.milp_model import build
 from controller.problem import SolverOptions
 from controller.result import SolveResult, SolveStatus
-from controller.rounding_cuts import rounding_cuts
+from controller.rounding_cuts import rounding_cuts, row_rounding_cuts
+from controller.row_screen import screen
 
 #: Tolerance of the a-posteriori screen on eq. (1) [kW].
 P_TOL_KW = 1e-7
@@ -104,9 +107,14 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             time.perf_counter() - t0, "fast",
         )  # fmt: skip
     can_max, can_min = binding_steps(pp)
+    scr = screen(pp) if pp.rows.n_rows else None
+    if scr is not None:
+        can_max, can_min = can_max & scr.tr_max, can_min & scr.tr_min
     cuts = rounding_cuts(pp, can_max, can_min)
+    rcuts = row_rounding_cuts(pp, scr.upper, scr.lower) if scr is not None else None
     aggregate = not pp.rows.n_rows
     if pp.rows.n_rows:
+        # the model layout keeps eq. (1) and shedding at every step; the screen says what is written
         can_max = can_min = np.ones(pp.n, dtype=bool)
     starts = [on_dp]
     if options.mip_start_ewh_on is not None:
@@ -118,7 +126,14 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
         # the rounding cuts HiGHS usually proves the coupled optimum at the root; the state graph (built for
         # switching) would be large and degenerate here
         model = build(
-            pp, rounded=True, rows_max=can_max, rows_min=can_min, aggregate_ramp=aggregate, cuts=cuts
+            pp,
+            rounded=True,
+            rows_max=can_max,
+            rows_min=can_min,
+            aggregate_ramp=aggregate,
+            cuts=cuts,
+            screen=scr,
+            row_cuts=rcuts,
         )
         compact = solve_model(
             model,
@@ -145,6 +160,8 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
         options.mip_rel_gap,
         cuts=cuts,
         mip_max_nodes=options.mip_max_nodes,
+        screen=scr,
+        row_cuts=rcuts,
     )
     if cg.on is not None and cg.shed_kw is not None and not _hard_rows_met(pp, cg.on, cg.shed_kw):
         # the master softens hard rows (a relaxation): its bound holds, its plan is no solution
@@ -179,11 +196,20 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             rows_min=can_min,
             aggregate_ramp=aggregate,
             cuts=cuts,
+            screen=scr,
+            row_cuts=rcuts,
         )
         label = f"pruned state graph ({graph.arc_src.size} arcs)"
     else:
         model = build(
-            pp, rounded=True, rows_max=can_max, rows_min=can_min, aggregate_ramp=aggregate, cuts=cuts
+            pp,
+            rounded=True,
+            rows_max=can_max,
+            rows_min=can_min,
+            aggregate_ramp=aggregate,
+            cuts=cuts,
+            screen=scr,
+            row_cuts=rcuts,
         )
         label = "compact"
     remaining = options.time_limit_s - (time.perf_counter() - t0)
