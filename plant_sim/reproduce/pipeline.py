@@ -573,15 +573,17 @@ def reproduce(
         if c.cfg.headline or c.cfg.controller_mode != "transformer":
             points = mode_points(p_dr)
             say(f"[{c.cfg.name}] DR runs at " + ", ".join(f"{100 * p:.2f}" for p in points) + " %")
-            queue.add(
-                [make["dr"](c, p) for p in points],
-                c.priority,
-                lambda outs, c=c, points=points: c.found.__setitem__("mode_points", (points, outs)),
-            )
+            queue.add([make["dr"](c, p) for p in points], c.priority, mode_points_done(c, points))
         if c.cfg.headline and p_dr > 0:
             tasks = sweeps.forecast_tasks(v.forecast_blocks, c.base, p_dr, v.forecast_seeds_at_dr)
             say(f"Table II at the DR hosting capacity ({100 * p_dr:.2f} %): {len(tasks)} tasks")
             queue.add(tasks, PRIORITY_AFTER_SEARCH, collect("fc_dr"))
+
+    def mode_points_done(c: _ConfigRun, points: list[float]) -> Callable[[list[dict[str, Any]]], None]:
+        def done(outs: list[dict[str, Any]]) -> None:
+            c.found["mode_points"] = (points, outs)
+
+        return done
 
     def start(c: _ConfigRun, bf: dict[str, Any] | None) -> None:
         c.p_min = p_min_entry(bf, st.p_min_kw)
@@ -703,7 +705,9 @@ def reproduce(
         if e["pv_minute_model"] == head.cfg.pv_minute_model
     }
     modes = {
-        c.cfg.controller_mode: controller_mode_entry(entries[name], *c.found["mode_points"], limit)
+        c.cfg.controller_mode: controller_mode_entry(
+            entries[name], c.found["mode_points"][0], c.found["mode_points"][1], limit
+        )
         for name, c in runs.items()
         if c.cfg.headline or c.cfg.controller_mode != "transformer"
     }
