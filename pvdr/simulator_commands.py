@@ -521,12 +521,13 @@ def reproduce_cmd(
         ),
     ] = 300.0,
     controller_modes: Annotated[
-        str,
+        str | None,
         typer.Option(
-            help="Controller modes compared, comma-separated (transformer, feeder_heads, voltage); the "
-            "paper's transformer mode is always the headline."
+            help="Controller modes compared, comma-separated (transformer, feeder_heads, voltage; default: "
+            "all three in --quick and --smoke, transformer,feeder_heads in the full run); the paper's "
+            "transformer mode is always the headline."
         ),
-    ] = "transformer,feeder_heads,voltage",
+    ] = None,
 ) -> None:
     """Reproduce the paper: Tables I and II, the sweeps and every figure (docs/reproduction.md)."""
     from tqdm import tqdm
@@ -548,7 +549,11 @@ def reproduce_cmd(
             sensitivity_flexible_energy_kwh_per_day=tuple(flex_sensitivity_kwh_per_day or (360.0,)),
             sensitivity=sensitivity,
             deadline_s=deadline_s,
-            controller_modes=tuple(m.strip() for m in controller_modes.split(",") if m.strip()),
+            controller_modes=(
+                None
+                if controller_modes is None
+                else tuple(m.strip() for m in controller_modes.split(",") if m.strip())
+            ),
         )
     except ValueError as exc:
         raise _fail(str(exc)) from None

@@ -92,7 +92,8 @@ class Settings:
         ``solver_mip_max_nodes``) [branch-and-bound nodes per HiGHS MIP run]: a solve that has not
         proven its optimum by then answers with its incumbent (counted in ``controller_answers``).
         ``None``: no work limit; the deadline stops the solves and the numbers depend on the machine.
-    controller_modes : the controller modes compared (docs/controller.md "Controller modes"); the paper's
+    controller_modes : the controller modes compared (docs/controller.md "Controller modes"); ``None``:
+        the variant's (:attr:`~plant_sim.reproduce.scenarios.Variant.controller_modes`). The paper's
         ``transformer`` mode is always the headline configuration, each other mode listed gets a DR search
         of its own (the load-correlation capacity does not depend on the controller).
     k : penetrations per search round (default: the engine's workers) [-].
@@ -109,7 +110,7 @@ class Settings:
     sensitivity: bool = True
     deadline_s: float = DEADLINE_S
     solver_mip_max_nodes: int | None = MIP_MAX_NODES
-    controller_modes: tuple[str, ...] = CONTROLLER_MODES
+    controller_modes: tuple[str, ...] | None = None
     k: int | None = None
 
     def __post_init__(self) -> None:
@@ -130,7 +131,7 @@ class Settings:
         flex = [self.flexible_energy_kwh_per_day, *self.sensitivity_flexible_energy_kwh_per_day]
         if any(x is not None and not (math.isfinite(x) and x > 0) for x in flex):
             problems.append(f"flexible energies must be > 0 kWh/day, got {flex}")
-        bad = [m for m in self.controller_modes if m not in CONTROLLER_MODES]
+        bad = [m for m in self.controller_modes or () if m not in CONTROLLER_MODES]
         if bad:
             problems.append(f"controller_modes must be among {list(CONTROLLER_MODES)}, got {bad}")
         if problems:
@@ -204,6 +205,11 @@ def flex_key(value_kwh_per_day: float) -> str:
     return f"{round(float(value_kwh_per_day), 1):g}"
 
 
+def controller_modes(st: Settings, v: Variant) -> tuple[str, ...]:
+    """The controller modes a reproduction compares: the settings', else the variant's."""
+    return v.controller_modes if st.controller_modes is None else st.controller_modes
+
+
 def configurations(st: Settings, v: Variant, households_with_ewh: int) -> list[Configuration]:
     """The headline configuration, then the sensitivities (other PV models, other flexible energies)."""
     default_flex = flexible_energy_kwh_per_day(EwhParams().demand_kwh_per_household_day, households_with_ewh)
@@ -223,6 +229,10 @@ def configurations(st: Settings, v: Variant, households_with_ewh: int) -> list[C
         if headline:
             step, margin = v.scan_step_pct, v.scan_margin_steps
             res = {c: v.secondary_resolution_pct for c in sweeps.DR_CRITERIA} | {"dr": v.resolution_pct}
+        elif mode != "transformer":
+            step = v.mode_scan_step_pct or v.sensitivity_scan_step_pct
+            margin = v.sensitivity_margin_steps
+            res = dict.fromkeys(sweeps.DR_CRITERIA, v.mode_resolution_pct or v.sensitivity_resolution_pct)
         else:
             step, margin = v.sensitivity_scan_step_pct, v.sensitivity_margin_steps
             res = dict.fromkeys(sweeps.DR_CRITERIA, v.sensitivity_resolution_pct)
@@ -243,7 +253,7 @@ def configurations(st: Settings, v: Variant, households_with_ewh: int) -> list[C
     out = [cfg(st.pv_minute_model, flex, demand, True)]
     out += [
         cfg(st.pv_minute_model, flex, demand, False, mode)
-        for mode in st.controller_modes
+        for mode in controller_modes(st, v)
         if mode != "transformer"
     ]
     if not st.sensitivity:
@@ -512,7 +522,7 @@ def reproduce(
             base,
             cons,
             100.0 * penetration(dachcz.kwp_per_household, cf, cons),
-            PRIORITY_SEARCH if cfg.headline else PRIORITY_SENSITIVITY,
+            PRIORITY_SEARCH if cfg.headline or cfg.controller_mode != "transformer" else PRIORITY_SENSITIVITY,
         )
     head = next(c for c in runs.values() if c.cfg.headline)
 
@@ -755,7 +765,7 @@ def reproduce(
             "zero_shed_kwh": sweeps.ZERO_SHED_KWH,
             "flexible_energy_kwh_per_day": head.cfg.flexible_energy_kwh_per_day,
             "sensitivity": st.sensitivity,
-            "controller_modes": list(st.controller_modes),
+            "controller_modes": list(controller_modes(st, v)),
             "configurations": [c.cfg.to_dict() for c in runs.values()],
             "search_points_per_round": k,
             "days_simulated": int(sum(n_ for _, n_ in blocks)),

@@ -218,6 +218,12 @@ class Variant:
     sensitivity_resolution_pct, sensitivity_scan_step_pct, sensitivity_margin_steps : the same for the
         DR searches of the sensitivity configurations (other PV minute models, other flexible energy),
         coarser to keep the run within its time budget.
+    controller_modes : the controller modes compared by default (``pvdr reproduce --controller-modes``
+        overrides): every mode in the quick and smoke variants; the full variant leaves out ``voltage``,
+        whose year of perfect-forecast day solves (the whole day ahead with a rise row per bus) takes
+        far longer than the full run's budget (docs/reproduction.md).
+    mode_scan_step_pct, mode_resolution_pct : scan step and final bracket of the feeder-aware modes' DR
+        searches [percentage points]; ``None``: the sensitivity configurations' values.
     search_hi_pct : upper end of the searches [%].
     loss_penetrations_pct : penetrations of the losses figure [%].
     n_groups : numbers of EWH / PV groups of the grouping figures [-].
@@ -238,6 +244,9 @@ class Variant:
     sensitivity_resolution_pct: float = 1.0
     sensitivity_scan_step_pct: float = 5.0
     sensitivity_margin_steps: int = 0
+    controller_modes: tuple[str, ...] = ("transformer", "feeder_heads", "voltage")
+    mode_scan_step_pct: float | None = None
+    mode_resolution_pct: float | None = None
     search_hi_pct: float = 100.0
     loss_penetrations_pct: tuple[float, ...] = (0, 10, 20, 24, 30, 40, 50, 60, 70, 80)
     n_groups: tuple[int, ...] = (1, 2, 5, 20)
@@ -329,7 +338,15 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
     """
     whole = ((0, len(day_start)),)
     if name == "full":
-        return Variant("full", whole, whole, whole, whole, notes=("the whole kept year as one block",))
+        return Variant(
+            "full",
+            whole,
+            whole,
+            whole,
+            whole,
+            controller_modes=("transformer", "feeder_heads"),
+            notes=("the whole kept year as one block",),
+        )
     if name == "quick":
         weeks = mid_season_blocks(day_start, 7)
         sunny = season_weeks(day_start, pv_p_kw_per_kwp, 3)
@@ -340,6 +357,8 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
             tuple(b for b in weeks if b[0] in (day_near(day_start, 4, 15), day_near(day_start, 7, 15))),
             merge_blocks(weeks, sunny),
             search_hi_pct=80.0,
+            mode_scan_step_pct=10.0,
+            mode_resolution_pct=2.5,
             loss_penetrations_pct=(0, 20, 30, 40, 60, 80),
             n_groups=(1, 2, 5, 20),
             c_sw_eur=(0.0, 0.01, 0.03, 0.1, 0.3, 1.0),

@@ -647,6 +647,24 @@ def test_configurations_map_the_flexible_energy_to_the_heater_demand():
         ("wvm, voltage", "voltage"),
     ]
     assert all(c.controller_mode == "transformer" for c in modes[3:])
+    assert modes[1].scan_step == pytest.approx(v.sensitivity_scan_step_pct / 100)  # no mode step set
+    coarse = Variant(
+        "y",
+        ((0, 1),),
+        ((0, 1),),
+        ((0, 1),),
+        ((0, 1),),
+        controller_modes=("transformer", "feeder_heads"),
+        mode_scan_step_pct=10.0,
+        mode_resolution_pct=2.5,
+    )
+    by_variant = configurations(Settings(sensitivity=False), coarse, 200)
+    assert [c.controller_mode for c in by_variant] == ["transformer", "feeder_heads"]
+    assert by_variant[1].scan_step == pytest.approx(0.10) and dict(by_variant[1].resolution)["dr"] == 0.025
+    given = configurations(
+        Settings(sensitivity=False, controller_modes=("transformer", "voltage")), coarse, 200
+    )
+    assert [c.controller_mode for c in given] == ["transformer", "voltage"]
     assert cfgs[0].ewh_demand_kwh_per_household_day is None  # the data's default, field not set
     assert cfgs[-1].ewh_demand_kwh_per_household_day == pytest.approx(1.8)
     assert cfgs[0].flexible_energy_kwh_per_day == pytest.approx(206.0) and flex_key(206.00000001) == "206"
