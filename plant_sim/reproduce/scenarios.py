@@ -113,7 +113,7 @@ class Task:
     def to_dict(self) -> dict[str, Any]:
         return {
             "kind": self.kind,
-            "scenario": self.params,
+            "scenario": {k: list(v) if isinstance(v, tuple) else v for k, v in self.params.items()},
             "blocks": [list(b) for b in self.blocks],
             "data_seed": self.data_seed,
             "pv_minute_model": self.pv_minute_model,
@@ -358,7 +358,7 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
             merge_blocks(weeks, sunny),
             search_hi_pct=80.0,
             mode_scan_step_pct=10.0,
-            mode_resolution_pct=2.5,
+            mode_resolution_pct=5.0,
             loss_penetrations_pct=(0, 20, 30, 40, 60, 80),
             n_groups=(1, 2, 5, 20),
             c_sw_eur=(0.0, 0.01, 0.03, 0.1, 0.3, 1.0),

@@ -747,3 +747,18 @@ def test_dask_engine_close_cancels_what_has_not_run():
     completed = [f.done() and not f.cancelled() and f.exception() is None for f in futures[1:]]
     assert isinstance(futures[0].exception(), ValueError)
     assert not all(completed)
+
+
+def test_a_task_with_feeder_head_limits_is_found_in_the_cache(tmp_path):
+    task = make_task(
+        "loop",
+        ((0, 1),),
+        mode="perfect",
+        penetration=0.5,
+        controller_mode="feeder_heads",
+        p_min_head_kw=[-80, -99.5],
+    )
+    assert task.params["p_min_head_kw"] == (-80.0, -99.5)  # hashable, rounded
+    cache = ResultCache(tmp_path, "v1")
+    cache.put(task, {"x": 1.0})
+    assert cache.get(task) == {"x": 1.0}  # the stored JSON lists compare equal to the task's tuples
