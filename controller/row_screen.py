@@ -101,8 +101,9 @@ def screen(pp: Prepared) -> Screen:
         lo = rw.constant + ewh_lo + bp @ dmin + bn @ pp.pv_kw
         upper = hi > rw.upper[:, None] - tol_up
         lower = lo < rw.lower[:, None] + tol_lo
-        tr_max = pp.p_load_kw + tr_hi_ewh - dmin.sum(axis=0) > pp.p_max_kw - tol_tmax
-        tr_min = pp.p_load_kw + tr_lo_ewh - pp.pv_kw.sum(axis=0) < pp.p_min_kw + tol_tmin
+        # eq. (1) is planned against the delivered PV plus the spike (``p_pv_spike_kw``; 0 without a peak)
+        tr_max = pp.p_load_kw + tr_hi_ewh - dmin.sum(axis=0) - pp.p_pv_spike_kw > pp.p_max_kw - tol_tmax
+        tr_min = pp.p_load_kw + tr_lo_ewh - pp.p_pv_kw < pp.p_min_kw + tol_tmin
         helps = (
             ((b > 0.0).astype(float).T @ upper.astype(float))
             + ((b < 0.0).astype(float).T @ lower.astype(float))
