@@ -232,6 +232,12 @@ def _as_day(x: np.ndarray, name: str) -> np.ndarray:
     return arr
 
 
+def _by_step(x_1min: np.ndarray, dt_min: int) -> np.ndarray:
+    """One day's minutes as (1440 // dt_min, dt_min, ...) blocks of consecutive steps (validated)."""
+    arr = _as_day(x_1min, "x_1min")
+    return arr.reshape((MINUTES_PER_DAY // dt_min, dt_min, *arr.shape[1:]))
+
+
 def step_means(x_1min: np.ndarray, dt_min: int = 10) -> np.ndarray:
     """Means over consecutive ``dt_min``-minute steps along the first axis.
 
@@ -245,9 +251,7 @@ def step_means(x_1min: np.ndarray, dt_min: int = 10) -> np.ndarray:
     numpy.ndarray
         Step means, shape (1440 // dt_min, ...) [same unit].
     """
-    arr = _as_day(x_1min, "x_1min")
-    n = MINUTES_PER_DAY // dt_min
-    return arr.reshape((n, dt_min, *arr.shape[1:])).mean(axis=1)
+    return _by_step(x_1min, dt_min).mean(axis=1)
 
 
 def step_maxima(x_1min: np.ndarray, dt_min: int = 10) -> np.ndarray:
@@ -263,9 +267,7 @@ def step_maxima(x_1min: np.ndarray, dt_min: int = 10) -> np.ndarray:
     numpy.ndarray
         Step maxima, shape (1440 // dt_min, ...) [same unit].
     """
-    arr = _as_day(x_1min, "x_1min")
-    n = MINUTES_PER_DAY // dt_min
-    return arr.reshape((n, dt_min, *arr.shape[1:])).max(axis=1)
+    return _by_step(x_1min, dt_min).max(axis=1)
 
 
 def pv_perfect_peak(
