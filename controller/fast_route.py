@@ -14,8 +14,8 @@
    of the time limit); only if it found no solution at all does step 4 follow.
 4. Otherwise the coupled MILP is built with the rounded bounds and eq. (1) only at the steps where it can
    bind (:func:`controller.formulation.binding_steps`; the other rows are redundant), started from the best
-   of the DP plan and the caller's start (e.g. the previous MPC plan shifted by one hour), each improved by
-   exact best-response DP moves, and solved by HiGHS to the requested gap.
+   of the DP plan and the caller's start (e.g. the previous MPC plan shifted by one hour), and solved by
+   HiGHS to the requested gap.
 
 With grid rows (:class:`~controller.problem.GridLimitRow`) every step is exact as above, with these
 changes: the DP plan of step 2 is optimal only when it meets eq. (1) *and* every grid row with nothing shed
@@ -26,6 +26,9 @@ sides whose heaters share one coefficient (feeder heads) get the MIR cuts of
 :func:`controller.rounding_cuts.row_rounding_cuts`. The grid rows and their cuts enter the compact MILP, the
 column-generation master (their duals priced in the DP) and the pruned state-graph MILP. The rounding cuts
 of eq. (1) stay on the steps where it can bind; they hold for every integer plan whatever the other rows.
+Every grid row is written in kW-equivalents (:func:`controller.milp_model.row_scale`), and when a row weighs
+the heaters unequally (voltage rows) the compact MILP branches by pseudo-costs from the first node
+(:data:`UNEQUAL_ROW_OPTIONS`): both change how fast HiGHS gets there, not the optimum.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from controller import dp
 from controller.colgen import solve_colgen
 from controller.flow import build_graph, prune
 from controller.formulation import Prepared, binding_steps, build_result
-from controller.grid_rows import row_excess, row_values
+from controller.grid_rows import has_unequal_rows, row_excess, row_values
 from controller.highs_route import solve_model
 from controller.milp_model import build
 from controller.problem import SolverOptions
@@ -56,6 +59,10 @@ COLGEN_SHARE = 0.5
 COMPACT_SHARE = 0.8
 #: Below this remaining time [s] the column-generation incumbent is returned without the final MILP.
 MIN_MILP_S = 0.05
+#: HiGHS options of the compact MILP when a grid row weighs the heaters unequally (voltage rows): branch on
+#: pseudo-costs from the first node instead of strong branching until each is reliable (docs/benchmarks.md,
+#: "Voltage rows without a switching penalty").
+UNEQUAL_ROW_OPTIONS: dict[str, float | int | bool | str] = {"mip_pscost_minreliable": 0}
 
 
 def _plan_ok(pp: Prepared, on: np.ndarray) -> bool:
@@ -143,6 +150,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             route="fast",
             t0=t0,
             mip_max_nodes=options.mip_max_nodes,
+            highs_options=UNEQUAL_ROW_OPTIONS if has_unequal_rows(pp.rows) else None,
         )
         if compact.has_solution:
             # optimal, or the incumbent at the compact share of the time limit: the rest of the limit is

@@ -68,6 +68,16 @@ def stack_rows(rows: tuple[GridLimitRow, ...], g: int, s: int, n: int) -> RowArr
     )
 
 
+def has_unequal_rows(rows: RowArrays) -> bool:
+    """Whether some row weighs the EWH groups it covers unequally (a voltage-rise row; a feeder head gives
+    every group of its feeder the coefficient 1)."""
+    for a in rows.coef_ewh_per_kw:
+        nz = a[a != 0.0]
+        if nz.size > 1 and not np.all(nz == nz[0]):
+            return True
+    return False
+
+
 def no_rows(g: int, s: int, n: int) -> RowArrays:
     """The empty stack (R = 0)."""
     return stack_rows((), g, s, n)
@@ -122,4 +132,13 @@ def row_violations(rows: RowArrays, values: np.ndarray, dt_h: float) -> tuple[Li
     return tuple(out)
 
 
-__all__ = ["ROW_TOL", "RowArrays", "no_rows", "row_excess", "row_values", "row_violations", "stack_rows"]
+__all__ = [
+    "ROW_TOL",
+    "RowArrays",
+    "has_unequal_rows",
+    "no_rows",
+    "row_excess",
+    "row_values",
+    "row_violations",
+    "stack_rows",
+]

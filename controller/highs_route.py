@@ -28,6 +28,7 @@ def solve_model(
     t0: float | None = None,
     use_start: bool = False,
     mip_max_nodes: int | None = None,
+    highs_options: dict[str, float | int | bool | str] | None = None,
 ) -> SolveResult:
     """Solve a built model with HiGHS and return the typed result.
 
@@ -45,6 +46,7 @@ def solve_model(
     t0 : ``time.perf_counter()`` at the start of the route (default: now); ``solve_seconds`` counts from it.
     mip_max_nodes : work limit: branch-and-bound nodes of the HiGHS run [-] (``None``: none); at the
         limit the incumbent is returned (``feasible``), independent of the machine's speed.
+    highs_options : further HiGHS options of this run (name -> value), e.g. a branching rule.
     """
     t0 = time.perf_counter() if t0 is None else t0
     solver = new_solver(
@@ -52,6 +54,8 @@ def solve_model(
     )
     if mip_max_nodes is not None:
         solver.set_option("mip_max_nodes", int(mip_max_nodes))
+    for name, value in (highs_options or {}).items():
+        solver.set_option(name, value)
     solver.pass_model(model.lp)
     if start_on is not None and not model.flow and use_start:
         solver.set_start(start_vector(model, start_on))

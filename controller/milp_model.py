@@ -42,7 +42,7 @@ from controller.formulation import (
     Prepared,
     soc_trajectory,
 )
-from controller.grid_rows import row_excess, row_values
+from controller.grid_rows import RowArrays, row_excess, row_values
 from controller.highs_adapter import INF, LinearProgram
 from controller.rounding_cuts import RoundingCuts, RowCuts, hull_class
 from controller.row_screen import Screen
@@ -369,29 +369,50 @@ def _grid_rows(pp: Prepared, lay: Layout, rows: _Rows, scr: Screen | None = None
     <= upper - c - b pv`` (``shed = P_PV z`` for on_off groups; slacks only on soft rows; with a screen only
     the sides that can bind, :mod:`controller.row_screen`)."""
     rw, n = pp.rows, pp.n
+    scale = row_scale(rw)
     for r in range(rw.n_rows):
         steps = np.arange(n) if scr is None else np.flatnonzero(scr.grid[r])
         m = steps.size
         if not m:
             continue
+        f = scale[r]
         rr = rows.next(m)
         for ig in np.flatnonzero(rw.coef_ewh_per_kw[r]):
-            rows.add(rr, lay.b + ig * n + steps, np.full(m, rw.coef_ewh_per_kw[r, ig] * pp.p_ewh_kw[ig]))
+            rows.add(rr, lay.b + ig * n + steps, np.full(m, f * rw.coef_ewh_per_kw[r, ig] * pp.p_ewh_kw[ig]))
         for j, s in enumerate(lay.ramp_idx):
             if rw.coef_pv_per_kw[r, s] != 0.0:
-                rows.add(rr, lay.shed + j * n + steps, np.full(m, -rw.coef_pv_per_kw[r, s]))
+                rows.add(rr, lay.shed + j * n + steps, np.full(m, -f * rw.coef_pv_per_kw[r, s]))
         for j, s in enumerate(lay.onoff_idx):
             if rw.coef_pv_per_kw[r, s] != 0.0:
-                rows.add(rr, lay.z + j * n + steps, -rw.coef_pv_per_kw[r, s] * pp.pv_kw[s, steps])
+                rows.add(rr, lay.z + j * n + steps, -f * rw.coef_pv_per_kw[r, s] * pp.pv_kw[s, steps])
         up = np.ones(m, dtype=bool) if scr is None else scr.upper[r, steps]
         dn = np.ones(m, dtype=bool) if scr is None else scr.lower[r, steps]
         if lay.row_over[r] >= 0:
-            rows.add(rr[up], lay.row_over[r] + steps[up], -np.ones(int(up.sum())))
+            rows.add(rr[up], lay.row_over[r] + steps[up], np.full(int(up.sum()), -f))
         if lay.row_under[r] >= 0:
-            rows.add(rr[dn], lay.row_under[r] + steps[dn], np.ones(int(dn.sum())))
+            rows.add(rr[dn], lay.row_under[r] + steps[dn], np.full(int(dn.sum()), f))
         base = rw.constant[r] + rw.coef_pv_per_kw[r] @ pp.pv_kw if pp.s else rw.constant[r].copy()
         base = base[steps]
-        rows.close(np.where(dn, rw.lower[r] - base, -INF), np.where(up, rw.upper[r] - base, INF))
+        rows.close(np.where(dn, f * (rw.lower[r] - base), -INF), np.where(up, f * (rw.upper[r] - base), INF))
+
+
+def row_scale(rw: RowArrays) -> np.ndarray:
+    """Factor each grid row is multiplied by in the model, (R,) [kW per row unit].
+
+    A row is written in kW-equivalents: divided by its largest coefficient per kW, so a voltage-rise row
+    (coefficients near 1e-4 p.u./kW) gets entries of the order of the transformer rows instead of 1e-4
+    (HiGHS's tolerances are absolute; with p.u. entries its cuts, heuristics and branching work on rows
+    scaled 1e4 below the rest, and it proves far fewer of these problems within its work limit). A row in
+    kW with unit coefficients (a feeder head) keeps the factor 1; a row without coefficients too. The
+    slack columns of soft rows are scaled with their row, so they stay in the row's own unit.
+    """
+    if not rw.n_rows:
+        return np.ones(0)
+    biggest = np.maximum(
+        np.abs(rw.coef_ewh_per_kw).max(axis=1, initial=0.0),
+        np.abs(rw.coef_pv_per_kw).max(axis=1, initial=0.0),
+    )
+    return np.where(biggest > 0.0, 1.0 / np.where(biggest > 0.0, biggest, 1.0), 1.0)
 
 
 def _cut_block(

@@ -120,3 +120,53 @@ def test_the_state_graph_form_replaces_switching_and_soc_columns() -> None:
     solver = new_solver(threads=1, time_limit=10.0)
     solver.pass_model(model.lp)
     assert solver.run().objective == pytest.approx(0.13, abs=1e-9)  # test_hand_cases: heat in the last hour
+
+
+def test_grid_rows_are_written_in_kw_equivalents(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A voltage row (p.u.) is divided by its largest coefficient, a feeder head (kW, unit coefficients) is
+    written as it is: the model equals the unscaled one with each grid row (entries and bounds) times its
+    factor, and both reach the same optimum."""
+    import dataclasses
+
+    import controller.milp_model as mm
+    from controller.grid_rows import has_unequal_rows
+    from controller.highs_route import solve_model
+    from controller.problem import GridLimitRow
+
+    n = 3
+    head = GridLimitRow(
+        name="head", constant=np.zeros(n), coef_ewh_per_kw=[1.0, 1.0], coef_pv_per_kw=[-1.0, 0.0], lower=-4.0
+    )
+    volt = GridLimitRow(
+        name="bus", constant=np.full(n, 0.001), coef_ewh_per_kw=[-2e-4, -5e-4], coef_pv_per_kw=[4e-4, 1e-4],
+        upper=0.003,
+    )  # fmt: skip
+    p = hourly(PRICE, [1, 1, 1], [dict(p=5.0, cap=5.0), dict(p=2.0, cap=4.0, on=True)], pv=PV, p_min_kw=-5.0)
+    pp = prepare(dataclasses.replace(p, grid_rows=(head, volt)))
+    factor = mm.row_scale(pp.rows)
+    np.testing.assert_allclose(factor, [1.0, 1.0 / 5e-4])
+    assert has_unequal_rows(pp.rows)
+    assert not has_unequal_rows(prepare(dataclasses.replace(p, grid_rows=(head,))).rows)
+
+    scaled = build(pp, rounded=True)
+    monkeypatch.setattr(mm, "row_scale", lambda rw: np.ones(rw.n_rows))
+    plain = build(pp, rounded=True)
+    a_s, a_p = scaled.lp.a.tocsr(), plain.lp.a.tocsr()
+    assert a_s.shape == a_p.shape
+    seen = set()
+    for k in range(a_s.shape[0]):
+        row_s, row_p = a_s.getrow(k).toarray().ravel(), a_p.getrow(k).toarray().ravel()
+        nz = row_p != 0.0
+        ratio = row_s[nz] / row_p[nz]
+        np.testing.assert_allclose(ratio, ratio[0], rtol=1e-12)
+        f = float(ratio[0])
+        assert any(np.isclose(f, factor)) or np.isclose(f, 1.0)
+        for lo_s, lo_p in (
+            (scaled.lp.row_lower[k], plain.lp.row_lower[k]),
+            (scaled.lp.row_upper[k], plain.lp.row_upper[k]),
+        ):
+            assert (np.isinf(lo_s) and lo_s == lo_p) or np.isclose(lo_s, f * lo_p, rtol=1e-12, atol=0.0)
+        seen.add(round(f, 6))
+    assert round(1.0 / 5e-4, 6) in seen  # the voltage row is in the model, scaled
+    obj = [solve_model(m, 10.0, 1e-9, 1).objective_eur for m in (scaled, plain)]
+    assert obj[0] == pytest.approx(obj[1], abs=1e-9)
