@@ -528,6 +528,16 @@ def reproduce_cmd(
             "transformer mode is always the headline."
         ),
     ] = None,
+    best_mode_studies: Annotated[
+        bool | None,
+        typer.Option(
+            "--best-mode-studies/--no-best-mode-studies",
+            help="Grouping, switching penalty and Table II at 70 % also in the best controller mode when it "
+            "is not the paper's (default: on in --smoke, off in --quick and the full run, whose time "
+            "budgets they exceed).",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Reproduce the paper: Tables I and II, the sweeps and every figure (docs/reproduction.md)."""
     from tqdm import tqdm
@@ -554,6 +564,7 @@ def reproduce_cmd(
                 if controller_modes is None
                 else tuple(m.strip() for m in controller_modes.split(",") if m.strip())
             ),
+            best_mode_studies=best_mode_studies,
         )
     except ValueError as exc:
         raise _fail(str(exc)) from None

@@ -96,6 +96,9 @@ class Settings:
         the variant's (:attr:`~plant_sim.reproduce.scenarios.Variant.controller_modes`). The paper's
         ``transformer`` mode is always the headline configuration, each other mode listed gets a DR search
         of its own (the load-correlation capacity does not depend on the controller).
+    best_mode_studies : run the grouping, the switching penalty and Table II at 70 % also in the best
+        controller mode, when it is not the paper's; ``None``: the variant's
+        (:attr:`~plant_sim.reproduce.scenarios.Variant.best_mode_studies`).
     k : penetrations per search round (default: the engine's workers) [-].
     """
 
@@ -111,6 +114,7 @@ class Settings:
     deadline_s: float = DEADLINE_S
     solver_mip_max_nodes: int | None = MIP_MAX_NODES
     controller_modes: tuple[str, ...] | None = None
+    best_mode_studies: bool | None = None
     k: int | None = None
 
     def __post_init__(self) -> None:
@@ -208,6 +212,11 @@ def flex_key(value_kwh_per_day: float) -> str:
 def controller_modes(st: Settings, v: Variant) -> tuple[str, ...]:
     """The controller modes a reproduction compares: the settings', else the variant's."""
     return v.controller_modes if st.controller_modes is None else st.controller_modes
+
+
+def best_mode_studies(st: Settings, v: Variant) -> bool:
+    """Whether the grouping, the switching penalty and Table II at 70 % also run in the best mode."""
+    return v.best_mode_studies if st.best_mode_studies is None else bool(st.best_mode_studies)
 
 
 def configurations(st: Settings, v: Variant, households_with_ewh: int) -> list[Configuration]:
@@ -453,6 +462,49 @@ def best_controller_mode(modes: dict[str, dict[str, Any]]) -> str:
     )
 
 
+def best_mode_entry(
+    queued: dict[str, Any],
+    results: list[dict[str, Any]] | None,
+    v: Variant,
+    best: str,
+    head_mode: str,
+) -> dict[str, Any]:
+    """``results.json``'s ``best_controller_mode_studies`` (pure): the grouping, the switching penalty and
+    Table II at 70 % of the best controller mode, in the layout of the headline's ``grouping``,
+    ``switching_penalty`` and ``mpc_vs_perfect`` / ``day_ahead_vs_perfect``.
+
+    ``status`` says why a part is absent: ``paper_mode`` (the best mode is the headline's, whose studies are
+    the top-level ones), ``not_run`` (switched off, ``pvdr reproduce --best-mode-studies``).
+    """
+    if best == head_mode:
+        return {"controller_mode": best, "status": "paper_mode"}
+    if not queued or results is None:
+        return {"controller_mode": best, "status": "not_run"}
+    if queued["mode"] != best:
+        raise RuntimeError(f"best-mode studies ran in {queued['mode']}, the comparison picks {best}")
+    n = queued["n"]
+    group_r = results[: n["group"]]
+    sw_r = results[n["group"] : n["group"] + n["sw"]]
+    fc70 = sweeps.forecast_rows(STUDY_PENETRATION, v.forecast_seeds, results[n["group"] + n["sw"] :])
+
+    def table2(kind: str) -> dict[str, Any]:
+        return {
+            "energy_shed_increase_pct": fc70[kind]["energy_shed_increase_pct"],
+            "total_cost_increase_pct": fc70[kind]["total_cost_increase_pct"],
+            "at_penetration_pct": 100.0 * STUDY_PENETRATION,
+            "per_penetration": [fc70],
+        }
+
+    return {
+        "controller_mode": best,
+        "status": "run",
+        "grouping": sweeps.grouping_rows(v.n_groups, group_r),
+        "switching_penalty": sweeps.switching_rows(v.c_sw_eur, sw_r),
+        "mpc_vs_perfect": table2("mpc"),
+        "day_ahead_vs_perfect": table2("day_ahead"),
+    }
+
+
 @dataclass
 class _ConfigRun:
     """Book-keeping of one configuration while its tasks run."""
@@ -592,8 +644,36 @@ def reproduce(
     def mode_points_done(c: _ConfigRun, points: list[float]) -> Callable[[list[dict[str, Any]]], None]:
         def done(outs: list[dict[str, Any]]) -> None:
             c.found["mode_points"] = (points, outs)
+            if best_mode_studies(st, v) and all("mode_points" in o.found for o in mode_runs):
+                queue_best_mode()
 
         return done
+
+    best_studies: dict[str, Any] = {}
+
+    def queue_best_mode() -> None:
+        """Grouping, switching-penalty and Table II runs at 70 % in the best mode (when not the paper's)."""
+        ranking = {
+            o.cfg.controller_mode: {
+                "hosting_capacity_pct": {"dr": 100.0 * o.found["dr"].value("dr")},
+                "energy_shed_kwh_at_70_pct": float(o.found["mode_points"][1][0]["energy_shed_kwh"]),
+            }
+            for o in mode_runs
+        }
+        best = best_controller_mode(ranking)
+        if best == head.cfg.controller_mode:
+            say(f"best controller mode: {best}, the paper's; its studies are the headline's")
+            return
+        c = next(o for o in mode_runs if o.cfg.controller_mode == best)
+        parts = {
+            "group": sweeps.grouping_tasks(blocks, c.base, v.n_groups),
+            "sw": sweeps.switching_tasks(blocks, c.base, v.c_sw_eur),
+            "fc70": sweeps.forecast_tasks(v.forecast_blocks, c.base, STUDY_PENETRATION, v.forecast_seeds),
+        }
+        best_studies.update(mode=best, n={key: len(part) for key, part in parts.items()})
+        tasks = [t for part in parts.values() for t in part]
+        say(f"best controller mode: {best}; {len(tasks)} runs of its grouping, switching and Table II")
+        queue.add(tasks, PRIORITY_AFTER_SEARCH, collect("best_mode"))
 
     def start(c: _ConfigRun, bf: dict[str, Any] | None) -> None:
         c.p_min = p_min_entry(bf, st.p_min_kw)
@@ -636,6 +716,7 @@ def reproduce(
         say(f"{len(tasks)} independent runs queued ({c.cfg.name}, p_min = {c.base['p_min_kw']:g} kW)")
         queue.add(tasks, PRIORITY_SWEEP, collect("independent"))
 
+    mode_runs = [c for c in runs.values() if c.cfg.headline or c.cfg.controller_mode != "transformer"]
     say(f"{len(runs)} configuration(s): " + "; ".join(runs))
     for c in runs.values():
         if st.p_min_kw is not None and c.cfg.controller_mode != "feeder_heads":
@@ -721,6 +802,7 @@ def reproduce(
         for name, c in runs.items()
         if c.cfg.headline or c.cfg.controller_mode != "transformer"
     }
+    best_mode = best_controller_mode(modes)
     shed_free = [r["penetration_pct"] for r in loss_rows if r["energy_shed_kwh"] <= sweeps.ZERO_SHED_KWH]
     return {
         "variant": v.name,
@@ -736,7 +818,10 @@ def reproduce(
         "hosting_search": top["hosting_search"],
         "sensitivity": {"pv_minute_model": by_model, "flexible_energy_kwh_per_day": by_flex},
         "controller_modes": modes,
-        "best_controller_mode": best_controller_mode(modes),
+        "best_controller_mode": best_mode,
+        "best_controller_mode_studies": best_mode_entry(
+            best_studies, got.get("best_mode"), v, best_mode, head.cfg.controller_mode
+        ),
         "losses": loss_rows,
         "losses_pct_at_zero_pv": float(zero[0]["losses_pct"]) if zero else float("nan"),
         "min_loss_penetration_pct": sweeps.min_loss_penetration_pct(loss_rows),
@@ -766,6 +851,7 @@ def reproduce(
             "flexible_energy_kwh_per_day": head.cfg.flexible_energy_kwh_per_day,
             "sensitivity": st.sensitivity,
             "controller_modes": list(controller_modes(st, v)),
+            "best_mode_studies": best_mode_studies(st, v),
             "configurations": [c.cfg.to_dict() for c in runs.values()],
             "search_points_per_round": k,
             "days_simulated": int(sum(n_ for _, n_ in blocks)),

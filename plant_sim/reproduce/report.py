@@ -594,6 +594,71 @@ def controller_mode_lines(r: dict) -> list[str]:
     return lines
 
 
+def best_mode_study_lines(r: dict) -> list[str]:
+    """Grouping, switching penalty and Table II at 70 % in the best controller mode beside the paper's mode
+    (pure); empty when the best mode is the paper's or its studies were not run."""
+    b = r.get("best_controller_mode_studies") or {}
+    if b.get("status") == "not_run":
+        return [
+            f"The grouping, switching-penalty and Table II runs of the best mode ({b['controller_mode']}) "
+            "were not run in this variant (`pvdr reproduce --best-mode-studies` adds them).",
+            "",
+        ]
+    if b.get("status") != "run":
+        return []
+    m = b["controller_mode"]
+    lines = [
+        f"### Grouping, switching penalty and Table II in the best mode ({m}) beside the paper's mode",
+        "",
+        "Both at 70 % penetration, perfect forecast unless stated, the same days; PV shed [kWh] and total "
+        "cost [EUR].",
+        "",
+        f"| grouped | groups | shed, transformer | shed, {m} | cost, transformer | cost, {m} |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    head = {(row["grouped"], row["n_groups"]): row for row in r["grouping"]}
+    for row in b["grouping"]:
+        h = head.get((row["grouped"], row["n_groups"]))
+        if h is None:
+            continue
+        lines.append(
+            f"| {row['grouped'].upper()} | {row['n_groups']} | {h['energy_shed_kwh']:.1f} | "
+            f"{row['energy_shed_kwh']:.1f} | {h['total_cost_eur']:.2f} | {row['total_cost_eur']:.2f} |"
+        )
+    lines += [
+        "",
+        f"| c_sw [EUR] | switches per EWH per day, transformer | {m} | shed, transformer | shed, {m} | "
+        f"cost, transformer | cost, {m} |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    head_sw = {row["c_sw_eur"]: row for row in r["switching_penalty"]}
+    for row in b["switching_penalty"]:
+        h = head_sw.get(row["c_sw_eur"])
+        if h is None:
+            continue
+        lines.append(
+            f"| {row['c_sw_eur']:g} | {h['switches_per_ewh_per_day']:.2f} | "
+            f"{row['switches_per_ewh_per_day']:.2f} | {h['energy_shed_kwh']:.1f} | "
+            f"{row['energy_shed_kwh']:.1f} | {h['total_cost_eur']:.2f} | {row['total_cost_eur']:.2f} |"
+        )
+    paper = r["paper"]
+    lines += [
+        "",
+        f"| Table II at 70 % | shed increase, transformer [%] | {m} [%] | paper [%] | cost increase, "
+        f"transformer [%] | {m} [%] | paper [%] |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for key, label in (("mpc_vs_perfect", "MPC"), ("day_ahead_vs_perfect", "Day-ahead")):
+        h70 = r[key]["per_penetration"][0][key.split("_vs_")[0]]
+        t = b[key]
+        lines.append(
+            f"| {label} | {_fmt(h70['energy_shed_increase_pct'])} | {_fmt(t['energy_shed_increase_pct'])} | "
+            f"{paper[key]['energy_shed_increase_pct']:.2f} | {_fmt(h70['total_cost_increase_pct'])} | "
+            f"{_fmt(t['total_cost_increase_pct'])} | {paper[key]['total_cost_increase_pct']:.2f} |"
+        )
+    return [*lines, ""]
+
+
 def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     """``report.md`` in ``out`` from ``results`` (figures already drawn)."""
     r, paper = results, results["paper"]
@@ -628,6 +693,7 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     ]
     lines += table1_lines(r)
     lines += controller_mode_lines(r)
+    lines += best_mode_study_lines(r)
     lines += ["## Where DR's gain over load correlation comes from, and what limits it", ""]
     lines += [f"- {s}" for s in dr_findings(r)]
     lines += [""]

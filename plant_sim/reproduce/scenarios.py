@@ -222,6 +222,10 @@ class Variant:
         overrides): every mode in the quick and smoke variants; the full variant leaves out ``voltage``,
         whose year of perfect-forecast day solves (the whole day ahead with a rise row per bus) takes
         far longer than the full run's budget (docs/reproduction.md).
+    best_mode_studies : run the grouping, the switching penalty and Table II at 70 % also in the best
+        controller mode when it is not the paper's (``pvdr reproduce --best-mode-studies`` overrides): on
+        in the smoke variant; off in the quick and full variants, where a feeder-aware mode's year (or
+        weeks) of these runs would take the run far past its time budget (docs/reproduction.md).
     mode_scan_step_pct, mode_resolution_pct : scan step and final bracket of the feeder-aware modes' DR
         searches [percentage points]; ``None``: the sensitivity configurations' values.
     search_hi_pct : upper end of the searches [%].
@@ -245,6 +249,7 @@ class Variant:
     sensitivity_scan_step_pct: float = 5.0
     sensitivity_margin_steps: int = 0
     controller_modes: tuple[str, ...] = ("transformer", "feeder_heads", "voltage")
+    best_mode_studies: bool = False
     mode_scan_step_pct: float | None = None
     mode_resolution_pct: float | None = None
     search_hi_pct: float = 100.0
@@ -389,6 +394,7 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
             n_groups=(1, 20),
             c_sw_eur=(0.0, 0.1, 1.0),
             forecast_seeds=(0, 1),
+            best_mode_studies=True,
             notes=("CI smoke test: two June days (p_min derived from them too), coarse searches",),
         )
     raise ValueError(f"variant must be full, quick or smoke, got {name!r}")

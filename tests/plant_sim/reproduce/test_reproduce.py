@@ -565,10 +565,29 @@ def test_pipeline_on_fabricated_runs_gives_every_key_and_runs_each_task_once(tmp
             e["minutes_over_limit_5_points_above_hosting_capacity"]
             == e["above_hosting_capacity"]["violation_minutes"]
         )
+    # the smoke variant runs the grouping, switching and Table II studies in the best mode too
+    b = r["best_controller_mode_studies"]
+    assert b["status"] == "run" and b["controller_mode"] == "voltage"
+    assert len(b["grouping"]) == len(r["grouping"]) and len(b["switching_penalty"]) == len(
+        r["switching_penalty"]
+    )
+    grouped = [
+        t for t in eng.seen if t.params.get("controller_mode") == "voltage" and "n_ewh_groups" in t.params
+    ]
+    # (20 groups, individual control, is the scenario default and shares the reference run)
+    assert {t.params["n_ewh_groups"] for t in grouped} == set(r["settings"]["variant"]["n_groups"]) - {20}
+    sw_voltage = {t.params.get("c_sw_eur") for t in eng.seen if t.params.get("controller_mode") == "voltage"}
+    assert set(r["settings"]["variant"]["c_sw_eur"]) - {0.0} <= sw_voltage  # 0 is the default
+    mpc_voltage = [
+        t for t in eng.seen if t.params.get("controller_mode") == "voltage" and t.params["mode"] == "mpc"
+    ]
+    assert len(mpc_voltage) == len(r["settings"]["variant"]["forecast_seeds"])
+    assert math.isfinite(b["mpc_vs_perfect"]["energy_shed_increase_pct"])
     # the report and the figures from these numbers
     paths = write_all(r, tmp_path / "out")
     report = paths["report"].read_text()
     for text in (
+        "Grouping, switching penalty and Table II in the best mode (voltage) beside the paper's mode",
         "Table I under each PV minute model",
         "Table I per controller mode",
         "Best mode by DR hosting capacity: **voltage**",
@@ -602,6 +621,7 @@ def test_pipeline_with_a_given_p_min_and_no_sensitivity_runs_one_configuration_w
     assert r["p_min_kw"] == {"point_sensor": {"p_min_kw": -200.0, "derived": False, "quantile": None}}
     assert list(r["sensitivity"]["pv_minute_model"]) == ["point_sensor"]
     assert list(r["controller_modes"]) == ["transformer"] and r["best_controller_mode"] == "transformer"
+    assert r["best_controller_mode_studies"] == {"controller_mode": "transformer", "status": "paper_mode"}
 
 
 def test_pipeline_with_a_given_p_min_still_derives_the_feeder_head_limits():
@@ -618,6 +638,21 @@ def test_pipeline_with_a_given_p_min_still_derives_the_feeder_head_limits():
     assert paper == {-200.0}
     heads = r["controller_modes"]["feeder_heads"]["p_min_kw"]["controller_mode_limits"]
     assert heads == {"p_min_kw": -220.0, "p_min_head_kw": (-90.0, -110.0)}
+
+
+def test_best_mode_studies_can_be_switched_off(tmp_path):
+    from plant_sim.reproduce.pipeline import Settings, reproduce
+
+    eng = _CountingSerial()
+    runner = CachedRunner(eng, ResultCache(tmp_path / "cache", "v1"), fn=_fabricated_run)
+    st = Settings(sensitivity=False, controller_modes=("transformer", "voltage"), best_mode_studies=False)
+    r = reproduce("smoke", runner, st)
+    assert r["best_controller_mode"] == "voltage"
+    assert r["best_controller_mode_studies"] == {"controller_mode": "voltage", "status": "not_run"}
+    assert not [
+        t for t in eng.seen if t.params.get("controller_mode") == "voltage" and t.params["mode"] == "mpc"
+    ]
+    assert r["settings"]["best_mode_studies"] is False
 
 
 def test_settings_reject_an_unknown_controller_mode():
