@@ -26,9 +26,11 @@ sides whose heaters share one coefficient (feeder heads) get the MIR cuts of
 :func:`controller.rounding_cuts.row_rounding_cuts`. The grid rows and their cuts enter the compact MILP, the
 column-generation master (their duals priced in the DP) and the pruned state-graph MILP. The rounding cuts
 of eq. (1) stay on the steps where it can bind; they hold for every integer plan whatever the other rows.
-Every grid row is written in kW-equivalents (:func:`controller.milp_model.row_scale`), and when a row weighs
-the heaters unequally (voltage rows) the compact MILP branches by pseudo-costs from the first node
-(:data:`UNEQUAL_ROW_OPTIONS`): both change how fast HiGHS gets there, not the optimum.
+Without a switching penalty the compact MILP writes every grid row in kW-equivalents
+(:func:`controller.milp_model.row_scale`), and when a row weighs the heaters unequally (voltage rows) it
+branches by pseudo-costs from the first node (:data:`UNEQUAL_ROW_OPTIONS`): both change how fast HiGHS gets
+there, not the optimum. The models of the switching-penalty path keep the rows in their own unit: the scaling
+is measured on the compact model only (docs/benchmarks.md, "Voltage rows without a switching penalty").
 """
 
 from __future__ import annotations
@@ -141,6 +143,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             cuts=cuts,
             screen=scr,
             row_cuts=rcuts,
+            scale_rows=True,
         )
         compact = solve_model(
             model,

@@ -364,12 +364,14 @@ def _transformer_rows(pp: Prepared, lay: Layout, rows: _Rows, scr: Screen | None
     rows.close(lo, hi)
 
 
-def _grid_rows(pp: Prepared, lay: Layout, rows: _Rows, scr: Screen | None = None) -> None:
+def _grid_rows(
+    pp: Prepared, lay: Layout, rows: _Rows, scr: Screen | None = None, scale_rows: bool = False
+) -> None:
     """Grid rows, one per row and step: ``lower - c - b pv <= sum a P B - b shed + under - over
     <= upper - c - b pv`` (``shed = P_PV z`` for on_off groups; slacks only on soft rows; with a screen only
     the sides that can bind, :mod:`controller.row_screen`)."""
     rw, n = pp.rows, pp.n
-    scale = row_scale(rw)
+    scale = row_scale(rw) if scale_rows else np.ones(rw.n_rows)
     for r in range(rw.n_rows):
         steps = np.arange(n) if scr is None else np.flatnonzero(scr.grid[r])
         m = steps.size
@@ -397,7 +399,7 @@ def _grid_rows(pp: Prepared, lay: Layout, rows: _Rows, scr: Screen | None = None
 
 
 def row_scale(rw: RowArrays) -> np.ndarray:
-    """Factor each grid row is multiplied by in the model, (R,) [kW per row unit].
+    """Factor each grid row is multiplied by in a model built with ``scale_rows``, (R,) [kW per row unit].
 
     A row is written in kW-equivalents: divided by its largest coefficient per kW, so a voltage-rise row
     (coefficients near 1e-4 p.u./kW) gets entries of the order of the transformer rows instead of 1e-4
@@ -524,6 +526,7 @@ def build(
     cuts: RoundingCuts | None = None,
     screen: Screen | None = None,
     row_cuts: RowCuts | None = None,
+    scale_rows: bool = False,
 ) -> MilpModel:
     """Build the bulk MILP of a prepared problem.
 
@@ -543,6 +546,8 @@ def build(
         bind are written, the shedding it rules out is fixed at 0 (the optimum is unchanged).
     row_cuts : MIR cuts on grid-row sides (:func:`controller.rounding_cuts.row_rounding_cuts`), valid for
         every integer plan (needs the per-group shedding of grid rows, ``aggregate_ramp=False``).
+    scale_rows : write each grid row in kW-equivalents (:func:`row_scale`) instead of its own unit; the
+        feasible set and the optimum are the same.
     """
     graph = (build_graph(pp) if graph is None else graph) if flow else None
     lay = layout(pp, rows_max, rows_min, aggregate_ramp, graph)
@@ -560,7 +565,7 @@ def build(
     _transformer_rows(pp, lay, rows, screen)
     if cuts is not None and cuts.size:
         _cut_rows(pp, lay, cuts, rows)
-    _grid_rows(pp, lay, rows, screen)
+    _grid_rows(pp, lay, rows, screen, scale_rows)
     if row_cuts is not None and row_cuts.size:
         _row_cut_rows(pp, lay, row_cuts, rows)
     a = rows.matrix(lay.n_cols)

@@ -122,10 +122,10 @@ def test_the_state_graph_form_replaces_switching_and_soc_columns() -> None:
     assert solver.run().objective == pytest.approx(0.13, abs=1e-9)  # test_hand_cases: heat in the last hour
 
 
-def test_grid_rows_are_written_in_kw_equivalents(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A voltage row (p.u.) is divided by its largest coefficient, a feeder head (kW, unit coefficients) is
-    written as it is: the model equals the unscaled one with each grid row (entries and bounds) times its
-    factor, and both reach the same optimum."""
+def test_grid_rows_are_written_in_kw_equivalents() -> None:
+    """With ``scale_rows`` a voltage row (p.u.) is divided by its largest coefficient and a feeder head (kW,
+    unit coefficients) is written as it is: the model equals the unscaled one with each grid row (entries
+    and bounds) times its factor, and both reach the same optimum."""
     import dataclasses
 
     import controller.milp_model as mm
@@ -148,8 +148,7 @@ def test_grid_rows_are_written_in_kw_equivalents(monkeypatch: pytest.MonkeyPatch
     assert has_unequal_rows(pp.rows)
     assert not has_unequal_rows(prepare(dataclasses.replace(p, grid_rows=(head,))).rows)
 
-    scaled = build(pp, rounded=True)
-    monkeypatch.setattr(mm, "row_scale", lambda rw: np.ones(rw.n_rows))
+    scaled = build(pp, rounded=True, scale_rows=True)
     plain = build(pp, rounded=True)
     a_s, a_p = scaled.lp.a.tocsr(), plain.lp.a.tocsr()
     assert a_s.shape == a_p.shape
