@@ -444,7 +444,8 @@ def _row_heaters(
                     break
             if t < m:  # the commanded physics from the actual SoC on, for the heaters the guard moved
                 _resimulate(config, heat, cmd, draw, t, np.flatnonzero(touched))
-                heat.guard_on[t:] = False
+                # only those: a heater an earlier pass held on later in the block still heats there
+                heat.guard_on[t:, touched] = False
 
     t_start = 0
     for _ in range(max_iterations):
