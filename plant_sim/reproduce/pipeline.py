@@ -487,21 +487,25 @@ def best_mode_entry(
     sw_r = results[n["group"] : n["group"] + n["sw"]]
     fc70 = sweeps.forecast_rows(STUDY_PENETRATION, v.forecast_seeds, results[n["group"] + n["sw"] :])
 
-    def table2(kind: str) -> dict[str, Any]:
-        return {
-            "energy_shed_increase_pct": fc70[kind]["energy_shed_increase_pct"],
-            "total_cost_increase_pct": fc70[kind]["total_cost_increase_pct"],
-            "at_penetration_pct": 100.0 * STUDY_PENETRATION,
-            "per_penetration": [fc70],
-        }
-
     return {
         "controller_mode": best,
         "status": "run",
         "grouping": sweeps.grouping_rows(v.n_groups, group_r),
         "switching_penalty": sweeps.switching_rows(v.c_sw_eur, sw_r),
-        "mpc_vs_perfect": table2("mpc"),
-        "day_ahead_vs_perfect": table2("day_ahead"),
+        "mpc_vs_perfect": table2_entry("mpc", [fc70]),
+        "day_ahead_vs_perfect": table2_entry("day_ahead", [fc70]),
+    }
+
+
+def table2_entry(kind: str, per_penetration: list[dict[str, Any]]) -> dict[str, Any]:
+    """One line of Table II (``kind`` ``mpc`` or ``day_ahead``) from the forecast rows per penetration, the
+    first at :data:`STUDY_PENETRATION` (pure)."""
+    fc70 = per_penetration[0]
+    return {
+        "energy_shed_increase_pct": fc70[kind]["energy_shed_increase_pct"],
+        "total_cost_increase_pct": fc70[kind]["total_cost_increase_pct"],
+        "at_penetration_pct": 100.0 * STUDY_PENETRATION,
+        "per_penetration": per_penetration,
     }
 
 
@@ -776,13 +780,7 @@ def reproduce(
     zero = [r for r in loss_rows if r["penetration_pct"] == 0.0]
     no_dr = sw_r[-1]
 
-    def table2(mode: str) -> dict[str, Any]:
-        return {
-            "energy_shed_increase_pct": fc70[mode]["energy_shed_increase_pct"],
-            "total_cost_increase_pct": fc70[mode]["total_cost_increase_pct"],
-            "at_penetration_pct": 100.0 * STUDY_PENETRATION,
-            "per_penetration": [fc70] + ([fc_dr] if fc_dr is not None else []),
-        }
+    per_pen = [fc70] + ([fc_dr] if fc_dr is not None else [])
 
     paper_mode = {name: e for name, e in entries.items() if runs[name].cfg.controller_mode == "transformer"}
     by_model = {
@@ -833,8 +831,8 @@ def reproduce(
         },
         "grouping": sweeps.grouping_rows(v.n_groups, group_r),
         "switching_penalty": sweeps.switching_rows(v.c_sw_eur, sw_r),
-        "mpc_vs_perfect": table2("mpc"),
-        "day_ahead_vs_perfect": table2("day_ahead"),
+        "mpc_vs_perfect": table2_entry("mpc", per_pen),
+        "day_ahead_vs_perfect": table2_entry("day_ahead", per_pen),
         "settings": {
             "variant": v.to_dict(),
             "pv_minute_model": head.cfg.pv_minute_model,
