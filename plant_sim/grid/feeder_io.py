@@ -22,7 +22,8 @@ Bus defaults: ``name`` = ``"bus <id>"``, ``u_rated_v`` = the file's, ``household
 ``pv_share`` = 0 (if no bus gives ``pv_share``, the PV is spread evenly over the buses with households).
 A line gives either ``cable_type`` (a name of :data:`plant_sim.grid.cable_types.CABLE_TYPES`) or
 ``r_ohm_per_km`` and ``x_ohm_per_km`` (then ``c_nf_per_km`` defaults to 0 and ``i_max_a`` is required);
-explicit per-km values override the catalogue's.
+explicit per-km values override the catalogue's. A ``cable_type`` outside the catalogue is a label only and
+needs ``r_ohm_per_km``, ``x_ohm_per_km`` and ``i_max_a`` (e.g. pandapower's std_type names).
 
 Every problem in a file is collected and raised once as :class:`~plant_sim.errors.FeederValidationError`.
 pandapower is imported only inside :func:`to_pandapower` and :func:`from_pandapower` (test dependency).
@@ -126,7 +127,9 @@ def feeder_from_dict(data: dict[str, Any], source: str = "feeder") -> Feeder:
         i_max = rl.get("i_max_a")
         if cable_name is not None:
             cable = CABLE_TYPES.get(str(cable_name))
-            if cable is None:
+            if cable is None and not (r_km is None or x_km is None or i_max is None):
+                pass  # a name outside the catalogue labels a line whose values are all given
+            elif cable is None:
                 issues.append(
                     FeederIssue(
                         label, f"unknown cable type {cable_name!r} (known: {', '.join(sorted(CABLE_TYPES))})"
@@ -244,6 +247,42 @@ def read_feeder(path: str | Path) -> Feeder:
     return feeder_from_dict(data, source=str(path))
 
 
+def read_network(path: str | Path) -> Feeder:
+    """Read a feeder from a feeder file or from a pandapower net saved as JSON (``pandapower.to_json``).
+
+    A JSON object with ``"format": "pvdr-feeder"`` or a ``"buses"`` list is a feeder file
+    (:func:`read_feeder`); one that pandapower wrote (``"_module"``/``"_object"`` keys) is imported by
+    :func:`from_pandapower`, named after the file.
+
+    Raises
+    ------
+    FeederValidationError
+        The file is missing, not JSON, neither kind, or describes an invalid feeder (every problem at once).
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FeederValidationError([FeederIssue(str(path), "no such file")]) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise FeederValidationError([FeederIssue(str(path), f"not valid JSON: {exc}")]) from exc
+    if isinstance(data, dict) and (data.get("format") == FORMAT_NAME or "buses" in data):
+        return feeder_from_dict(data, source=str(path))
+    if isinstance(data, dict) and "_module" in data and "_object" in data:
+        import pandapower as pp
+
+        try:
+            net = pp.from_json(str(path))
+        except Exception as exc:  # pandapower raises many kinds on a damaged file
+            raise FeederValidationError(
+                [FeederIssue(str(path), f"not a readable pandapower net: {exc}")]
+            ) from exc
+        return from_pandapower(net, name=path.stem)
+    raise FeederValidationError(
+        [FeederIssue(str(path), f"neither a {FORMAT_NAME} file nor a pandapower net saved as JSON")]
+    )
+
+
 def write_feeder(feeder: Feeder, path: str | Path) -> None:
     """Write ``feeder`` as a feeder file (JSON, indented)."""
     Path(path).write_text(json.dumps(feeder_to_dict(feeder), indent=2) + "\n", encoding="utf-8")
@@ -317,14 +356,76 @@ def to_pandapower(feeder: Feeder, p_kw: np.ndarray | None = None, q_kvar: np.nda
     return net
 
 
+def _cut_at_transformer(net: Any, ext: Any, issues: list[FeederIssue]) -> tuple[Any, int | None, dict]:
+    """The buses of ``net`` below its one MV/LV transformer, the slack there, and the transformer's data.
+
+    A net whose ``ext_grid`` feeds the high-voltage side of exactly one in-service two-winding transformer
+    is cut at the transformer's low-voltage bus: that bus becomes the slack (held at the ``ext_grid``'s
+    ``vm_pu``), the buses on the high-voltage side are dropped. The transformer's rating is kept
+    (``meta["transformer"]``: ``sn_kva``, ``vk_percent``, ``vkr_percent``, the buses). Without an in-service
+    transformer the net is returned as it is.
+    """
+    buses = net.bus[net.bus["in_service"].astype(bool)]
+    if "trafo" not in net or not len(net.trafo):
+        return buses, None, {}
+    trafo = net.trafo[net.trafo["in_service"].astype(bool)]
+    if len(trafo) == 0:
+        return buses, None, {}
+    if len(trafo) > 1:
+        issues.append(FeederIssue("trafo", f"one MV/LV transformer supported, got {len(trafo)} in service"))
+        return buses, None, {}
+    tr = trafo.iloc[0]
+    hv, lv = int(tr["hv_bus"]), int(tr["lv_bus"])
+    if len(ext) == 1 and int(ext["bus"].iloc[0]) != hv:
+        issues.append(FeederIssue("trafo", f"the ext_grid must feed the transformer's high-voltage bus {hv}"))
+        return buses, None, {}
+    lv_kv = float(net.bus.at[lv, "vn_kv"])
+    keep = buses["vn_kv"].to_numpy(dtype=float) == lv_kv
+    meta = {
+        "transformer": {
+            "name": str(tr.get("name") or f"trafo {trafo.index[0]}"),
+            "sn_kva": float(tr["sn_mva"]) * 1e3,
+            "vk_percent": float(tr["vk_percent"]),
+            "vkr_percent": float(tr["vkr_percent"]),
+            "hv_bus": hv,
+            "lv_bus": lv,
+            "modelled": False,
+        }
+    }
+    return buses[keep], lv, meta
+
+
+def _households_from_loads(net: Any, bus_index: Any) -> np.ndarray:
+    """Households per bus of ``bus_index`` (pandapower indices): one per in-service ``load`` element, or its
+    ``households`` column where the load table has one."""
+    out = np.zeros(len(bus_index), dtype=np.int32)
+    if "load" not in net or not len(net.load):
+        return out
+    loads = net.load[net.load["in_service"].astype(bool)]
+    per_load = loads["households"] if "households" in loads else 1
+    count = (loads.assign(_hh=per_load)).groupby("bus")["_hh"].sum()
+    pos = {int(b): k for k, b in enumerate(bus_index)}
+    for b, n in count.items():
+        if int(b) in pos:
+            out[pos[int(b)]] = int(n)
+    return out
+
+
 def from_pandapower(net: Any, name: str | None = None) -> Feeder:
     """Import a radial LV feeder from a pandapower net.
 
-    The net must have exactly one in-service ``ext_grid`` (the slack, its ``vm_pu`` the busbar voltage),
-    no transformers, and in-service lines only between buses of one voltage level. Bus attributes written
-    by :func:`to_pandapower` (``pvdr_id``, ``households``, ``has_ewh``, ``pv_share``) are read back if
-    present; otherwise bus ids are the pandapower indices, households 0 and the PV shared over the buses
-    with an ``sgen`` (by its ``p_mw``). Out-of-service elements are ignored.
+    The net must have exactly one in-service ``ext_grid``: either at the LV busbar (the slack, its ``vm_pu``
+    the busbar voltage) or at the high-voltage side of one MV/LV two-winding transformer, which is then cut
+    at its LV bus (the slack, at the ``ext_grid``'s ``vm_pu``; the transformer's impedance is not modelled,
+    as in the reference feeder, and its rating is kept in ``meta["transformer"]``). In-service lines only
+    between buses of one voltage level; no three-winding transformers, impedances, DC lines or switches.
+
+    Bus attributes written by :func:`to_pandapower` (``pvdr_id``, ``households``, ``has_ewh``,
+    ``pv_share``) are read back if present. Otherwise bus ids are the pandapower indices; households are one
+    per in-service ``load`` element at the bus (or the load table's ``households`` column); every bus with
+    households has one EWH; the PV is shared over the buses with an ``sgen`` (by its ``p_mw``) or, without
+    sgens, over the buses with households in proportion to their households. Out-of-service elements are
+    ignored.
 
     Raises
     ------
@@ -332,13 +433,13 @@ def from_pandapower(net: Any, name: str | None = None) -> Feeder:
         With every problem found.
     """
     issues: list[FeederIssue] = []
-    buses = net.bus[net.bus["in_service"].astype(bool)]
     ext = net.ext_grid[net.ext_grid["in_service"].astype(bool)]
     if len(ext) != 1:
         issues.append(FeederIssue("slack", f"need exactly one in-service ext_grid, got {len(ext)}"))
-    for table in ("trafo", "trafo3w", "impedance", "dcline"):
+    buses, lv_slack, meta = _cut_at_transformer(net, ext, issues)
+    for table in ("trafo3w", "impedance", "dcline"):
         if table in net and len(net[table]) and net[table]["in_service"].astype(bool).any():
-            issues.append(FeederIssue(table, f"{table} elements are not supported (busbar is the slack)"))
+            issues.append(FeederIssue(table, f"{table} elements are not supported"))
     if "switch" in net and len(net.switch):
         issues.append(
             FeederIssue("switch", "switches are not supported; resolve them into the topology first")
@@ -356,18 +457,26 @@ def from_pandapower(net: Any, name: str | None = None) -> Feeder:
     bus["u_rated_v"] = buses["vn_kv"].to_numpy(dtype=float) * 1e3
     if "households" in buses:
         bus["households"] = buses["households"].to_numpy(dtype=np.int32)
+    else:
+        bus["households"] = _households_from_loads(net, buses.index)
     if "has_ewh" in buses:
         bus["has_ewh"] = buses["has_ewh"].to_numpy(dtype=bool)
+    else:
+        bus["has_ewh"] = bus["households"] > 0
+    sgen = net.sgen[net.sgen["in_service"].astype(bool)] if "sgen" in net and len(net.sgen) else None
     if "pv_share" in buses:
         bus["pv_share"] = buses["pv_share"].to_numpy(dtype=float)
-    elif "sgen" in net and len(net.sgen):
-        sgen = net.sgen[net.sgen["in_service"].astype(bool)]
-        kwp = sgen.groupby("bus")["p_mw"].sum()
-        if kwp.sum() > 0:
-            rows = np.searchsorted(buses.index.to_numpy(), kwp.index.to_numpy())
-            bus["pv_share"][rows] = kwp.to_numpy() / kwp.sum()
+    elif sgen is not None and sgen["p_mw"].sum() > 0:
+        kwp = sgen[sgen["bus"].isin(buses.index)].groupby("bus")["p_mw"].sum()
+        rows = np.searchsorted(buses.index.to_numpy(), kwp.index.to_numpy())
+        bus["pv_share"][rows] = kwp.to_numpy() / kwp.sum()
+    elif bus["households"].sum() > 0:
+        bus["pv_share"] = bus["households"] / bus["households"].sum()
 
     lines = net.line[net.line["in_service"].astype(bool)]
+    if lv_slack is not None:  # lines wholly on the high-voltage side go with its buses
+        kept = lines["from_bus"].isin(buses.index) | lines["to_bus"].isin(buses.index)
+        lines = lines[kept]
     line = empty_lines(len(lines))
     line["id"] = lines["pvdr_id"].to_numpy() if "pvdr_id" in lines else lines.index.to_numpy()
     for k, (idx, ln) in enumerate(lines.iterrows()):
@@ -387,7 +496,8 @@ def from_pandapower(net: Any, name: str | None = None) -> Feeder:
         line["i_max_a"][k] = float(ln["max_i_ka"]) * 1e3 * parallel
         cable = ln["cable_type"] if "cable_type" in lines else ln.get("std_type")
         line["cable_type"][k] = cable if isinstance(cable, str) else ""
-    slack_bus = pp_to_id.get(int(ext["bus"].iloc[0])) if len(ext) == 1 else None
+    slack_pp = lv_slack if lv_slack is not None else (int(ext["bus"].iloc[0]) if len(ext) == 1 else None)
+    slack_bus = pp_to_id.get(slack_pp) if slack_pp is not None else None
     v_slack_pu = float(ext["vm_pu"].iloc[0]) if len(ext) == 1 else DEFAULT_V_SLACK_PU
     if len(ext) == 1 and slack_bus is None:
         issues.append(FeederIssue("slack", "ext_grid bus is not an in-service bus"))
@@ -401,4 +511,5 @@ def from_pandapower(net: Any, name: str | None = None) -> Feeder:
         slack_bus=int(slack_bus),  # type: ignore[arg-type]
         v_slack_pu=v_slack_pu,
         f_hz=float(getattr(net, "f_hz", 50.0)),
+        meta=meta,
     )

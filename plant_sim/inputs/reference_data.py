@@ -101,6 +101,45 @@ def households_15min_kw(
     return x
 
 
+def households_on_buses(
+    profile: np.ndarray, shift_days: np.ndarray, bus: np.ndarray, bus_households: Sequence[int] | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The embedded households mapped onto a feeder with ``bus_households[b]`` households at bus ``b``.
+
+    The embedded data holds ``R`` households (source profile, whole-week shift, bus of the reference
+    feeder). ``None``, or counts equal to the reference's per bus, keep them as they are. Otherwise the
+    feeder's ``H`` households take the embedded ones in turn (household ``j`` replays embedded household
+    ``j mod R``), each repetition shifted by a further week (``7 * (j // R)`` days, weekday kept), and sit
+    on the buses in column order, ``bus_households[0]`` on the first bus and so on.
+
+    Parameters
+    ----------
+    profile, shift_days, bus : (R,) source profile, shift [d] and bus of each embedded household.
+    bus_households : households per injection bus in column order, or ``None``.
+
+    Returns
+    -------
+    (H,) source profile, shift [d] and bus (column index) of each household.
+    """
+    if bus_households is None:
+        return profile, shift_days, bus
+    counts = np.asarray(bus_households, dtype=np.int64)
+    if np.any(counts < 0):
+        raise ValueError("bus_households must be non-negative")
+    reference = np.bincount(np.asarray(bus, dtype=np.int64))
+    if counts.shape == reference.shape and np.array_equal(counts, reference):
+        return profile, shift_days, bus
+    n_ref = len(profile)
+    j = np.arange(int(counts.sum()))
+    src = j % n_ref
+    shift = np.asarray(shift_days, dtype=np.int64)[src] + 7 * (j // n_ref)
+    return (
+        np.asarray(profile)[src],
+        shift,
+        np.repeat(np.arange(counts.size), counts),
+    )
+
+
 def _decode_load(stored: np.ndarray) -> np.ndarray:
     """uint16 watts with 65535 = missing, to float64 watts with NaN."""
     x = stored.astype(np.float64)
@@ -124,8 +163,13 @@ def _load_cached(
     peak_exponent: float | None,
     pv_minute_model: str,
     sites: tuple[tuple[tuple[float, float], ...], ...] | None,
+    bus_households: tuple[int, ...] | None = None,
 ) -> ReferenceYear:
     arrays, meta = _read_npz(Path(path))
+    household_profile, household_shift, household_bus = households_on_buses(
+        arrays["household_profile"], arrays["household_shift_days"], arrays["household_bus"], bus_households
+    )
+    mapped = household_bus is not arrays["household_bus"]
     par = meta["parameters"]
     load_cos_phi = par["load_cos_phi"] if load_cos_phi is None else load_cos_phi
     pv_cos_phi = par["pv_cos_phi"] if pv_cos_phi is None else pv_cos_phi
@@ -135,10 +179,7 @@ def _load_cached(
     day_start = day0 + np.arange(n_days) * np.timedelta64(1, "D")
 
     hh_kw = households_15min_kw(
-        _decode_load(arrays["load_profiles_w"]),
-        arrays["household_profile"],
-        arrays["household_shift_days"],
-        gamma,
+        _decode_load(arrays["load_profiles_w"]), household_profile, household_shift, gamma
     )
     pv15 = arrays["pv_p_kw_per_kwp_15min"].astype(np.float64)
     cs15 = arrays["pv_clear_sky_kw_per_kwp_15min"].astype(np.float64)
@@ -159,29 +200,38 @@ def _load_cached(
     pv_kept *= pv_factor
     ss = np.random.SeedSequence([int(seed), 20150101])
     rng_load, rng_pv = (np.random.default_rng(s) for s in ss.spawn(2))
-    p_load = disaggregate_group_sums(
-        hh_kept,
-        arrays["household_bus"],
-        par["load_sigma_log"],
-        int(par["load_window_min"]),
-        rng_load,
-    )
+    n_bus = len(bus_households) if bus_households is not None else int(household_bus.max()) + 1
+    p_load = np.zeros((hh_kept.shape[0] * 15, n_bus))
+    if hh_kept.shape[1]:
+        with_hh = np.unique(household_bus)  # buses without households keep a zero column
+        rank = np.searchsorted(with_hh, household_bus)
+        p_load[:, with_hh] = disaggregate_group_sums(
+            hh_kept, rank, par["load_sigma_log"], int(par["load_window_min"]), rng_load
+        )
     cs_kept = cs15[np.repeat(keep, 96)] * pv_factor
     kept_days = day_start[keep]
     pv_params = pv_minute.PvMinuteParams.default()
     site_positions = (
         [np.asarray(b, dtype=np.float64) for b in sites] if sites is not None else _reference_sites()
     )
-    pv_bus = pv_minute.pv_minutes(
+    # a mapped feeder's buses without households carry no PV: their columns repeat the mean series
+    with_pv = np.unique(household_bus) if mapped else np.arange(n_bus)
+    pv_some = pv_minute.pv_minutes(
         pv_minute_model,
         pv_kept,
         cs_kept,
-        site_positions,
+        [site_positions[b] for b in with_pv],
         pv_minute.read_cloud_speed(kept_days),
         pv_params,
         rng_pv,
     )
-    pv = pv_bus.mean(axis=1)
+    pv = pv_some.mean(axis=1)
+    if with_pv.size == n_bus:
+        pv_bus = pv_some
+    else:
+        pv_bus = np.repeat(pv[:, None], n_bus, axis=1)
+        pv_bus[:, with_pv] = pv_some
+    del pv_some
     q_load = q_from_cos_phi(p_load, load_cos_phi)
     # generator convention; an under-excited PV (absorbing, the usual voltage-support mode) would be
     # negative: the default cos phi = 1 gives zero.
@@ -214,13 +264,18 @@ def _load_cached(
         price_eur_per_mwh=filled["price_eur_per_mwh"],
         hot_water_profile=hw,
         hot_water_kwh_per_household_day=float(par.get("hot_water_kwh_per_household_day", 1.03)),
-        households_per_bus=int(meta["households_per_bus"]),
+        households_per_bus=(
+            int(meta["households_per_bus"])
+            if not mapped
+            else round(float(np.mean([h for h in cast(tuple, bus_households) if h > 0] or [0])))
+        ),
         gap_report=report,
-        source="embedded",
+        source="embedded, mapped onto the feeder's households" if mapped else "embedded",
         params=params,
         pv_bus_p_kw_per_kwp=pv_bus,
         pv_bus_q_kvar_per_kwp=pv_bus_q,
         pv_minute_model=pv_minute_model,
+        bus_households=tuple(int(h) for h in np.bincount(household_bus, minlength=n_bus)) if mapped else None,
     )
 
 
@@ -246,8 +301,13 @@ def load_reference_year(
     load_cos_phi: float | None = None,
     pv_cos_phi: float | None = None,
     load_peak_exponent: float | None = None,
+    households_per_bus: Sequence[int] | np.ndarray | None = None,
 ) -> ReferenceYear:
     """Load the embedded reference year (2015 calendar, 20 buses x 10 households), cached per arguments.
+
+    With ``households_per_bus`` the same year is mapped onto another feeder: one load column per injection
+    bus, its households replaying the embedded ones (:func:`households_on_buses`), every household
+    calibrated to the same annual consumption, the PV at each bus from its rooftops (``site_positions_m``).
 
     Parameters
     ----------
@@ -271,6 +331,9 @@ def load_reference_year(
         Opt-in peak sharpening exponent of the household profiles (see ``docs/data.md``); default
         from the data file (1.0: the measured shapes). The build report gives the value that would
         lift the yearly peak to the paper's 220 kW, at the price of unphysical bus peaks [-].
+    households_per_bus : sequence of int, optional
+        Households at each injection bus of the feeder simulated, in column order
+        (``Feeder.households``); default the reference feeder's 20 x 10 [-].
 
     Returns
     -------
@@ -283,8 +346,16 @@ def load_reference_year(
         )
     path = (Path(data_dir) if data_dir is not None else DATA_DIR) / REFERENCE_FILE
     sites = None if site_positions_m is None else site_key(site_positions_m)
+    hh = None if households_per_bus is None else tuple(int(h) for h in households_per_bus)
     return _load_cached(
-        int(seed), str(path.resolve()), load_cos_phi, pv_cos_phi, load_peak_exponent, pv_minute_model, sites
+        int(seed),
+        str(path.resolve()),
+        load_cos_phi,
+        pv_cos_phi,
+        load_peak_exponent,
+        pv_minute_model,
+        sites,
+        hh,
     )
 
 
@@ -394,6 +465,7 @@ def select_days(year: ReferenceYear, start_day: int, n_days: int) -> ReferenceYe
         gap_report=year.gap_report,
         source=year.source,
         params=year.params,
+        bus_households=year.bus_households,
         pv_bus_p_kw_per_kwp=cast(np.ndarray, year.pv_bus_p_kw_per_kwp)[m],
         pv_bus_q_kvar_per_kwp=cast(np.ndarray, year.pv_bus_q_kvar_per_kwp)[m],
         pv_minute_model=year.pv_minute_model,

@@ -63,6 +63,10 @@ class ReferenceYear:
     pv_minute_model : str
         How the PV minutes and buses were made (:data:`plant_sim.inputs.pv_minute.PV_MINUTE_MODELS`, or
         ``"measured"`` for a user's one-minute series used as is).
+    bus_households : tuple of int, optional
+        Households at each load bus when they differ between buses (a year mapped onto another feeder,
+        :func:`plant_sim.inputs.reference_data.load_reference_year`); ``None``: ``households_per_bus``
+        at every bus [-].
     """
 
     day_start: np.ndarray
@@ -81,9 +85,12 @@ class ReferenceYear:
     pv_bus_p_kw_per_kwp: np.ndarray | None = None
     pv_bus_q_kvar_per_kwp: np.ndarray | None = None
     pv_minute_model: str = DEFAULT_PV_MINUTE_MODEL
+    bus_households: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         shape = self.p_load_kw.shape
+        if self.bus_households is not None and len(self.bus_households) != shape[1]:
+            raise ValueError(f"bus_households must have {shape[1]} entries, got {len(self.bus_households)}")
         for name, mean in (
             ("pv_bus_p_kw_per_kwp", self.pv_p_kw_per_kwp),
             ("pv_bus_q_kvar_per_kwp", self.pv_q_kvar_per_kwp),
@@ -112,6 +119,8 @@ class ReferenceYear:
     @property
     def n_households(self) -> int:
         """Households in the feeder [-]."""
+        if self.bus_households is not None:
+            return int(sum(self.bus_households))
         return self.n_bus * self.households_per_bus
 
     @property

@@ -92,7 +92,8 @@ class Scenario:
     p_min_kw, p_max_kw : transformer limits sent to the controller and used by the guard [kW].
     start_day : index of the first kept day of the year to simulate [-].
     n_days : number of days [-]; ``None`` = to the end of the data.
-    n_ewh_groups, n_pv_groups : control groups (interleaved along the feeders) [-].
+    n_ewh_groups, n_pv_groups : control groups (interleaved along the feeders) [-]; ``None``: one per
+        heater / per PV bus (individual control; 20 each on the reference feeder).
     pv_control : ``"auto"`` (ramp when individual, on/off when grouped), ``"ramp"`` or ``"on_off"``.
     c_sw_eur : switching penalty per group action [EUR]; c_shed_eur_per_kwh : shedding penalty [EUR/kWh].
     consumption_kwh_per_household_year : denominator of the penetration [kWh] (``None``: from the data).
@@ -128,8 +129,8 @@ class Scenario:
     p_max_kw: float = 220.0
     start_day: int = 0
     n_days: int | None = None
-    n_ewh_groups: int = 20
-    n_pv_groups: int = 20
+    n_ewh_groups: int | None = None
+    n_pv_groups: int | None = None
     pv_control: str = "auto"
     c_sw_eur: float = 0.0
     c_shed_eur_per_kwh: float = 0.342
@@ -279,8 +280,8 @@ class ClosedLoop:
         order = feeder_order(feeder)
         ewh_order = order[feeder.has_ewh[order]]
         pv_order = order[(feeder.pv_share > 0)[order]]
-        self.ewh_groups = interleave(ewh_order, sc.n_ewh_groups)
-        self.pv_groups = interleave(pv_order, sc.n_pv_groups)
+        self.ewh_groups = interleave(ewh_order, sc.n_ewh_groups or max(len(ewh_order), 1))
+        self.pv_groups = interleave(pv_order, sc.n_pv_groups or max(len(pv_order), 1))
         self.pv_on_off = [
             sc.pv_control == "on_off" or (sc.pv_control == "auto" and len(m) > 1) for m in self.pv_groups
         ]

@@ -29,6 +29,17 @@ from plant_sim.timebase import DAYS_PER_YEAR, HOURS_PER_YEAR, MINUTES_PER_DAY, l
 DEFAULT_P_MIN_PENETRATIONS: tuple[float, ...] = (0.4, 0.6, 0.8, 1.0)
 
 
+def limit_penetrations(dachcz: float) -> tuple[float, ...]:
+    """PV penetrations the backflow limit is derived from on a feeder with DACHCZ capacity ``dachcz`` [-].
+
+    :data:`DEFAULT_P_MIN_PENETRATIONS` where the DACHCZ capacity is at most their lowest (the reference
+    feeder: 28.6 %); on a stronger feeder the same multiples of its DACHCZ capacity (lowest = DACHCZ), since
+    below it no minute can exceed the rise limit.
+    """
+    scale = max(1.0, float(dachcz) / DEFAULT_P_MIN_PENETRATIONS[0])
+    return tuple(p * scale for p in DEFAULT_P_MIN_PENETRATIONS)
+
+
 @dataclass(frozen=True)
 class FeederReport:
     """Calibration figures of the embedded data and feeder (docs/calibration.md).
@@ -122,7 +133,7 @@ def build_feeder_report(
     ewh_kw: np.ndarray,
     *,
     ewh_params: EwhParams | None = None,
-    p_min_penetrations: Sequence[float] = DEFAULT_P_MIN_PENETRATIONS,
+    p_min_penetrations: Sequence[float] | None = None,
     p_min_quantile: float = 0.0,
     rise_limit_pu: float = DACHCZ_RISE_LIMIT_PU,
     p_max_kw: float = 220.0,
@@ -139,7 +150,9 @@ def build_feeder_report(
         (:func:`plant_sim.loop.no_dr_schedule.no_dr_schedule`).
     ewh_params : EWH parameters of that schedule (default: the reference EWHs,
         :class:`~plant_sim.devices.ewh.EwhParams`).
-    p_min_penetrations : PV penetrations simulated to derive ``p_min_kw`` [-].
+    p_min_penetrations : PV penetrations simulated to derive ``p_min_kw`` [-]; default
+        :data:`DEFAULT_P_MIN_PENETRATIONS`, scaled up on a feeder whose DACHCZ capacity lies above their
+        lowest (:func:`limit_penetrations`), so that the years simulated reach the rise limit there too.
     p_min_quantile : share of the violating minutes allowed above ``p_min_kw`` [-] (0: the safe limit).
     rise_limit_pu : voltage-rise limit [p.u.].
     p_max_kw : the controller's transformer limit (the paper's yearly peak, 220 kVA) [kW].
@@ -190,6 +203,8 @@ def build_feeder_report(
     dachcz = dachcz_hosting_capacity(feeder, rise_limit_pu=rise_limit_pu)
     dachcz_pct = 100.0 * penetration(dachcz.kwp_per_household, cf, consumption)
 
+    if p_min_penetrations is None:
+        p_min_penetrations = limit_penetrations(dachcz_pct / 100.0)
     households = feeder.households.astype(float) * (feeder.pv_share > 0)
     kwp = [pen * consumption / (HOURS_PER_YEAR * cf) * households for pen in p_min_penetrations]
     say(f"backflow limits: {len(kwp)} years with PV ({year.pv_minute_model} minute model)")

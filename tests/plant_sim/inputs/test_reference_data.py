@@ -187,3 +187,42 @@ def test_household_day_index_keeps_weekdays():
     assert idx.min() >= 0 and idx.max() < 365
     assert np.array_equal(idx[0], np.arange(365))
     assert idx[1, 0] == 7 and idx[1, -1] == 364 - 7
+
+
+def test_households_on_buses_keeps_the_reference_and_repeats_with_a_week_shift():
+    profile = np.arange(5, dtype=np.int16)
+    shift = np.array([0, 7, 0, 14, 0], dtype=np.int16)
+    bus = np.array([1, 0, 1, 0, 1], dtype=np.int16)
+    same = rd.households_on_buses(profile, shift, bus, [2, 3])
+    assert all(a is b for a, b in zip(same, (profile, shift, bus), strict=True))
+    assert all(
+        a is b
+        for a, b in zip(rd.households_on_buses(profile, shift, bus, None), (profile, shift, bus), strict=True)
+    )
+    p, s, b = rd.households_on_buses(profile, shift, bus, [0, 4, 0, 3])
+    assert p.tolist() == [0, 1, 2, 3, 4, 0, 1]
+    assert s.tolist() == [0, 7, 0, 14, 0, 7, 14]  # the repeats one week further
+    assert b.tolist() == [1, 1, 1, 1, 3, 3, 3]
+    with pytest.raises(ValueError, match="non-negative"):
+        rd.households_on_buses(profile, shift, bus, [-1, 2])
+
+
+def test_the_year_mapped_onto_another_feeder(ry):
+    """One column per injection bus; buses without households carry no load; every household keeps the
+    reference's annual consumption; the reference's own counts give the reference year itself."""
+    counts = [0, 3, 0, 25, 1, 0]
+    y = rd.load_reference_year(
+        households_per_bus=counts, site_positions_m=[np.zeros((max(c, 1), 2)) for c in counts]
+    )
+    assert y.p_load_kw.shape == (ry.n_minutes, len(counts))
+    assert y.bus_households == tuple(counts)
+    assert y.n_households == 29
+    assert np.all(y.p_load_kw[:, [0, 2, 5]] == 0.0)
+    assert np.all(y.p_load_kw[:, [1, 3, 4]].sum(axis=0) > 0.0)
+    assert y.passive_kwh_per_household_year == pytest.approx(ry.passive_kwh_per_household_year, rel=1e-9)
+    assert y.pv_p_kw_per_kwp.mean() == pytest.approx(ry.pv_p_kw_per_kwp.mean(), rel=1e-9)
+    assert y.pv_bus_p_kw_per_kwp.shape == y.p_load_kw.shape
+    # bus 3 (25 households) repeats the 200 embedded ones in part: its load is the sum of 25 profiles
+    assert y.p_load_kw[:, 3].mean() == pytest.approx(25 / 3 * y.p_load_kw[:, 1].mean(), rel=0.35)
+    same = rd.load_reference_year(households_per_bus=[10] * 20)
+    assert same.bus_households is None and np.array_equal(same.p_load_kw, ry.p_load_kw)
