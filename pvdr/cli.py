@@ -20,7 +20,7 @@ app = typer.Typer(
     rich_markup_mode=None,  # help texts carry units in brackets ([kW]), not rich markup
 )
 
-SIMULATOR_COMMANDS = ("feeder-report", "simulate", "demo", "reproduce")
+SIMULATOR_COMMANDS = ("feeder-report", "simulate", "demo", "reproduce", "hosting-capacity")
 # Top-level modules that only the simulator needs: plant_sim itself and the `sim` extra's packages.
 SIMULATOR_MODULES = frozenset(
     {"plant_sim", "pandas", "pyarrow", "power_grid_model", "matplotlib", "tqdm", "pvlib"}

@@ -4,6 +4,7 @@ the Dask engine the ``reproduce`` extra. :func:`register` adds them to the root 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from dataclasses import dataclass
@@ -15,6 +16,9 @@ import typer
 from plant_sim.errors import PlantSimError
 from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL
 from plant_sim.studies.backflow_limit import REFERENCE_P_MIN_KW
+
+#: The reference system's peak limit, the paper's 220 kW [kW].
+REFERENCE_P_MAX_KW = 220.0
 
 commands = typer.Typer()
 
@@ -93,9 +97,14 @@ def feeder_report(
                 site_positions_m=sites,
             )
         else:
-            year = load_reference_year(seed=seed, pv_minute_model=pv_minute_model, site_positions_m=sites)
+            hh = feeder.households
+            year = load_reference_year(
+                seed=seed, pv_minute_model=pv_minute_model, site_positions_m=sites, households_per_bus=hh
+            )
             others = {
-                m: load_reference_year(seed=seed, pv_minute_model=m, site_positions_m=sites)
+                m: load_reference_year(
+                    seed=seed, pv_minute_model=m, site_positions_m=sites, households_per_bus=hh
+                )
                 for m in PV_MINUTE_MODELS
                 if m != pv_minute_model
             }
@@ -202,9 +211,19 @@ def simulate(
             "-p_max_kw in the controller modes feeder_heads and voltage)."
         ),
     ] = None,
-    p_max_kw: Annotated[float, typer.Option(help="Peak limit [kW].")] = 220.0,
-    ewh_groups: Annotated[int, typer.Option(help="Number of EWH groups.")] = 20,
-    pv_groups: Annotated[int, typer.Option(help="Number of PV groups.")] = 20,
+    p_max_kw: Annotated[
+        float | None,
+        typer.Option(
+            help="Peak limit [kW] (default: the feeder's transformer rating in kVA where its file has one, "
+            "else the reference's 220)."
+        ),
+    ] = None,
+    ewh_groups: Annotated[
+        int | None, typer.Option(help="Number of EWH groups (default: one per heater, individual control).")
+    ] = None,
+    pv_groups: Annotated[
+        int | None, typer.Option(help="Number of PV groups (default: one per PV bus, individual control).")
+    ] = None,
     pv_control: Annotated[str, typer.Option(help="auto, ramp or on_off.")] = "auto",
     deadline_s: Annotated[float | None, typer.Option(help="Answer deadline asked for [s].")] = None,
     guard: Annotated[bool, typer.Option(help="Real-time backflow guard at the plant.")] = True,
@@ -287,9 +306,9 @@ class SimulateOptions:
     seed: int = 0
     c_sw: float = 0.0
     p_min_kw: float | None = None
-    p_max_kw: float = 220.0
-    ewh_groups: int = 20
-    pv_groups: int = 20
+    p_max_kw: float | None = None
+    ewh_groups: int | None = None
+    pv_groups: int | None = None
     pv_control: str = "auto"
     deadline_s: float | None = None
     guard: bool = True
@@ -316,8 +335,18 @@ def _default_p_min_kw(o: SimulateOptions) -> float:
     for the PV minute model in the paper's mode; the transformer's rating reversed (``-p_max_kw``) in the
     feeder-aware modes, whose head rows or voltage rows protect the feeder (docs/decisions.md #19)."""
     if o.controller_mode in ("feeder_heads", "voltage"):
-        return -float(o.p_max_kw)
+        return -float(o.p_max_kw if o.p_max_kw is not None else REFERENCE_P_MAX_KW)
     return REFERENCE_P_MIN_KW[o.pv_minute_model]
+
+
+def _is_reference(feeder: Any) -> bool:
+    """Whether ``feeder`` is the reference feeder (the one the derived defaults belong to)."""
+    from plant_sim.grid.feeder_io import feeder_to_dict, load_reference_feeder
+
+    mine, ref = feeder_to_dict(feeder), feeder_to_dict(load_reference_feeder())
+    return bool(
+        mine["buses"] == ref["buses"] and mine["lines"] == ref["lines"] and mine["slack"] == ref["slack"]
+    )
 
 
 def run_simulation(o: SimulateOptions) -> None:
@@ -347,8 +376,19 @@ def run_simulation(o: SimulateOptions) -> None:
     try:
         feeder = read_feeder(o.feeder_file) if o.feeder_file else load_reference_feeder()
         year = load_reference_year(
-            seed=o.seed, pv_minute_model=o.pv_minute_model, site_positions_m=rooftop_positions_m(feeder)
+            seed=o.seed,
+            pv_minute_model=o.pv_minute_model,
+            site_positions_m=rooftop_positions_m(feeder),
+            households_per_bus=feeder.households,
         )
+        if o.p_max_kw is None:
+            rating = feeder.meta.get("transformer", {}).get("sn_kva")
+            o = dataclasses.replace(o, p_max_kw=float(rating) if rating else REFERENCE_P_MAX_KW)
+        if o.p_min_kw is None and o.controller_mode == "transformer" and not _is_reference(feeder):
+            raise _fail(
+                "--p-min-kw: the derived backflow limit is the reference feeder's; for --feeder "
+                f"{o.feeder_file} give one (`pvdr feeder-report --feeder {o.feeder_file}` derives it)"
+            )
         p_min_kw = _default_p_min_kw(o) if o.p_min_kw is None else o.p_min_kw
         start_day = 0
         if o.start is not None:
@@ -364,7 +404,7 @@ def run_simulation(o: SimulateOptions) -> None:
             mode=o.mode,
             penetration=o.penetration,
             p_min_kw=p_min_kw,
-            p_max_kw=o.p_max_kw,
+            p_max_kw=float(o.p_max_kw if o.p_max_kw is not None else REFERENCE_P_MAX_KW),
             start_day=start_day,
             n_days=o.days,
             n_ewh_groups=o.ewh_groups,
@@ -590,6 +630,99 @@ def reproduce_cmd(
         except (PlantSimError, ValueError, OSError) as exc:
             raise _fail(str(exc)) from None
     typer.echo(f"report: {paths['report']}\nresults: {paths['results']}")
+
+
+@commands.command("hosting-capacity")
+def hosting_capacity_cmd(
+    feeder_file: Annotated[
+        Path,
+        typer.Option(
+            "--feeder",
+            help="The feeder: a feeder file (JSON, docs/feeder.md) or a pandapower net saved by "
+            "pandapower.to_json (one MV/LV transformer, cut at its LV bus).",
+        ),
+    ],
+    out: Annotated[Path, typer.Option(help="Directory for report.md, results.json, the figures.")] = Path(
+        "out/hosting_capacity"
+    ),
+    quick: Annotated[
+        bool, typer.Option("--quick", help="Search on each season's three sunniest-centred days only.")
+    ] = False,
+    smoke: Annotated[
+        bool, typer.Option("--smoke", help="Two June days, coarse searches (tests only).")
+    ] = False,
+    controller_modes: Annotated[
+        str,
+        typer.Option(help="Controller modes compared, comma-separated (transformer, feeder_heads, voltage)."),
+    ] = "transformer,feeder_heads,voltage",
+    workers: Annotated[int | None, typer.Option(help="Local workers (default: the cores).")] = None,
+    engine: Annotated[str, typer.Option(help="dask (LocalCluster), pool or serial.")] = "pool",
+    cache: Annotated[Path | None, typer.Option(help="Result cache directory (default OUT/cache).")] = None,
+    p_min_quantile: Annotated[
+        float, typer.Option(help="Share of violating minutes allowed above the derived p_min [-] (0: safe).")
+    ] = 0.0,
+    curtailment_limit_pct: Annotated[
+        float, typer.Option(help="PV shed allowed at the DR hosting capacity [% of the available PV].")
+    ] = 3.0,
+    pv_minute_model: Annotated[str, typer.Option(help="wvm, point_sensor or interpolated.")] = "wvm",
+    p_max_kw: Annotated[
+        float | None,
+        typer.Option(help="Transformer import limit [kW] (default: the net's transformer rating, else 220)."),
+    ] = None,
+) -> None:
+    """Hosting capacity of a feeder with and without DR under each controller mode, the limits to
+    configure and the service registration (docs/hosting_capacity.md)."""
+    from tqdm import tqdm
+
+    from api.inprocess import direct_client
+    from plant_sim.grid.feeder_geometry import rooftop_positions_m
+    from plant_sim.grid.feeder_io import read_network
+    from plant_sim.inputs.reference_data import load_reference_year
+    from plant_sim.reproduce.pipeline import Settings
+    from plant_sim.reproduce.run import run_pipeline
+    from plant_sim.studies.hosting_capacity import hosting_capacity_results, write_hosting_outputs
+
+    if quick and smoke:
+        raise _fail("--quick and --smoke exclude each other")
+    variant = "smoke" if smoke else "quick" if quick else "full"
+    try:
+        feeder = read_network(feeder_file)
+        settings = Settings(
+            p_min_quantile=p_min_quantile,
+            curtailment_limit_pct=curtailment_limit_pct,
+            pv_minute_model=pv_minute_model,
+            p_max_kw=p_max_kw,
+            sensitivity=False,
+            controller_modes=tuple(m.strip() for m in controller_modes.split(",") if m.strip()),
+            feeder_file=str(feeder_file),
+            table1_only=True,
+        )
+    except (PlantSimError, ValueError) as exc:
+        raise _fail(str(exc)) from None
+    with tqdm(unit="task", desc=f"hosting capacity ({variant})", disable=None, leave=False) as bar:
+
+        def on_task(task, result, cached) -> None:
+            bar.update(1)
+            bar.set_postfix_str(("cached " if cached else "") + task.label(), refresh=False)
+
+        try:
+            table1 = run_pipeline(
+                out, variant, client_factory=direct_client, engine=engine, workers=workers,
+                cache_dir=cache, settings=settings, on_task=on_task,
+                say=lambda m: bar.write(f"... {m}", file=sys.stderr),
+            )  # fmt: skip
+            year = load_reference_year(
+                seed=settings.data_seed,
+                pv_minute_model=pv_minute_model,
+                site_positions_m=rooftop_positions_m(feeder),
+                households_per_bus=feeder.households,
+            )
+            paths = write_hosting_outputs(hosting_capacity_results(table1, feeder, year), out)
+        except (PlantSimError, ValueError, OSError) as exc:
+            raise _fail(str(exc)) from None
+    typer.echo(
+        f"report: {paths['report']}\nresults: {paths['results']}\nregistration: {paths['registration']}"
+    )
 
 
 def register(app: typer.Typer) -> None:

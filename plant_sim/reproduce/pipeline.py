@@ -21,10 +21,11 @@ waits for a round while work is left. Identical tasks (a DR search point on the 
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable, Generator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -75,7 +76,8 @@ class Settings:
     p_min_kw : backflow limit for every configuration [kW]; ``None`` derives it per configuration
         (``backflow_limit`` tasks, docs/decisions.md #5).
     p_min_quantile : share of violating minutes allowed above a derived ``p_min_kw`` [-] (0: safe).
-    p_max_kw : transformer import limit [kW].
+    p_max_kw : transformer import limit [kW]; ``None``: the reference's 220 kW, or the rating of the
+        ``feeder_file``'s transformer where its net has one.
     data_seed : seed of the reference year's disaggregation [-].
     curtailment_limit_pct : PV shed (planned + guard) allowed at the DR hosting capacity, as a share of the
         year's available PV energy [%] (EnWG §11 (2) "Spitzenkappung": 3).
@@ -100,11 +102,18 @@ class Settings:
         controller mode, when it is not the paper's; ``None``: the variant's
         (:attr:`~plant_sim.reproduce.scenarios.Variant.best_mode_studies`).
     k : penetrations per search round (default: the engine's workers) [-].
+    feeder_file : the feeder studied (a feeder file or a pandapower net's JSON,
+        :func:`plant_sim.grid.feeder_io.read_network`); ``None``: the reference feeder. The embedded year
+        is mapped onto its households; on a feeder stronger than the reference the searches' range, steps
+        and resolutions scale with its DACHCZ capacity (:func:`penetration_scale`).
+    table1_only : run only Table I (DACHCZ, load correlation, the DR searches per controller mode, their
+        runs at 70 % and above the DR capacity): ``pvdr hosting-capacity``'s study. The losses, grouping,
+        switching penalty and Table II are left out.
     """
 
     p_min_kw: float | None = None
     p_min_quantile: float = 0.0
-    p_max_kw: float = 220.0
+    p_max_kw: float | None = None
     data_seed: int = 0
     curtailment_limit_pct: float = 3.0
     pv_minute_model: str = "wvm"
@@ -116,6 +125,8 @@ class Settings:
     controller_modes: tuple[str, ...] | None = None
     best_mode_studies: bool | None = None
     k: int | None = None
+    feeder_file: str | None = None
+    table1_only: bool = False
 
     def __post_init__(self) -> None:
         problems = []
@@ -207,6 +218,40 @@ def demand_for_flexible_energy(flexible_kwh_per_day: float, households_with_ewh:
 def flex_key(value_kwh_per_day: float) -> str:
     """The key of a flexible energy in ``results.json`` (``"206"``, ``"360"``)."""
     return f"{round(float(value_kwh_per_day), 1):g}"
+
+
+#: The reference system's transformer limit, the paper's yearly peak [kW].
+REFERENCE_P_MAX_KW = 220.0
+#: The reference feeder's DACHCZ capacity [-]: the searches' steps are set for a feeder of this strength.
+REFERENCE_DACHCZ = 0.2857
+
+
+def penetration_scale(dachcz: float) -> float:
+    """Factor on the searches' range, steps and resolutions for a feeder of DACHCZ capacity ``dachcz`` [-]:
+    1 up to the reference's (28.57 %), above it in proportion, so a feeder that takes four times the PV is
+    searched with the same number of points."""
+    return max(1.0, float(dachcz) / REFERENCE_DACHCZ)
+
+
+def scaled_variant(v: Variant, scale: float) -> Variant:
+    """``v`` with its searches' upper end, scan steps and resolutions times ``scale`` (1: ``v`` itself)."""
+    if scale == 1.0:
+        return v
+
+    def times(x: float | None) -> float | None:
+        return None if x is None else x * scale
+
+    return replace(
+        v,
+        search_hi_pct=v.search_hi_pct * scale,
+        scan_step_pct=v.scan_step_pct * scale,
+        resolution_pct=v.resolution_pct * scale,
+        secondary_resolution_pct=v.secondary_resolution_pct * scale,
+        sensitivity_scan_step_pct=v.sensitivity_scan_step_pct * scale,
+        sensitivity_resolution_pct=v.sensitivity_resolution_pct * scale,
+        mode_scan_step_pct=times(v.mode_scan_step_pct),
+        mode_resolution_pct=times(v.mode_resolution_pct),
+    )
 
 
 def controller_modes(st: Settings, v: Variant) -> tuple[str, ...]:
@@ -397,10 +442,11 @@ MODE_SHED_PENETRATION = STUDY_PENETRATION
 MODE_PROBE_ABOVE = 0.05
 
 
-def mode_points(p_dr: float) -> list[float]:
+def mode_points(p_dr: float, cap: float = 1.0) -> list[float]:
     """The extra DR runs of a controller mode: at :data:`MODE_SHED_PENETRATION` and 5 points above its DR
-    hosting capacity ``p_dr`` (capped at 100 %) [-]."""
-    return [MODE_SHED_PENETRATION, min(1.0, round(p_dr + MODE_PROBE_ABOVE, 6))]
+    hosting capacity ``p_dr`` (capped at ``cap``: 100 %, or the upper end of a stronger feeder's search)
+    [-]."""
+    return [MODE_SHED_PENETRATION, min(cap, round(p_dr + MODE_PROBE_ABOVE, 6))]
 
 
 def mode_limits(
@@ -414,7 +460,7 @@ def mode_limits(
     own limit is its rating in reverse (``-p_max_kw``): the head rows and the voltage rows take over what
     ``p_min_kw`` stands in for in the paper's mode.
     """
-    out: dict[str, Any] = {"controller_mode": mode, "p_min_kw": -float(st.p_max_kw)}
+    out: dict[str, Any] = {"controller_mode": mode, "p_min_kw": -float(st.p_max_kw or REFERENCE_P_MAX_KW)}
     if mode == "feeder_heads":
         if backflow is None or "p_min_head_kw" not in backflow:
             raise ValueError(
@@ -541,21 +587,39 @@ def reproduce(
     settings : limits, seeds, the curtailment limit, the PV model and the sensitivities.
     say : called with a short message at each step (the CLI prints it).
     """
-    from plant_sim.grid.feeder_io import load_reference_feeder
+    from plant_sim.grid.feeder_geometry import rooftop_positions_m
+    from plant_sim.grid.feeder_io import feeder_to_dict, load_reference_feeder, read_network
     from plant_sim.inputs.reference_data import load_reference_year
 
     t0 = time.perf_counter()
     say = say or (lambda _m: None)
     st = settings or Settings()
-    year = load_reference_year(seed=st.data_seed, pv_minute_model=st.pv_minute_model)
-    feeder = load_reference_feeder()
+    if st.feeder_file is None:
+        feeder = load_reference_feeder()
+        year = load_reference_year(seed=st.data_seed, pv_minute_model=st.pv_minute_model)
+        feeder_text = ""
+    else:
+        feeder = read_network(st.feeder_file)
+        say(f"feeder {feeder.name}: {feeder.n_load_bus} buses, {int(feeder.households.sum())} households")
+        year = load_reference_year(
+            seed=st.data_seed,
+            pv_minute_model=st.pv_minute_model,
+            site_positions_m=rooftop_positions_m(feeder),
+            households_per_bus=feeder.households,
+        )
+        feeder_text = json.dumps(feeder_to_dict(feeder), sort_keys=True, separators=(",", ":"))
+    if st.p_max_kw is None:
+        rating = feeder.meta.get("transformer", {}).get("sn_kva") if st.feeder_file is not None else None
+        st = replace(st, p_max_kw=float(rating) if rating else REFERENCE_P_MAX_KW)
+    dachcz = dachcz_hosting_capacity(feeder)
+    cf = year.capacity_factor
     v: Variant = make_variant(variant_name, year.day_start, year.pv_p_kw_per_kwp)
+    if st.feeder_file is not None:
+        cons0 = year.passive_kwh_per_household_year + 365.0 * EwhParams().demand_kwh_per_household_day
+        v = scaled_variant(v, penetration_scale(penetration(dachcz.kwp_per_household, cf, cons0)))
     blocks = v.blocks
     k = st.k or max(1, int(getattr(runner.engine, "n_workers", 1)))
-    cf = year.capacity_factor
-    ewh = EwhParams()
-    households_with_ewh = int(np.sum(feeder.has_ewh)) * int(ewh.households_per_heater)
-    dachcz = dachcz_hosting_capacity(feeder)
+    households_with_ewh = int(np.sum(feeder.households[feeder.has_ewh]))
     hi = v.search_hi_pct / 100.0
     limit = st.curtailment_limit_pct
 
@@ -570,6 +634,8 @@ def reproduce(
         if st.solver_mip_max_nodes is not None:
             base["solver_mip_max_nodes"] = st.solver_mip_max_nodes
         base["pv_minute_model"] = cfg.pv_minute_model
+        if feeder_text:
+            base["feeder"] = feeder_text
         if cfg.ewh_demand_kwh_per_household_day is not None:
             base["ewh_demand_kwh_per_household_day"] = cfg.ewh_demand_kwh_per_household_day
         cons = year.passive_kwh_per_household_year + 365.0 * cfg.demand_kwh_per_household_day()
@@ -637,10 +703,10 @@ def reproduce(
         say(f"[{c.cfg.name}] DR search done: {vals}{flag}")
         p_dr = res.value("dr")
         if c.cfg.headline or c.cfg.controller_mode != "transformer":
-            points = mode_points(p_dr)
+            points = mode_points(p_dr, max(1.0, hi))
             say(f"[{c.cfg.name}] DR runs at " + ", ".join(f"{100 * p:.2f}" for p in points) + " %")
             queue.add([make["dr"](c, p) for p in points], c.priority, mode_points_done(c, points))
-        if c.cfg.headline and p_dr > 0:
+        if c.cfg.headline and p_dr > 0 and not st.table1_only:
             tasks = sweeps.forecast_tasks(v.forecast_blocks, c.base, p_dr, v.forecast_seeds_at_dr)
             say(f"Table II at the DR hosting capacity ({100 * p_dr:.2f} %): {len(tasks)} tasks")
             queue.add(tasks, PRIORITY_AFTER_SEARCH, collect("fc_dr"))
@@ -648,7 +714,8 @@ def reproduce(
     def mode_points_done(c: _ConfigRun, points: list[float]) -> Callable[[list[dict[str, Any]]], None]:
         def done(outs: list[dict[str, Any]]) -> None:
             c.found["mode_points"] = (points, outs)
-            if best_mode_studies(st, v) and all("mode_points" in o.found for o in mode_runs):
+            done_all = all("mode_points" in o.found for o in mode_runs)
+            if best_mode_studies(st, v) and not st.table1_only and done_all:
                 queue_best_mode()
 
         return done
@@ -702,7 +769,7 @@ def reproduce(
             k,
             c.cfg.margin_steps,
         )
-        if c.cfg.headline:
+        if c.cfg.headline and not st.table1_only:
             queue_independent(c)
         for name in names:
             search_round(c, name, next(c.searches[name]))
@@ -736,13 +803,6 @@ def reproduce(
     queue.run()
 
     # ------------------------------------------------------------------------------ numbers
-    n = {key: len(part) for key, part in independent.items()}
-    ind = got["independent"]
-    loss_r = ind[: n["loss"]]
-    group_r = ind[n["loss"] : n["loss"] + n["group"]]
-    sw_r = ind[n["loss"] + n["group"] : n["loss"] + n["group"] + n["sw"]]
-    fc70_r = ind[n["loss"] + n["group"] + n["sw"] :]
-
     def lc_of(c: _ConfigRun) -> _ConfigRun:
         """The run whose load-correlation search a configuration shares (the controller plays no part)."""
         if "load_correlation" in c.found:
@@ -772,6 +832,75 @@ def reproduce(
     }
     top = entries[head.cfg.name]
     p_dr = head.found["dr"].value("dr")
+    modes = {
+        c.cfg.controller_mode: controller_mode_entry(
+            entries[name], c.found["mode_points"][0], c.found["mode_points"][1], limit
+        )
+        for name, c in runs.items()
+        if c.cfg.headline or c.cfg.controller_mode != "transformer"
+    }
+    best_mode = best_controller_mode(modes)
+    common = {
+        "variant": v.name,
+        "pv_minute_model": head.cfg.pv_minute_model,
+        "flexible_energy_kwh_per_day": head.cfg.flexible_energy_kwh_per_day,
+        "curtailment_limit_pct": limit,
+        "hosting_capacity_pct": top["hosting_capacity_pct"],
+        "kwp_per_household": top["kwp_per_household"],
+        "dr_shed_pct_at_hosting_capacity": top["dr_shed_pct_at_hosting_capacity"],
+        "dr_shed_kwh_at_hosting_capacity": top["dr_shed_kwh_at_hosting_capacity"],
+        "dr_at_hosting_capacity": top["dr_at_hosting_capacity"],
+        "hosting_search": top["hosting_search"],
+        "controller_modes": modes,
+        "best_controller_mode": best_mode,
+    }
+    settings_common = {
+        "variant": v.to_dict(),
+        "pv_minute_model": head.cfg.pv_minute_model,
+        "deadline_s": st.deadline_s,
+        "solver_mip_max_nodes": st.solver_mip_max_nodes,
+        "p_min_kw": float(head.base["p_min_kw"]),
+        "p_min_override_kw": st.p_min_kw,
+        "p_min_quantile": st.p_min_quantile,
+        "p_max_kw": st.p_max_kw,
+        "data_seed": st.data_seed,
+        "curtailment_limit_pct": limit,
+        "zero_shed_kwh": sweeps.ZERO_SHED_KWH,
+        "flexible_energy_kwh_per_day": head.cfg.flexible_energy_kwh_per_day,
+        "controller_modes": list(controller_modes(st, v)),
+        "configurations": [c.cfg.to_dict() for c in runs.values()],
+        "search_points_per_round": k,
+        "search_days_simulated": int(sum(n_ for _, n_ in v.search_blocks)),
+        "backflow_days_simulated": int(sum(n_ for _, n_ in v.backflow_blocks)),
+    }
+    data_common = {
+        "kept_days": int(year.n_days),
+        "pv_capacity_factor": cf,
+        "consumption_kwh_per_household_year": head.consumption,
+        "passive_peak_kw": float(np.max(year.p_load_kw.sum(axis=1))),
+        "dachcz_kwp_per_bus": float(dachcz.kwp_per_pv_bus),
+        "households_with_ewh": households_with_ewh,
+    }
+    run_info = {
+        "wall_seconds": time.perf_counter() - t0,
+        "tasks_run": runner.n_run,
+        "tasks_cached": runner.n_cached,
+        "search_rounds": {name: dict(c.rounds) for name, c in runs.items()},
+    }
+    if st.table1_only:
+        return common | {
+            "p_min_kw": {head.cfg.pv_minute_model: top["p_min_kw"]},
+            "settings": settings_common | {"feeder_file": st.feeder_file, "feeder": feeder.name},
+            "data": data_common,
+            "controller_answers": controller_answers(every),
+            "run": run_info,
+        }
+    n = {key: len(part) for key, part in independent.items()}
+    ind = got["independent"]
+    loss_r = ind[: n["loss"]]
+    group_r = ind[n["loss"] : n["loss"] + n["group"]]
+    sw_r = ind[n["loss"] + n["group"] : n["loss"] + n["group"] + n["sw"]]
+    fc70_r = ind[n["loss"] + n["group"] + n["sw"] :]
     fc_dr_r = got.get("fc_dr", [])
 
     loss_rows = sweeps.losses_rows(v.loss_penetrations_pct, loss_r)
@@ -793,30 +922,10 @@ def reproduce(
         for e in paper_mode.values()
         if e["pv_minute_model"] == head.cfg.pv_minute_model
     }
-    modes = {
-        c.cfg.controller_mode: controller_mode_entry(
-            entries[name], c.found["mode_points"][0], c.found["mode_points"][1], limit
-        )
-        for name, c in runs.items()
-        if c.cfg.headline or c.cfg.controller_mode != "transformer"
-    }
-    best_mode = best_controller_mode(modes)
     shed_free = [r["penetration_pct"] for r in loss_rows if r["energy_shed_kwh"] <= sweeps.ZERO_SHED_KWH]
-    return {
-        "variant": v.name,
-        "pv_minute_model": head.cfg.pv_minute_model,
-        "flexible_energy_kwh_per_day": head.cfg.flexible_energy_kwh_per_day,
-        "curtailment_limit_pct": limit,
-        "hosting_capacity_pct": top["hosting_capacity_pct"],
-        "kwp_per_household": top["kwp_per_household"],
-        "dr_shed_pct_at_hosting_capacity": top["dr_shed_pct_at_hosting_capacity"],
-        "dr_shed_kwh_at_hosting_capacity": top["dr_shed_kwh_at_hosting_capacity"],
-        "dr_at_hosting_capacity": top["dr_at_hosting_capacity"],
+    return common | {
         "p_min_kw": {model: e["p_min_kw"] for model, e in by_model.items()},
-        "hosting_search": top["hosting_search"],
         "sensitivity": {"pv_minute_model": by_model, "flexible_energy_kwh_per_day": by_flex},
-        "controller_modes": modes,
-        "best_controller_mode": best_mode,
         "best_controller_mode_studies": best_mode_entry(
             best_studies, got.get("best_mode"), v, best_mode, head.cfg.controller_mode
         ),
@@ -833,47 +942,19 @@ def reproduce(
         "switching_penalty": sweeps.switching_rows(v.c_sw_eur, sw_r),
         "mpc_vs_perfect": table2_entry("mpc", per_pen),
         "day_ahead_vs_perfect": table2_entry("day_ahead", per_pen),
-        "settings": {
-            "variant": v.to_dict(),
-            "pv_minute_model": head.cfg.pv_minute_model,
-            "deadline_s": st.deadline_s,
-            "solver_mip_max_nodes": st.solver_mip_max_nodes,
+        "settings": settings_common
+        | {
             "pv_minute_models": list(by_model),
-            "p_min_kw": float(head.base["p_min_kw"]),
-            "p_min_override_kw": st.p_min_kw,
-            "p_min_quantile": st.p_min_quantile,
-            "p_max_kw": st.p_max_kw,
-            "data_seed": st.data_seed,
-            "curtailment_limit_pct": limit,
-            "zero_shed_kwh": sweeps.ZERO_SHED_KWH,
-            "flexible_energy_kwh_per_day": head.cfg.flexible_energy_kwh_per_day,
             "sensitivity": st.sensitivity,
-            "controller_modes": list(controller_modes(st, v)),
             "best_mode_studies": best_mode_studies(st, v),
-            "configurations": [c.cfg.to_dict() for c in runs.values()],
-            "search_points_per_round": k,
             "days_simulated": int(sum(n_ for _, n_ in blocks)),
-            "search_days_simulated": int(sum(n_ for _, n_ in v.search_blocks)),
             "forecast_days_simulated": int(sum(n_ for _, n_ in v.forecast_blocks)),
-            "backflow_days_simulated": int(sum(n_ for _, n_ in v.backflow_blocks)),
             "study_penetration_pct": 100.0 * STUDY_PENETRATION,
             "c_shed_eur_per_kwh": 0.342,
             "one_heater_step_shed_cost_eur": 0.342 * 4.5 / 6.0,
         },
-        "data": {
-            "kept_days": int(year.n_days),
-            "pv_capacity_factor": cf,
-            "consumption_kwh_per_household_year": head.consumption,
-            "passive_peak_kw": float(np.max(year.p_load_kw.sum(axis=1))),
-            "dachcz_kwp_per_bus": float(dachcz.kwp_per_pv_bus),
-            "households_with_ewh": households_with_ewh,
-        },
+        "data": data_common,
         "controller_answers": controller_answers(every),
         "paper": PAPER,
-        "run": {
-            "wall_seconds": time.perf_counter() - t0,
-            "tasks_run": runner.n_run,
-            "tasks_cached": runner.n_cached,
-            "search_rounds": {name: dict(c.rounds) for name, c in runs.items()},
-        },
+        "run": run_info | {"wall_seconds": time.perf_counter() - t0},
     }

@@ -69,6 +69,28 @@ def reproduce_to(
         top-level function so that it pickles to worker processes; ``pvdr reproduce`` passes
         :func:`api.inprocess.direct_client`).
     """
+    results = run_pipeline(
+        out, variant, engine=engine, workers=workers, scheduler_address=scheduler_address,
+        cache_dir=cache_dir, settings=settings, on_task=on_task, say=say, client_factory=client_factory,
+    )  # fmt: skip
+    return write_all(results, out)
+
+
+def run_pipeline(
+    out: Path,
+    variant: str = "full",
+    *,
+    engine: str = "dask",
+    workers: int | None = None,
+    scheduler_address: str | None = None,
+    cache_dir: Path | None = None,
+    settings=None,
+    on_task=None,
+    say=None,
+    client_factory: ClientFactory,
+) -> dict:
+    """The results of :func:`plant_sim.reproduce.pipeline.reproduce` run on an engine through the cache
+    (arguments as :func:`reproduce_to`; nothing is written but the cache)."""
     import functools
     import time
 
@@ -93,4 +115,4 @@ def reproduce_to(
             code_version=version,
         )
     results["run"]["wall_seconds"] = time.perf_counter() - t0
-    return write_all(results, out)
+    return results

@@ -34,6 +34,7 @@ This module is what a Dask worker imports: it holds no state besides the per-pro
 from __future__ import annotations
 
 import functools
+import json
 import math
 from collections.abc import Callable
 from contextlib import AbstractContextManager
@@ -83,16 +84,28 @@ _EXTENSIVE = (
 
 
 @functools.lru_cache(maxsize=2)
-def _feeder():
-    from plant_sim.grid.feeder_io import load_reference_feeder
+def _feeder(text: str = ""):
+    """The feeder of a task: the reference (``""``) or the one its feeder-file JSON ``text`` describes."""
+    from plant_sim.grid.feeder_io import feeder_from_dict, load_reference_feeder
 
-    return load_reference_feeder()
+    return load_reference_feeder() if not text else feeder_from_dict(json.loads(text), "task feeder")
 
 
-def _year(data_seed: int, pv_minute_model: str):
+def _year(data_seed: int, pv_minute_model: str, feeder_text: str = ""):
+    """The embedded year of a task, mapped onto its feeder's households and rooftops if not the reference."""
     from plant_sim.inputs.reference_data import load_reference_year
 
-    return load_reference_year(seed=data_seed, pv_minute_model=pv_minute_model)
+    if not feeder_text:
+        return load_reference_year(seed=data_seed, pv_minute_model=pv_minute_model)
+    from plant_sim.grid.feeder_geometry import rooftop_positions_m
+
+    feeder = _feeder(feeder_text)
+    return load_reference_year(
+        seed=data_seed,
+        pv_minute_model=pv_minute_model,
+        site_positions_m=rooftop_positions_m(feeder),
+        households_per_bus=feeder.households,
+    )
 
 
 def _ewh_params(params: dict[str, Any]):
@@ -181,7 +194,7 @@ def _loop_results(task: Task, client_factory: ClientFactory, **override: Any):
     """Yield the :class:`~plant_sim.loop.closed_loop.LoopResult` of every block of ``task``."""
     from plant_sim.loop.closed_loop import ClosedLoop, Scenario
 
-    year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
+    year, feeder = _year(task.data_seed, task.pv_minute_model, task.feeder), _feeder(task.feeder)
     params = _scenario_kwargs({**task.params, **override})
     with _open_controller(client_factory, task.params) as client:
         for start_day, n_days in task.blocks:
@@ -195,7 +208,7 @@ def run_loop(task: Task, client_factory: ClientFactory) -> dict[str, Any]:
     from plant_sim.loop.linear_check import linear_rise_in_violations
     from plant_sim.loop.summary import summarise
 
-    feeder = _feeder()
+    feeder = _feeder(task.feeder)
     voltage = task.params.get("controller_mode") == "voltage"
     parts = []
     for res in _loop_results(task, client_factory):
@@ -226,7 +239,8 @@ def no_dr_schedule(task_no_pv: Task, client_factory: ClientFactory) -> tuple[np.
     """
     from plant_sim.loop.no_dr_schedule import no_dr_schedule as run_schedule
 
-    year, feeder = _year(task_no_pv.data_seed, task_no_pv.pv_minute_model), _feeder()
+    year = _year(task_no_pv.data_seed, task_no_pv.pv_minute_model, task_no_pv.feeder)
+    feeder = _feeder(task_no_pv.feeder)
     p = task_no_pv.params
     with client_factory() as client:
         sched = run_schedule(
@@ -252,7 +266,14 @@ def _schedule_task(task: Task) -> Task:
     params = task.params
     base: dict[str, Any] = {k: params[k] for k in ("seed", "ewh_demand_kwh_per_household_day") if k in params}
     base.update(mode="no_dr", guard=False)
-    return Task("loop", tuple(sorted(base.items())), task.blocks, task.data_seed, SCHEDULE_PV_MINUTE_MODEL)
+    return Task(
+        "loop",
+        tuple(sorted(base.items())),
+        task.blocks,
+        task.data_seed,
+        SCHEDULE_PV_MINUTE_MODEL,
+        task.feeder,
+    )
 
 
 def _consumption_kwh_per_household(year, params: dict[str, Any]) -> float:
@@ -274,7 +295,7 @@ def run_load_correlation(
     from plant_sim.grid.powerflow import PowerFlowEngine
     from plant_sim.studies.dachcz import kwp_per_household_at_penetration
 
-    year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
+    year, feeder = _year(task.data_seed, task.pv_minute_model, task.feeder), _feeder(task.feeder)
     params = task.params
     rows, ewh_kw, switches = no_dr_schedule(_schedule_task(task), client_factory)
     households = feeder.households.astype(float)
@@ -305,10 +326,6 @@ def run_load_correlation(
     }
 
 
-#: Penetrations simulated to derive the backflow limit (docs/decisions.md #5) [-].
-BACKFLOW_LIMIT_PENETRATIONS: tuple[float, ...] = (0.4, 0.6, 0.8, 1.0)
-
-
 def run_backflow_limit(
     task: Task, client_factory: ClientFactory, v_rise_limit_pu: float = 0.03
 ) -> dict[str, Any]:
@@ -324,17 +341,21 @@ def run_backflow_limit(
     from plant_sim.grid.network_model import network_from_feeder
     from plant_sim.grid.powerflow import PowerFlowEngine
     from plant_sim.studies.backflow_limit import derive_backflow_limits
-    from plant_sim.studies.dachcz import kwp_per_household_at_penetration
+    from plant_sim.studies.dachcz import (
+        dachcz_hosting_capacity,
+        kwp_per_household_at_penetration,
+        penetration,
+    )
+    from plant_sim.studies.feeder_report import limit_penetrations
 
-    year, feeder = _year(task.data_seed, task.pv_minute_model), _feeder()
+    year, feeder = _year(task.data_seed, task.pv_minute_model, task.feeder), _feeder(task.feeder)
     params = task.params
     rows, ewh_kw, _ = no_dr_schedule(_schedule_task(task), client_factory)
     cons = _consumption_kwh_per_household(year, params)
     households = feeder.households.astype(float) * (feeder.pv_share > 0)
-    kwp = [
-        kwp_per_household_at_penetration(p, year.capacity_factor, cons) * households
-        for p in BACKFLOW_LIMIT_PENETRATIONS
-    ]
+    dachcz = penetration(dachcz_hosting_capacity(feeder).kwp_per_household, year.capacity_factor, cons)
+    pens = limit_penetrations(dachcz)
+    kwp = [kwp_per_household_at_penetration(p, year.capacity_factor, cons) * households for p in pens]
     q = float(params.get("p_min_quantile", 0.0))
     network = network_from_feeder(feeder)
     limit, heads = derive_backflow_limits(
@@ -352,7 +373,7 @@ def run_backflow_limit(
         "p_min_kw": limit.p_min_kw,
         "n_violating_minutes": limit.n_violating_minutes,
         "n_violating_above": limit.n_violating_above,
-        "penetrations_pct": [100.0 * p for p in BACKFLOW_LIMIT_PENETRATIONS],
+        "penetrations_pct": [100.0 * p for p in pens],
         "quantile": q,
         "p_transformer_min_kw": limit.p_transformer_min_kw,
         "p_min_head_kw": [h.p_min_kw for h in heads],

@@ -88,6 +88,9 @@ class Task:
     data_seed : seed of the reference year's minute disaggregation [-].
     pv_minute_model : how the reference year's PV is spread to minutes and buses
         (:data:`plant_sim.inputs.pv_minute.PV_MINUTE_MODELS`).
+    feeder : the feeder simulated, as its feeder file's compact JSON text (so the task's hash covers it);
+        ``""``: the reference feeder. The embedded year is mapped onto its households
+        (:func:`plant_sim.inputs.reference_data.load_reference_year`).
     """
 
     kind: str
@@ -95,6 +98,7 @@ class Task:
     blocks: tuple[tuple[int, int], ...]
     data_seed: int = 0
     pv_minute_model: str = "wvm"
+    feeder: str = ""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -117,7 +121,7 @@ class Task:
             "blocks": [list(b) for b in self.blocks],
             "data_seed": self.data_seed,
             "pv_minute_model": self.pv_minute_model,
-        }
+        } | ({"feeder": self.feeder} if self.feeder else {})
 
     def label(self) -> str:
         """A short human-readable name (progress bars, logs)."""
@@ -136,6 +140,7 @@ def make_task(
     blocks: tuple[tuple[int, int], ...],
     data_seed: int = 0,
     pv_minute_model: str = "wvm",
+    feeder: str = "",
     **scenario: Any,
 ) -> Task:
     """Build a :class:`Task`; penetrations are rounded to 1e-6 so that searches hit the cache exactly."""
@@ -151,6 +156,7 @@ def make_task(
         cast("tuple[tuple[int, int], ...]", tuple(tuple(b) for b in blocks)),
         data_seed,
         pv_minute_model,
+        feeder,
     )
 
 

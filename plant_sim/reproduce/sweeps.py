@@ -41,10 +41,10 @@ def increase_pct(value: float, reference: float) -> float | None:
 #: Scenario fields at the value :class:`plant_sim.loop.closed_loop.Scenario` gives them by default: a
 #: closed-loop task leaves them out, so the same run asked for by two sweeps (individual control at 70 % is
 #: the grouping reference, the 20-group points, the c_sw = 0 point and a losses point) is one task and runs
-#: once.
+#: once. On the reference feeder :data:`INDIVIDUAL_GROUPS` groups are individual control (``None``) too.
 SCENARIO_DEFAULTS = {
-    "n_ewh_groups": 20,
-    "n_pv_groups": 20,
+    "n_ewh_groups": None,
+    "n_pv_groups": None,
     "pv_control": "auto",
     "c_sw_eur": 0.0,
     "guard": True,
@@ -54,6 +54,10 @@ SCENARIO_DEFAULTS = {
 def loop(blocks: Blocks, base: dict[str, Any], **kw: Any) -> Task:
     """A closed-loop task on ``blocks`` with ``base`` settings overridden by ``kw`` (defaults left out)."""
     fields = {**base, **kw}
+    if "feeder" not in fields:  # the reference feeder: 20 groups of its 20 heaters / PV buses are individual
+        for key in ("n_ewh_groups", "n_pv_groups"):
+            if fields.get(key) == INDIVIDUAL_GROUPS:
+                fields[key] = None
     for key, default in SCENARIO_DEFAULTS.items():
         if (
             key in fields
@@ -79,7 +83,7 @@ def dr_task(blocks: Blocks, base: dict[str, Any], penetration: float) -> Task:
 
 
 #: Of a configuration's ``base``, what decides the backflow limit (the no-DR schedule and the PV).
-_BACKFLOW_FIELDS = ("pv_minute_model", "data_seed", "seed", "ewh_demand_kwh_per_household_day")
+_BACKFLOW_FIELDS = ("pv_minute_model", "data_seed", "seed", "ewh_demand_kwh_per_household_day", "feeder")
 
 
 def backflow_limit_task(blocks: Blocks, base: dict[str, Any], p_min_quantile: float = 0.0) -> Task:
