@@ -4,9 +4,11 @@ the Dask engine the ``reproduce`` extra. :func:`register` adds them to the root 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import sys
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, cast
@@ -508,6 +510,21 @@ def demo(
             typer.echo("... controller service stopped", err=True)
 
 
+@contextlib.contextmanager
+def _task_progress(desc: str) -> Iterator[tuple[Callable[..., None], Callable[[str], None]]]:
+    """A progress bar over the tasks of a pipeline run: ``(on_task, say)`` for it (``say`` writes a line
+    above the bar to stderr)."""
+    from tqdm import tqdm
+
+    with tqdm(unit="task", desc=desc, disable=None, leave=False) as bar:
+
+        def on_task(task: Any, result: Any, cached: bool) -> None:
+            bar.update(1)
+            bar.set_postfix_str(("cached " if cached else "") + task.label(), refresh=False)
+
+        yield on_task, lambda m: bar.write(f"... {m}", file=sys.stderr)
+
+
 @commands.command("reproduce")
 def reproduce_cmd(
     out: Annotated[Path, typer.Option(help="Directory for results.json, report.md, the figures.")] = Path(
@@ -580,7 +597,6 @@ def reproduce_cmd(
     ] = None,
 ) -> None:
     """Reproduce the paper: Tables I and II, the sweeps and every figure (docs/reproduction.md)."""
-    from tqdm import tqdm
 
     from api.inprocess import direct_client
     from plant_sim.reproduce.pipeline import Settings
@@ -608,12 +624,7 @@ def reproduce_cmd(
         )
     except ValueError as exc:
         raise _fail(str(exc)) from None
-    with tqdm(unit="task", desc=f"reproduce {variant}", disable=None, leave=False) as bar:
-
-        def on_task(task, result, cached) -> None:
-            bar.update(1)
-            bar.set_postfix_str(("cached " if cached else "") + task.label(), refresh=False)
-
+    with _task_progress(f"reproduce {variant}") as (on_task, say):
         try:
             paths = reproduce_to(
                 out,
@@ -625,7 +636,7 @@ def reproduce_cmd(
                 cache_dir=cache,
                 settings=settings,
                 on_task=on_task,
-                say=lambda m: bar.write(f"... {m}", file=sys.stderr),
+                say=say,
             )
         except (PlantSimError, ValueError, OSError) as exc:
             raise _fail(str(exc)) from None
@@ -672,7 +683,6 @@ def hosting_capacity_cmd(
 ) -> None:
     """Hosting capacity of a feeder with and without DR under each controller mode, the limits to
     configure and the service registration (docs/hosting_capacity.md)."""
-    from tqdm import tqdm
 
     from api.inprocess import direct_client
     from plant_sim.grid.feeder_geometry import rooftop_positions_m
@@ -699,17 +709,11 @@ def hosting_capacity_cmd(
         )
     except (PlantSimError, ValueError) as exc:
         raise _fail(str(exc)) from None
-    with tqdm(unit="task", desc=f"hosting capacity ({variant})", disable=None, leave=False) as bar:
-
-        def on_task(task, result, cached) -> None:
-            bar.update(1)
-            bar.set_postfix_str(("cached " if cached else "") + task.label(), refresh=False)
-
+    with _task_progress(f"hosting capacity ({variant})") as (on_task, say):
         try:
             table1 = run_pipeline(
                 out, variant, client_factory=direct_client, engine=engine, workers=workers,
-                cache_dir=cache, settings=settings, on_task=on_task,
-                say=lambda m: bar.write(f"... {m}", file=sys.stderr),
+                cache_dir=cache, settings=settings, on_task=on_task, say=say,
             )  # fmt: skip
             year = load_reference_year(
                 seed=settings.data_seed,

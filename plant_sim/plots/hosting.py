@@ -8,13 +8,27 @@ from typing import Any
 import numpy as np
 
 
-def plot_rise_by_bus(results: dict[str, Any], path: Path) -> Path:
-    """Heat map of each bus's rise over the busbar [% of nominal] against penetration [%], 3 % contour."""
+def _pyplot():
+    """matplotlib's pyplot on the file-only backend."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    fig.clf()
+    _pyplot().close(fig)
+    return path
+
+
+def plot_rise_by_bus(results: dict[str, Any], path: Path) -> Path:
+    """Heat map of each bus's rise over the busbar [% of nominal] against penetration [%], 3 % contour."""
+    plt = _pyplot()
     rb = results["rise_by_bus"]
     pens = np.asarray(rb["penetration_pct"], dtype=float)
     rise = 100.0 * np.asarray(rb["rise_pu"], dtype=float)  # (P, B)
@@ -26,19 +40,12 @@ def plot_rise_by_bus(results: dict[str, Any], path: Path) -> Path:
     ax.set_xlabel(f"bus (column order, {rise.shape[1]} buses)")
     ax.set_ylabel("PV penetration [%]")
     ax.set_title("DACHCZ worst case (no load, all PV at rated power); red: 3 %")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_nodal_capacity(results: dict[str, Any], path: Path) -> Path:
     """Bar chart of the PV each bus can take alone [kWp]."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     nodal = results["nodal_hosting_capacity_kwp"]
     values = np.asarray(list(nodal.values()), dtype=float)
     fig, ax = plt.subplots(figsize=(8, 3.5))
@@ -46,7 +53,4 @@ def plot_nodal_capacity(results: dict[str, Any], path: Path) -> Path:
     ax.set_xlabel(f"bus (column order, {values.size} buses)")
     ax.set_ylabel("nodal hosting capacity [kWp]")
     ax.set_title("PV one bus can take alone before any bus rises 3 %")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -41,39 +41,10 @@ def write_all(results: dict, out: Path) -> dict[str, Path]:
     return {"results": out / "results.json", "report": report, **{p.stem: p for p in figures}}
 
 
-def reproduce_to(
-    out: Path,
-    variant: str = "full",
-    *,
-    engine: str = "dask",
-    workers: int | None = None,
-    scheduler_address: str | None = None,
-    cache_dir: Path | None = None,
-    settings=None,
-    on_task=None,
-    say=None,
-    client_factory: ClientFactory,
-) -> dict[str, Path]:
-    """Run the reproduction ``variant`` on an engine through the cache and write everything into ``out``.
-
-    Parameters
-    ----------
-    out : output directory (``results.json``, ``report.md``, the PNGs; the cache in ``out/cache``).
-    variant : ``full``, ``quick`` or ``smoke``.
-    engine, workers, scheduler_address : see :func:`plant_sim.reproduce.engine.make_engine`.
-    cache_dir : the result cache (default ``out/cache``).
-    settings : :class:`plant_sim.reproduce.pipeline.Settings`.
-    on_task : ``on_task(task, result, cached)`` after every task (progress).
-    say : ``say(message)`` at every round (progress).
-    client_factory : opens the controller of every closed loop (:data:`api.client.ClientFactory`, a
-        top-level function so that it pickles to worker processes; ``pvdr reproduce`` passes
-        :func:`api.inprocess.direct_client`).
-    """
-    results = run_pipeline(
-        out, variant, engine=engine, workers=workers, scheduler_address=scheduler_address,
-        cache_dir=cache_dir, settings=settings, on_task=on_task, say=say, client_factory=client_factory,
-    )  # fmt: skip
-    return write_all(results, out)
+def reproduce_to(out: Path, variant: str = "full", **kw: Any) -> dict[str, Path]:
+    """Run the reproduction ``variant`` (:func:`run_pipeline`, same keyword arguments) and write
+    ``results.json``, the figures and ``report.md`` into ``out``; returns their paths."""
+    return write_all(run_pipeline(out, variant, **kw), out)
 
 
 def run_pipeline(
@@ -90,7 +61,21 @@ def run_pipeline(
     client_factory: ClientFactory,
 ) -> dict:
     """The results of :func:`plant_sim.reproduce.pipeline.reproduce` run on an engine through the cache
-    (arguments as :func:`reproduce_to`; nothing is written but the cache)."""
+    (nothing is written but the cache).
+
+    Parameters
+    ----------
+    out : output directory (the cache in ``out/cache``).
+    variant : ``full``, ``quick`` or ``smoke``.
+    engine, workers, scheduler_address : see :func:`plant_sim.reproduce.engine.make_engine`.
+    cache_dir : the result cache (default ``out/cache``).
+    settings : :class:`plant_sim.reproduce.pipeline.Settings`.
+    on_task : ``on_task(task, result, cached)`` after every task (progress).
+    say : ``say(message)`` at every round (progress).
+    client_factory : opens the controller of every closed loop (:data:`api.client.ClientFactory`, a
+        top-level function so that it pickles to worker processes; ``pvdr reproduce`` passes
+        :func:`api.inprocess.direct_client`).
+    """
     import functools
     import time
 
