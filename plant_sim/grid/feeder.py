@@ -294,6 +294,20 @@ class Feeder:
         """PV per injection bus [kWp], shape (n_load_bus,): ``kwp_total`` [kWp] split by :attr:`pv_share`."""
         return kwp_total * self.pv_share
 
+    def pv_kwp_per_bus(self, kwp_per_household: float) -> np.ndarray:
+        """PV per injection bus [kWp], shape (n_load_bus,), for ``kwp_per_household`` [kWp] on average.
+
+        The feeder's total is ``kwp_per_household`` times all its households. Where :attr:`pv_share`
+        follows the households (even PV, the reference) each bus gets ``kwp_per_household`` times its
+        households; otherwise (PV concentrated on some buses) the total is split by :attr:`pv_share`, as in
+        the DACHCZ study.
+        """
+        hh = self.households.astype(float)
+        total = float(hh.sum())
+        if total > 0 and np.allclose(self.pv_share, hh / total, rtol=1e-9, atol=1e-12):
+            return kwp_per_household * hh * (self.pv_share > 0)
+        return kwp_per_household * total * self.pv_share
+
     def bus_index(self, bus_ids: np.ndarray | list[int]) -> np.ndarray:
         """Row positions in :attr:`bus` of the given bus ids."""
         order = np.argsort(self.bus["id"])

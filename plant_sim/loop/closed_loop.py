@@ -274,7 +274,7 @@ class ClosedLoop:
         self.consumption_kwh_per_household_year = cons
         self.kwp_per_household = sc.penetration * cons / (HOURS_PER_YEAR * self.cf)
         households = feeder.households.astype(float)
-        kwp_bus = self.kwp_per_household * households * (feeder.pv_share > 0)
+        kwp_bus = feeder.pv_kwp_per_bus(self.kwp_per_household)
         self.demand_kwh_day = households * sc.ewh.demand_kwh_per_household_day * feeder.has_ewh
         cap = self.demand_kwh_day * (sc.ewh.storage_h / 24.0)
         order = feeder_order(feeder)

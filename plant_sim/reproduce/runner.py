@@ -298,10 +298,9 @@ def run_load_correlation(
     year, feeder = _year(task.data_seed, task.pv_minute_model, task.feeder), _feeder(task.feeder)
     params = task.params
     rows, ewh_kw, switches = no_dr_schedule(_schedule_task(task), client_factory)
-    households = feeder.households.astype(float)
     cons = _consumption_kwh_per_household(year, params)
     kwp_hh = kwp_per_household_at_penetration(float(params["penetration"]), year.capacity_factor, cons)
-    kwp_bus = kwp_hh * households * (feeder.pv_share > 0)
+    kwp_bus = feeder.pv_kwp_per_bus(kwp_hh)
     pv = np.asarray(year.pv_bus_p_kw_per_kwp)[rows]
     day = np.any(pv > 0, axis=1)
     p_kw = (np.asarray(year.p_load_kw)[rows] + ewh_kw)[day] - pv[day] * kwp_bus[None, :]
@@ -352,10 +351,11 @@ def run_backflow_limit(
     params = task.params
     rows, ewh_kw, _ = no_dr_schedule(_schedule_task(task), client_factory)
     cons = _consumption_kwh_per_household(year, params)
-    households = feeder.households.astype(float) * (feeder.pv_share > 0)
     dachcz = penetration(dachcz_hosting_capacity(feeder).kwp_per_household, year.capacity_factor, cons)
     pens = limit_penetrations(dachcz)
-    kwp = [kwp_per_household_at_penetration(p, year.capacity_factor, cons) * households for p in pens]
+    kwp = [
+        feeder.pv_kwp_per_bus(kwp_per_household_at_penetration(p, year.capacity_factor, cons)) for p in pens
+    ]
     q = float(params.get("p_min_quantile", 0.0))
     network = network_from_feeder(feeder)
     limit, heads = derive_backflow_limits(

@@ -205,8 +205,7 @@ def build_feeder_report(
 
     if p_min_penetrations is None:
         p_min_penetrations = limit_penetrations(dachcz_pct / 100.0)
-    households = feeder.households.astype(float) * (feeder.pv_share > 0)
-    kwp = [pen * consumption / (HOURS_PER_YEAR * cf) * households for pen in p_min_penetrations]
+    kwp = [feeder.pv_kwp_per_bus(pen * consumption / (HOURS_PER_YEAR * cf)) for pen in p_min_penetrations]
     say(f"backflow limits: {len(kwp)} years with PV ({year.pv_minute_model} minute model)")
     network = network_from_feeder(feeder)
     limit, heads = derive_backflow_limits(

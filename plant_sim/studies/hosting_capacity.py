@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -65,13 +66,19 @@ def nodal_hosting_capacity_kwp(
 
 def rise_by_bus(feeder: Feeder, kwp_per_household: Sequence[float]) -> np.ndarray:
     """Rise of every injection bus over the busbar in the DACHCZ worst case (no load, all PV at rated
-    power, PV on the buses with ``pv_share > 0`` in proportion to their households), one row per value
+    power, spread as :meth:`~plant_sim.grid.feeder.Feeder.pv_kwp_per_bus` spreads it), one row per value
     of ``kwp_per_household`` [kWp per household] -> shape (len, n_load_bus) [p.u.]."""
     engine = PowerFlowEngine(feeder)
-    hh = feeder.households.astype(float) * (feeder.pv_share > 0)
-    p = -np.asarray(kwp_per_household, dtype=float)[:, None] * hh[None, :]
+    p = -np.array([feeder.pv_kwp_per_bus(float(k)) for k in kwp_per_household]).reshape(-1, feeder.n_load_bus)
     res = engine.run(p, np.zeros_like(p), keep_v=True)
     return np.asarray(res.v_pu, dtype=float) - feeder.v_slack_pu
+
+
+def feeder_id_of(name: str) -> str:
+    """A feeder id the service accepts (letters, digits, ``_.-``, at most 64, starting alphanumeric) from a
+    feeder's name: every other run of characters becomes ``-``."""
+    ident = re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-_.")[:64]
+    return ident if ident else "feeder"
 
 
 def registration(year: Any, feeder: Feeder, mode: str, penetration: float, limits: dict[str, Any]) -> dict:
@@ -87,7 +94,7 @@ def registration(year: Any, feeder: Feeder, mode: str, penetration: float, limit
         p_max_kw=float(limits["p_max_kw"]),
         controller_mode=mode,
         p_min_head_kw=tuple(limits.get("p_min_head_kw") or ()),
-        feeder_id=f"{feeder.name}".replace(" ", "-")[:60] or "feeder",
+        feeder_id=feeder_id_of(feeder.name),
     )
     with direct_client() as client:
         cfg = ClosedLoop(year, feeder, sc, client).feeder_config()

@@ -336,3 +336,18 @@ def test_random_radial_feeders_validate_and_extra_lines_are_loops(tree, data):
     )
     with pytest.raises(FeederValidationError, match="line 999: closes a loop"):
         feeder_from_dict(tree)
+
+
+def test_pv_per_bus_follows_the_households_or_the_shares():
+    from plant_sim.grid.feeder_io import load_reference_feeder
+
+    f = load_reference_feeder()
+    assert np.array_equal(f.pv_kwp_per_bus(0.8), 0.8 * f.households * (f.pv_share > 0))
+    data = feeder_to_dict(f)
+    far = [b for b in data["buses"] if b["households"] > 0][-2:]
+    for b in data["buses"]:
+        b["pv_share"] = 0.5 if b in far else 0.0
+    g = feeder_from_dict(data)
+    kwp = g.pv_kwp_per_bus(0.8)
+    assert kwp.sum() == pytest.approx(0.8 * g.households.sum())  # the feeder's PV, on two buses
+    assert np.count_nonzero(kwp) == 2 and np.allclose(kwp[kwp > 0], 0.4 * g.households.sum())

@@ -4,6 +4,7 @@ independent references."""
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -106,3 +107,14 @@ def test_bad_networks_exit_2_naming_the_file_and_element(tmp_path):
     other.write_text('{"hello": 1}')
     res = CliRunner().invoke(app, ["hosting-capacity", "--feeder", str(other)])
     assert res.exit_code == 2 and "neither a pvdr-feeder file nor a pandapower net" in res.output
+
+
+@pytest.mark.parametrize("name", ["landnetz, PV at the far end", "Ortsnetz Süd (2024)", "...", "a" * 80])
+def test_feeder_ids_from_any_name_are_accepted_by_the_service(name):
+    from api.schemas import FeederCreate
+    from plant_sim.studies.hosting_capacity import feeder_id_of
+
+    ident = feeder_id_of(name)
+    field = FeederCreate.model_fields["feeder_id"]
+    pattern = next(m.pattern for m in field.metadata if hasattr(m, "pattern"))
+    assert re.fullmatch(pattern, ident), ident
