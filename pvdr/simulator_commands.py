@@ -581,7 +581,7 @@ def reproduce_cmd(
         str | None,
         typer.Option(
             help="Controller modes compared, comma-separated (transformer, feeder_heads, voltage; default: "
-            "all three in --quick and --smoke, transformer,feeder_heads in the full run); the paper's "
+            "all three in --quick and --smoke, transformer alone in the full run); the paper's "
             "transformer mode is always the headline."
         ),
     ] = None,

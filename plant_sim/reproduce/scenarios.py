@@ -225,9 +225,10 @@ class Variant:
         DR searches of the sensitivity configurations (other PV minute models, other flexible energy),
         coarser to keep the run within its time budget.
     controller_modes : the controller modes compared by default (``pvdr reproduce --controller-modes``
-        overrides): every mode in the quick and smoke variants; the full variant leaves out ``voltage``,
-        whose year of perfect-forecast day solves (the whole day ahead with a rise row per bus) takes
-        far longer than the full run's budget (docs/reproduction.md).
+        overrides): every mode in the quick and smoke variants; the full variant runs the paper's mode
+        alone, since a feeder-aware mode's year-long DR search takes it past its 60-minute budget
+        (``voltage``: its whole-day solves with a rise row per bus; ``feeder_heads``: about ten more
+        minutes; docs/reproduction.md).
     best_mode_studies : run the grouping, the switching penalty and Table II at 70 % also in the best
         controller mode when it is not the paper's (``pvdr reproduce --best-mode-studies`` overrides): on
         in the smoke variant; off in the quick and full variants, where a feeder-aware mode's year (or
@@ -355,7 +356,7 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
             whole,
             whole,
             whole,
-            controller_modes=("transformer", "feeder_heads"),
+            controller_modes=("transformer",),
             notes=("the whole kept year as one block",),
         )
     if name == "quick":
