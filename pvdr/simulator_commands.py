@@ -688,9 +688,10 @@ def hosting_capacity_cmd(
     from plant_sim.grid.feeder_geometry import rooftop_positions_m
     from plant_sim.grid.feeder_io import read_network
     from plant_sim.inputs.reference_data import load_reference_year
+    from plant_sim.reproduce.hosting_outputs import write_hosting_outputs
     from plant_sim.reproduce.pipeline import Settings
     from plant_sim.reproduce.run import run_pipeline
-    from plant_sim.studies.hosting_capacity import hosting_capacity_results, write_hosting_outputs
+    from plant_sim.studies.hosting_capacity import hosting_capacity_results
 
     if quick and smoke:
         raise _fail("--quick and --smoke exclude each other")
@@ -721,7 +722,7 @@ def hosting_capacity_cmd(
                 site_positions_m=rooftop_positions_m(feeder),
                 households_per_bus=feeder.households,
             )
-            paths = write_hosting_outputs(hosting_capacity_results(table1, feeder, year), out)
+            paths = write_hosting_outputs(hosting_capacity_results(table1, feeder, year, direct_client), out)
         except (PlantSimError, ValueError, OSError) as exc:
             raise _fail(str(exc)) from None
     typer.echo(

@@ -17,11 +17,12 @@ if TYPE_CHECKING:
     from api.client import ClientFactory
 
 
-def _json_safe(obj: object) -> object:
+def json_safe(obj: object) -> object:
+    """``obj`` with numpy scalars as Python numbers and non-finite floats as ``None`` (JSON has neither)."""
     if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
+        return {str(k): json_safe(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
+        return [json_safe(v) for v in obj]
     if isinstance(obj, np.generic):
         obj = obj.item()
     if isinstance(obj, float) and not math.isfinite(obj):
@@ -36,7 +37,7 @@ def write_all(results: dict, out: Path) -> dict[str, Path]:
     """``results.json``, every figure and ``report.md`` into ``out``; returns their paths."""
     out.mkdir(parents=True, exist_ok=True)
     figures = draw_figures(results, out)
-    (out / "results.json").write_text(json.dumps(_json_safe(results), indent=2))
+    (out / "results.json").write_text(json.dumps(json_safe(results), indent=2))
     report = write_report(results, out, figures)
     return {"results": out / "results.json", "report": report, **{p.stem: p for p in figures}}
 

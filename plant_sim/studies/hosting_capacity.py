@@ -10,23 +10,25 @@ this module adds what a DSO needs beside them:
   given penetrations, the bus x penetration view of where the 3 % binds;
 - :func:`registration`: the controller configuration the service takes to register the feeder with its
   limits (``POST /v1/feeders``), in the best controller mode at its DR hosting capacity;
-- :func:`write_hosting_outputs`: ``results.json``, ``report.md`` and the figures.
+- :func:`hosting_capacity_results`: all of it beside the Table I results
+  (:mod:`plant_sim.reproduce.hosting_outputs` writes the files).
 """
 
 from __future__ import annotations
 
 import json
-import math
 import re
 from collections.abc import Sequence
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from plant_sim.grid.feeder import Feeder
 from plant_sim.grid.powerflow import PowerFlowEngine
 from plant_sim.studies.dachcz import DACHCZ_RISE_LIMIT_PU
+
+if TYPE_CHECKING:
+    from api.client import ClientFactory
 
 #: Bisection steps of the nodal capacity (the bracket halves each step: 2**-40 of the upper end) [-].
 NODAL_STEPS = 40
@@ -81,10 +83,17 @@ def feeder_id_of(name: str) -> str:
     return ident if ident else "feeder"
 
 
-def registration(year: Any, feeder: Feeder, mode: str, penetration: float, limits: dict[str, Any]) -> dict:
+def registration(
+    year: Any,
+    feeder: Feeder,
+    mode: str,
+    penetration: float,
+    limits: dict[str, Any],
+    client_factory: ClientFactory,
+) -> dict:
     """The service's registration body (``FeederCreate``, JSON) for ``feeder`` in controller ``mode`` at
-    ``penetration`` [-] with the study's ``limits`` (``p_min_kw``, ``p_max_kw``, ``p_min_head_kw``)."""
-    from api.inprocess import direct_client
+    ``penetration`` [-] with the study's ``limits`` (``p_min_kw``, ``p_max_kw``, ``p_min_head_kw``); the
+    closed loop that builds it is opened on a controller of ``client_factory`` but asks it nothing."""
     from plant_sim.loop.closed_loop import ClosedLoop, Scenario
 
     sc = Scenario(
@@ -96,98 +105,18 @@ def registration(year: Any, feeder: Feeder, mode: str, penetration: float, limit
         p_min_head_kw=tuple(limits.get("p_min_head_kw") or ()),
         feeder_id=feeder_id_of(feeder.name),
     )
-    with direct_client() as client:
+    with client_factory() as client:
         cfg = ClosedLoop(year, feeder, sc, client).feeder_config()
     return json.loads(cfg.model_dump_json())
 
 
-def _pct(x: float | None) -> str:
-    return "-" if x is None or not math.isfinite(float(x)) else f"{float(x):.2f}"
-
-
-def write_hosting_outputs(results: dict[str, Any], out: Path) -> dict[str, Path]:
-    """``results.json``, ``registration.json``, ``report.md`` and the figures of a hosting-capacity study."""
-    from plant_sim.plots.hosting import plot_nodal_capacity, plot_rise_by_bus
-    from plant_sim.reproduce.run import _json_safe
-
-    out.mkdir(parents=True, exist_ok=True)
-    reg = out / "registration.json"
-    reg.write_text(json.dumps(results.pop("registration"), indent=2) + "\n")
-    results["registration_file"] = reg.name
-    figs = {
-        "nodal_hosting_capacity": plot_nodal_capacity(results, out / "nodal_hosting_capacity.png"),
-        "rise_by_bus": plot_rise_by_bus(results, out / "rise_by_bus.png"),
-    }
-    (out / "results.json").write_text(json.dumps(_json_safe(results), indent=2) + "\n")
-    report = out / "report.md"
-    report.write_text(_report(results, figs))
-    return {"results": out / "results.json", "report": report, "registration": reg, **figs}
-
-
-def _report(r: dict[str, Any], figs: dict[str, Path]) -> str:
-    inp = r["inputs"]
-    lines = [
-        f"# Hosting capacity: {inp['feeder']}",
-        "",
-        f"{inp['buses']} injection buses, {inp['households']} households, {inp['heaters']} heaters, "
-        f"{inp['feeder_heads']} outgoing feeders; transformer limit {r['limits']['p_max_kw']:.0f} kW. "
-        f"Data: {inp['data']}; {inp['days_kept']} days kept, {len(inp['days_dropped'])} dropped; "
-        f"searches on {inp['search_days']} days ({r['variant']} variant). PV minute model "
-        f"{r['pv_minute_model']}; curtailment limit {r['curtailment_limit_pct']:g} % of the available PV.",
-        "",
-        "## Table I per controller mode",
-        "",
-        "| controller mode | DACHCZ [%] | load correlation [%] | **DR** [%] | DR, voltage only [%] "
-        "| DR without curtailment [%] | shed at DR [% of available] | shed at 70 % [kWh] "
-        "| minutes over 3 % at DR + 5 points |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
-    ]
-    for mode, e in r["controller_modes"].items():
-        hc = e["hosting_capacity_pct"]
-        best = " (best)" if mode == r["best_controller_mode"] else ""
-        lines.append(
-            f"| {mode}{best} | {_pct(hc.get('dachcz'))} | {_pct(hc.get('load_correlation'))} "
-            f"| **{_pct(hc.get('dr'))}** | {_pct(hc.get('dr_voltage_only'))} "
-            f"| {_pct(hc.get('dr_without_curtailment'))} | {_pct(e.get('dr_shed_pct_at_hosting_capacity'))} "
-            f"| {e.get('energy_shed_kwh_at_70_pct', float('nan')):,.0f} "
-            f"| {e.get('minutes_over_limit_5_points_above_hosting_capacity', '-')} |"
-        )
-    lim = r["limits"]
-    heads = ", ".join(f"bus {b}: {v:.0f} kW" for b, v in lim["p_min_head_kw"].items())
-    lines += [
-        "",
-        "## Limits to configure",
-        "",
-        f"- transformer backflow limit `p_min_kw` (the paper's mode): **{lim['p_min_kw']:.0f} kW** "
-        "(derived: the lowest transformer power of a minute over 3 %, heaters on the no-DR schedule)",
-        f"- per feeder head (controller mode `feeder_heads`): {heads}",
-        f"- transformer import limit `p_max_kw`: {lim['p_max_kw']:.0f} kW",
-        f"- registration for the service (best mode `{r['best_controller_mode']}` at its DR hosting "
-        f"capacity): [`{r['registration_file']}`]({r['registration_file']}), the body of `POST /v1/feeders`",
-        "",
-        "## Where the 3 % rise binds",
-        "",
-        f"![rise by bus]({figs['rise_by_bus'].name})",
-        "",
-        "The rise of every bus over the busbar in the DACHCZ worst case (no load, all PV at rated power) "
-        "against penetration; the buses are in feeder order.",
-        "",
-        "## Nodal hosting capacity",
-        "",
-        f"![nodal hosting capacity]({figs['nodal_hosting_capacity'].name})",
-        "",
-        "The PV each bus can take alone (no load, nothing elsewhere) before some bus rises 3 %: "
-        f"lowest {min(r['nodal_hosting_capacity_kwp'].values()):.1f} kWp, highest "
-        f"{max(r['nodal_hosting_capacity_kwp'].values()):.1f} kWp.",
-        "",
-    ]
-    return "\n".join(lines)
-
-
-def hosting_capacity_results(table1: dict[str, Any], feeder: Feeder, year: Any) -> dict[str, Any]:
+def hosting_capacity_results(
+    table1: dict[str, Any], feeder: Feeder, year: Any, client_factory: ClientFactory
+) -> dict[str, Any]:
     """The results of ``pvdr hosting-capacity`` from the Table I study ``table1`` (the pipeline's results
     with ``table1_only``) on ``feeder`` with the mapped ``year``: limits, nodal capacity, the rise by bus
-    and penetration, the inputs read and the registration body (popped into its own file on writing)."""
+    and penetration, the inputs read and the registration body (popped into its own file on writing;
+    ``client_factory`` as in :func:`registration`)."""
     from plant_sim.loop.registration import head_buses
     from plant_sim.studies.dachcz import kwp_per_household_at_penetration
 
@@ -241,5 +170,5 @@ def hosting_capacity_results(table1: dict[str, Any], feeder: Feeder, year: Any) 
             "rise_pu": rise.tolist(),
         },
         "inputs": inputs,
-        "registration": registration(year, feeder, best, p_dr, mode_limits),
+        "registration": registration(year, feeder, best, p_dr, mode_limits, client_factory),
     }
