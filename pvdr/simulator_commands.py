@@ -16,11 +16,9 @@ from typing import Annotated, Any, cast
 import typer
 
 from plant_sim.errors import PlantSimError
+from plant_sim.grid.feeder import REFERENCE_P_MAX_KW
 from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL
 from plant_sim.studies.backflow_limit import REFERENCE_P_MIN_KW
-
-#: The reference system's peak limit, the paper's 220 kW [kW].
-REFERENCE_P_MAX_KW = 220.0
 
 commands = typer.Typer()
 
@@ -384,8 +382,7 @@ def run_simulation(o: SimulateOptions) -> None:
             households_per_bus=feeder.households,
         )
         if o.p_max_kw is None:
-            rating = feeder.meta.get("transformer", {}).get("sn_kva")
-            o = dataclasses.replace(o, p_max_kw=float(rating) if rating else REFERENCE_P_MAX_KW)
+            o = dataclasses.replace(o, p_max_kw=feeder.p_max_kw)
         if o.p_min_kw is None and o.controller_mode == "transformer" and not _is_reference(feeder):
             raise _fail(
                 "--p-min-kw: the derived backflow limit is the reference feeder's; for --feeder "

@@ -59,6 +59,9 @@ LINE_DTYPE = np.dtype(
 DEFAULT_V_SLACK_PU = 1.01
 """Busbar voltage of the reference system (paper II.A) [p.u.]."""
 
+REFERENCE_P_MAX_KW = 220.0
+"""Import limit of the reference system, the paper's yearly peak [kW]."""
+
 
 def empty_buses(n: int) -> np.ndarray:
     """Return ``n`` zero-initialised bus rows of :data:`BUS_DTYPE`."""
@@ -294,6 +297,13 @@ class Feeder:
         """PV per injection bus [kWp], shape (n_load_bus,): ``kwp_total`` [kWp] split by :attr:`pv_share`."""
         return kwp_total * self.pv_share
 
+    @property
+    def p_max_kw(self) -> float:
+        """The transformer's import limit [kW]: its rating in ``meta["transformer"]["sn_kva"]`` (an imported
+        net's, unity power factor), else the reference system's :data:`REFERENCE_P_MAX_KW`."""
+        rating = self.meta.get("transformer", {}).get("sn_kva")
+        return float(rating) if rating else REFERENCE_P_MAX_KW
+
     def pv_kwp_per_bus(self, kwp_per_household: float) -> np.ndarray:
         """PV per injection bus [kWp], shape (n_load_bus,), for ``kwp_per_household`` [kWp] on average.
 
@@ -306,7 +316,7 @@ class Feeder:
         total = float(hh.sum())
         if total > 0 and np.allclose(self.pv_share, hh / total, rtol=1e-9, atol=1e-12):
             return kwp_per_household * hh * (self.pv_share > 0)
-        return kwp_per_household * total * self.pv_share
+        return self.pv_kwp(kwp_per_household * total)
 
     def bus_index(self, bus_ids: np.ndarray | list[int]) -> np.ndarray:
         """Row positions in :attr:`bus` of the given bus ids."""

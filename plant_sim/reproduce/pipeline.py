@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from plant_sim.devices.ewh import EwhParams
+from plant_sim.grid.feeder import REFERENCE_P_MAX_KW
 from plant_sim.inputs.pv_minute import PV_MINUTE_MODELS
 from plant_sim.loop.registration import CONTROLLER_MODES
 from plant_sim.reproduce import sweeps
@@ -220,8 +221,6 @@ def flex_key(value_kwh_per_day: float) -> str:
     return f"{round(float(value_kwh_per_day), 1):g}"
 
 
-#: The reference system's transformer limit, the paper's yearly peak [kW].
-REFERENCE_P_MAX_KW = 220.0
 #: The reference feeder's DACHCZ capacity [-]: the searches' steps are set for a feeder of this strength.
 REFERENCE_DACHCZ = 0.2857
 
@@ -609,8 +608,7 @@ def reproduce(
         )
         feeder_text = json.dumps(feeder_to_dict(feeder), sort_keys=True, separators=(",", ":"))
     if st.p_max_kw is None:
-        rating = feeder.meta.get("transformer", {}).get("sn_kva") if st.feeder_file is not None else None
-        st = replace(st, p_max_kw=float(rating) if rating else REFERENCE_P_MAX_KW)
+        st = replace(st, p_max_kw=feeder.p_max_kw)
     dachcz = dachcz_hosting_capacity(feeder)
     cf = year.capacity_factor
     v: Variant = make_variant(variant_name, year.day_start, year.pv_p_kw_per_kwp)

@@ -41,7 +41,7 @@ def increase_pct(value: float, reference: float) -> float | None:
 #: Scenario fields at the value :class:`plant_sim.loop.closed_loop.Scenario` gives them by default: a
 #: closed-loop task leaves them out, so the same run asked for by two sweeps (individual control at 70 % is
 #: the grouping reference, the 20-group points, the c_sw = 0 point and a losses point) is one task and runs
-#: once. On the reference feeder :data:`INDIVIDUAL_GROUPS` groups are individual control (``None``) too.
+#: once.
 SCENARIO_DEFAULTS = {
     "n_ewh_groups": None,
     "n_pv_groups": None,
@@ -54,10 +54,6 @@ SCENARIO_DEFAULTS = {
 def loop(blocks: Blocks, base: dict[str, Any], **kw: Any) -> Task:
     """A closed-loop task on ``blocks`` with ``base`` settings overridden by ``kw`` (defaults left out)."""
     fields = {**base, **kw}
-    if "feeder" not in fields:  # the reference feeder: 20 groups of its 20 heaters / PV buses are individual
-        for key in ("n_ewh_groups", "n_pv_groups"):
-            if fields.get(key) == INDIVIDUAL_GROUPS:
-                fields[key] = None
     for key, default in SCENARIO_DEFAULTS.items():
         if (
             key in fields
@@ -221,11 +217,21 @@ def min_loss_penetration_pct(rows: Sequence[dict[str, Any]]) -> float:
 
 # ------------------------------------------------------------------------------------------ grouping
 def grouping_tasks(blocks: Blocks, base: dict[str, Any], n_groups: Sequence[int]) -> list[Task]:
-    """At 70 %: EWH groups varied (PV individual), then PV groups varied (EWH individual)."""
+    """At 70 %: EWH groups varied (PV individual), then PV groups varied (EWH individual). On the reference
+    feeder :data:`INDIVIDUAL_GROUPS` groups are individual control (``None``), the same task as the
+    reference run's."""
+
+    def groups(g: int) -> int | None:
+        return None if g == INDIVIDUAL_GROUPS and "feeder" not in base else g
+
     ewh = [
-        loop(blocks, base, mode="perfect", penetration=STUDY_PENETRATION, n_ewh_groups=g) for g in n_groups
+        loop(blocks, base, mode="perfect", penetration=STUDY_PENETRATION, n_ewh_groups=groups(g))
+        for g in n_groups
     ]
-    pv = [loop(blocks, base, mode="perfect", penetration=STUDY_PENETRATION, n_pv_groups=g) for g in n_groups]
+    pv = [
+        loop(blocks, base, mode="perfect", penetration=STUDY_PENETRATION, n_pv_groups=groups(g))
+        for g in n_groups
+    ]
     return ewh + pv + [reference_task(blocks, base)]
 
 
