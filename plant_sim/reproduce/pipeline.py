@@ -142,6 +142,8 @@ class Settings:
             problems.append(f"solver_mip_max_nodes must be None or an integer >= 1, got {nodes!r}")
         if not (math.isfinite(self.curtailment_limit_pct) and self.curtailment_limit_pct >= 0):
             problems.append(f"curtailment_limit_pct must be >= 0, got {self.curtailment_limit_pct}")
+        if self.p_max_kw is not None and not (math.isfinite(self.p_max_kw) and self.p_max_kw > 0):
+            problems.append(f"p_max_kw must be > 0 kW, got {self.p_max_kw}")
         if not 0.0 <= self.p_min_quantile < 1.0:
             problems.append(f"p_min_quantile must be in [0, 1), got {self.p_min_quantile}")
         flex = [self.flexible_energy_kwh_per_day, *self.sensitivity_flexible_energy_kwh_per_day]

@@ -6,14 +6,13 @@ import copy
 import json
 
 import numpy as np
+import pandapower as pp
+import pandapower.networks as pn
 import pytest
 
 from plant_sim.errors import FeederValidationError
 from plant_sim.grid.feeder_io import feeder_from_dict, feeder_to_dict, from_pandapower
 from plant_sim.grid.powerflow import run_power_flow
-
-pn = pytest.importorskip("pandapower.networks")
-pp = pytest.importorskip("pandapower")
 
 KERBER = {
     "landnetz_kabel_1": pn.create_kerber_landnetz_kabel_1,

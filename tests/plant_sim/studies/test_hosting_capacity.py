@@ -7,6 +7,8 @@ import json
 import re
 
 import numpy as np
+import pandapower as pp
+import pandapower.networks as pn
 import pytest
 from typer.testing import CliRunner
 
@@ -15,9 +17,6 @@ from plant_sim.grid.powerflow import PowerFlowEngine
 from plant_sim.studies.dachcz import dachcz_hosting_capacity
 from plant_sim.studies.hosting_capacity import nodal_hosting_capacity_kwp, rise_by_bus
 from pvdr.cli import app
-
-pn = pytest.importorskip("pandapower.networks")
-pp = pytest.importorskip("pandapower")
 
 
 @pytest.fixture(scope="module")
@@ -118,3 +117,11 @@ def test_feeder_ids_from_any_name_are_accepted_by_the_service(name):
     field = FeederCreate.model_fields["feeder_id"]
     pattern = next(m.pattern for m in field.metadata if hasattr(m, "pattern"))
     assert re.fullmatch(pattern, ident), ident
+
+
+def test_a_bad_import_limit_exits_2_naming_it(landnetz_json, tmp_path):
+    res = CliRunner().invoke(
+        app, ["hosting-capacity", "--feeder", str(landnetz_json), "--p-max-kw", "-5", "--out", str(tmp_path)]
+    )
+    assert res.exit_code == 2 and "p_max_kw must be > 0" in res.output
+    assert not (tmp_path / "results.json").exists()
