@@ -32,6 +32,39 @@ def _say(message: str) -> None:
     typer.echo(f"... {message}", err=True)
 
 
+#: The own-data options shared by ``simulate``, ``reproduce``, ``hosting-capacity`` and ``feeder-report``.
+LoadOption = Annotated[
+    Path | None,
+    typer.Option("--load", help="Own passive load per bus (CSV/Parquet, 1 to 60 min; docs/data.md)."),
+]
+PvOption = Annotated[Path | None, typer.Option("--pv", help="Own PV per kWp (CSV/Parquet, 1 to 60 min).")]
+PricesOption = Annotated[Path | None, typer.Option("--prices", help="Own hourly spot prices (CSV/Parquet).")]
+HotWaterOption = Annotated[
+    Path | None, typer.Option("--hot-water", help="Own daily hot-water draw profile (CSV/Parquet).")
+]
+
+
+def _own_files(load: Path | None, pv: Path | None, prices: Path | None, hot_water: Path | None = None):
+    """The user's files as :class:`~plant_sim.inputs.feeder_year.UserFiles`, ``None`` without any.
+
+    Raises
+    ------
+    typer.Exit
+        Code 2: only some of the three given, or a file missing (named).
+    """
+    from plant_sim.inputs.feeder_year import UserFiles
+
+    own = [load, pv, prices]
+    if not any(own) and hot_water is None:
+        return None
+    if not all(own):
+        raise _fail("--load, --pv and --prices go together (your own data replaces all three)")
+    try:
+        return UserFiles.of(cast(Path, load), cast(Path, pv), cast(Path, prices), hot_water)
+    except PlantSimError as exc:
+        raise _fail(str(exc)) from None
+
+
 _PAPER = {
     "pv_capacity_factor": ("9.83 %", lambda v: f"{100 * v:.2f} %"),
     "consumption_kwh_per_household_year": ("~2,607 kWh", lambda v: f"{v:,.0f} kWh"),
@@ -54,13 +87,18 @@ def feeder_report(
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     out: Annotated[Path, typer.Option(help="Directory for the topology plot (PNG).")] = Path("out"),
     feeder_file: Annotated[
-        Path | None, typer.Option("--feeder", help="Feeder file (JSON, docs/feeder.md); default: reference.")
+        Path | None,
+        typer.Option(
+            "--feeder",
+            help="Feeder file (JSON, docs/feeder.md) or pandapower net (pandapower.to_json); "
+            "default: the reference.",
+        ),
     ] = None,
     seed: Annotated[int, typer.Option(help="Seed of the minute disaggregation and initial EWH SoC.")] = 0,
-    load: Annotated[Path | None, typer.Option(help="Own passive-load file (docs/data.md).")] = None,
-    pv: Annotated[Path | None, typer.Option(help="Own PV-per-kWp file (CSV/Parquet).")] = None,
-    prices: Annotated[Path | None, typer.Option(help="Own hourly spot-price file (CSV/Parquet).")] = None,
-    hot_water: Annotated[Path | None, typer.Option(help="Own daily hot-water draw profile (CSV).")] = None,
+    load: LoadOption = None,
+    pv: PvOption = None,
+    prices: PricesOption = None,
+    hot_water: HotWaterOption = None,
     pv_minute_model: Annotated[
         str,
         typer.Option(help="PV at one minute and per bus: wvm, point_sensor or interpolated (docs/data.md)."),
@@ -73,29 +111,21 @@ def feeder_report(
     """Calibration of the reference data and feeder, the DACHCZ hosting capacity and the backflow limit."""
     from api.inprocess import direct_client
     from plant_sim.grid.feeder_geometry import rooftop_positions_m
-    from plant_sim.grid.feeder_io import load_reference_feeder, read_feeder
+    from plant_sim.grid.feeder_io import load_reference_feeder, read_network
+    from plant_sim.inputs.feeder_year import year_on_feeder
     from plant_sim.inputs.pv_minute import PV_MINUTE_MODELS
-    from plant_sim.inputs.reference_data import load_reference_year, load_user_year
+    from plant_sim.inputs.reference_data import load_reference_year
     from plant_sim.loop.no_dr_schedule import no_dr_schedule
     from plant_sim.studies.feeder_report import build_feeder_report
 
     say = (lambda _m: None) if json_out else _say
+    files = _own_files(load, pv, prices, hot_water)
     try:
-        feeder = read_feeder(feeder_file) if feeder_file else load_reference_feeder()
+        feeder = read_network(feeder_file) if feeder_file else load_reference_feeder()
         sites = rooftop_positions_m(feeder)
-        own = [load, pv, prices]
         others = {}
-        if any(own):
-            if not all(own):
-                raise _fail("--load, --pv and --prices go together (your own data replaces all three)")
-            year = load_user_year(
-                cast(Path, load),
-                cast(Path, pv),
-                cast(Path, prices),
-                hot_water_path=hot_water,
-                pv_minute_model=pv_minute_model,
-                site_positions_m=sites,
-            )
+        if files is not None:
+            year = year_on_feeder(feeder, seed=seed, pv_minute_model=pv_minute_model, files=files)
         else:
             hh = feeder.households
             year = load_reference_year(
@@ -227,7 +257,14 @@ def simulate(
     pv_control: Annotated[str, typer.Option(help="auto, ramp or on_off.")] = "auto",
     deadline_s: Annotated[float | None, typer.Option(help="Answer deadline asked for [s].")] = None,
     guard: Annotated[bool, typer.Option(help="Real-time backflow guard at the plant.")] = True,
-    feeder_file: Annotated[Path | None, typer.Option("--feeder", help="Feeder file (JSON).")] = None,
+    feeder_file: Annotated[
+        Path | None,
+        typer.Option("--feeder", help="Feeder file (JSON) or pandapower net (pandapower.to_json)."),
+    ] = None,
+    load: LoadOption = None,
+    pv: PvOption = None,
+    prices: PricesOption = None,
+    hot_water: HotWaterOption = None,
     pv_minute_model: Annotated[
         str,
         typer.Option(help="PV at one minute and per bus: wvm, point_sensor or interpolated (docs/data.md)."),
@@ -286,6 +323,10 @@ def simulate(
             p_min_head_kw=p_min_head_kw,
             plan_pv=plan_pv,
             guard_limit=guard_limit,
+            load=load,
+            pv=pv,
+            prices=prices,
+            hot_water=hot_water,
         )
     )
 
@@ -318,6 +359,10 @@ class SimulateOptions:
     p_min_head_kw: str | None = None
     plan_pv: str = "mean"
     guard_limit: str | None = None
+    load: Path | None = None
+    pv: Path | None = None
+    prices: Path | None = None
+    hot_water: Path | None = None
 
 
 def _head_limits(text: str | None) -> tuple[float, ...]:
@@ -366,20 +411,17 @@ def run_simulation(o: SimulateOptions) -> None:
 
     from api.client import ControllerClient
     from api.errors import ControllerClientError
-    from plant_sim.grid.feeder_geometry import rooftop_positions_m
-    from plant_sim.grid.feeder_io import load_reference_feeder, read_feeder
-    from plant_sim.inputs.reference_data import load_reference_year
+    from plant_sim.grid.feeder_io import load_reference_feeder, read_network
+    from plant_sim.inputs.feeder_year import year_on_feeder
     from plant_sim.loop.closed_loop import ClosedLoop, Scenario
     from plant_sim.loop.loop_io import write_results
     from plant_sim.loop.summary import summarise
 
+    files = _own_files(o.load, o.pv, o.prices, o.hot_water)
     try:
-        feeder = read_feeder(o.feeder_file) if o.feeder_file else load_reference_feeder()
-        year = load_reference_year(
-            seed=o.seed,
-            pv_minute_model=o.pv_minute_model,
-            site_positions_m=rooftop_positions_m(feeder),
-            households_per_bus=feeder.households,
+        feeder = read_network(o.feeder_file) if o.feeder_file else load_reference_feeder()
+        year = year_on_feeder(
+            feeder if o.feeder_file else None, seed=o.seed, pv_minute_model=o.pv_minute_model, files=files
         )
         if o.p_max_kw is None:
             o = dataclasses.replace(o, p_max_kw=feeder.p_max_kw)
@@ -387,6 +429,11 @@ def run_simulation(o: SimulateOptions) -> None:
             raise _fail(
                 "--p-min-kw: the derived backflow limit is the reference feeder's; for --feeder "
                 f"{o.feeder_file} give one (`pvdr feeder-report --feeder {o.feeder_file}` derives it)"
+            )
+        if o.p_min_kw is None and o.controller_mode == "transformer" and files is not None:
+            raise _fail(
+                "--p-min-kw: the derived backflow limit is the embedded year's; with --load/--pv/--prices "
+                "give one (`pvdr feeder-report` with the same files derives it)"
             )
         p_min_kw = _default_p_min_kw(o) if o.p_min_kw is None else o.p_min_kw
         start_day = 0
@@ -592,8 +639,15 @@ def reproduce_cmd(
             show_default=False,
         ),
     ] = None,
+    load: LoadOption = None,
+    pv: PvOption = None,
+    prices: PricesOption = None,
+    hot_water: HotWaterOption = None,
 ) -> None:
-    """Reproduce the paper: Tables I and II, the sweeps and every figure (docs/reproduction.md)."""
+    """Reproduce the paper: Tables I and II, the sweeps and every figure (docs/reproduction.md).
+
+    With ``--load --pv --prices`` the study runs on your own year (a whole year, docs/data.md) on the
+    reference feeder instead of the embedded one."""
 
     from api.inprocess import direct_client
     from plant_sim.reproduce.pipeline import Settings
@@ -602,8 +656,10 @@ def reproduce_cmd(
     if quick and smoke:
         raise _fail("--quick and --smoke exclude each other")
     variant = "smoke" if smoke else "quick" if quick else "full"
+    files = _own_files(load, pv, prices, hot_water)
     try:
         settings = Settings(
+            user_files=files,
             p_min_kw=p_min_kw,
             p_min_quantile=p_min_quantile,
             curtailment_limit_pct=curtailment_limit_pct,
@@ -643,13 +699,25 @@ def reproduce_cmd(
 @commands.command("hosting-capacity")
 def hosting_capacity_cmd(
     feeder_file: Annotated[
-        Path,
+        Path | None,
         typer.Option(
             "--feeder",
             help="The feeder: a feeder file (JSON, docs/feeder.md) or a pandapower net saved by "
             "pandapower.to_json (one MV/LV transformer, cut at its LV bus).",
         ),
-    ],
+    ] = None,
+    simbench: Annotated[
+        str | None,
+        typer.Option(
+            "--simbench",
+            help="A SimBench grid with its own year of load and PV profiles instead of --feeder, e.g. "
+            "1-LV-rural3--0-sw (docs/hosting_capacity.md).",
+        ),
+    ] = None,
+    load: LoadOption = None,
+    pv: PvOption = None,
+    prices: PricesOption = None,
+    hot_water: HotWaterOption = None,
     out: Annotated[Path, typer.Option(help="Directory for report.md, results.json, the figures.")] = Path(
         "out/hosting_capacity"
     ),
@@ -682,9 +750,8 @@ def hosting_capacity_cmd(
     configure and the service registration (docs/hosting_capacity.md)."""
 
     from api.inprocess import direct_client
-    from plant_sim.grid.feeder_geometry import rooftop_positions_m
     from plant_sim.grid.feeder_io import read_network
-    from plant_sim.inputs.reference_data import load_reference_year
+    from plant_sim.inputs.feeder_year import YEAR_DAYS, year_on_feeder
     from plant_sim.reproduce.hosting_outputs import write_hosting_outputs
     from plant_sim.reproduce.pipeline import Settings
     from plant_sim.reproduce.run import run_pipeline
@@ -692,9 +759,24 @@ def hosting_capacity_cmd(
 
     if quick and smoke:
         raise _fail("--quick and --smoke exclude each other")
+    if (feeder_file is None) == (simbench is None):
+        raise _fail("--feeder or --simbench: give exactly one of them")
     variant = "smoke" if smoke else "quick" if quick else "full"
+    files = _own_files(load, pv, prices, hot_water)
+    if simbench is not None:
+        from plant_sim.inputs.simbench_case import write_simbench_case
+
+        _say(f"SimBench grid {simbench}: the net and its year into {out / 'inputs'}")
+        try:
+            case = write_simbench_case(simbench, out / "inputs")
+        except (PlantSimError, OSError) as exc:
+            raise _fail(str(exc)) from None
+        feeder_file = case.network
+        if files is None:
+            files = _own_files(case.load, case.pv, case.prices, hot_water)
+    path = cast(Path, feeder_file)
     try:
-        feeder = read_network(feeder_file)
+        feeder = read_network(path)
         settings = Settings(
             p_min_quantile=p_min_quantile,
             curtailment_limit_pct=curtailment_limit_pct,
@@ -702,8 +784,16 @@ def hosting_capacity_cmd(
             p_max_kw=p_max_kw,
             sensitivity=False,
             controller_modes=tuple(m.strip() for m in controller_modes.split(",") if m.strip()),
-            feeder_file=str(feeder_file),
+            feeder_file=str(path),
+            user_files=files,
             table1_only=True,
+        )
+        year = year_on_feeder(
+            feeder,
+            seed=settings.data_seed,
+            pv_minute_model=pv_minute_model,
+            files=files,
+            min_days=YEAR_DAYS if files is not None else 1,
         )
     except (PlantSimError, ValueError) as exc:
         raise _fail(str(exc)) from None
@@ -713,12 +803,6 @@ def hosting_capacity_cmd(
                 out, variant, client_factory=direct_client, engine=engine, workers=workers,
                 cache_dir=cache, settings=settings, on_task=on_task, say=say,
             )  # fmt: skip
-            year = load_reference_year(
-                seed=settings.data_seed,
-                pv_minute_model=pv_minute_model,
-                site_positions_m=rooftop_positions_m(feeder),
-                households_per_bus=feeder.households,
-            )
             paths = write_hosting_outputs(hosting_capacity_results(table1, feeder, year, direct_client), out)
         except (PlantSimError, ValueError, OSError) as exc:
             raise _fail(str(exc)) from None

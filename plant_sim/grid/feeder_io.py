@@ -395,6 +395,35 @@ def _cut_at_transformer(net: Any, ext: Any, issues: list[FeederIssue]) -> tuple[
     return buses[keep], lv, meta
 
 
+def _open_lines(net: Any, issues: list[FeederIssue]) -> set[int]:
+    """Indices of the lines an open switch disconnects; what the import cannot read goes to ``issues``."""
+    out: set[int] = set()
+    if "switch" not in net or not len(net.switch):
+        return out
+    for idx, sw in net.switch.iterrows():
+        closed = bool(sw["closed"])
+        et = str(sw["et"])
+        if et == "l":
+            if not closed:
+                out.add(int(sw["element"]))
+        elif et == "t":
+            if not closed:
+                issues.append(
+                    FeederIssue(f"switch {idx}", "open transformer switch: the feeder has no supply")
+                )
+        elif et == "b":
+            if closed:
+                issues.append(
+                    FeederIssue(
+                        f"switch {idx}",
+                        "closed bus-bus switches are not supported; merge the two buses first",
+                    )
+                )
+        else:
+            issues.append(FeederIssue(f"switch {idx}", f"switches at {et!r} elements are not supported"))
+    return out
+
+
 def _households_from_loads(net: Any, bus_index: Any) -> np.ndarray:
     """Households per bus of ``bus_index`` (pandapower indices): one per in-service ``load`` element, or its
     ``households`` column where the load table has one."""
@@ -418,7 +447,10 @@ def from_pandapower(net: Any, name: str | None = None) -> Feeder:
     the busbar voltage) or at the high-voltage side of one MV/LV two-winding transformer, which is then cut
     at its LV bus (the slack, at the ``ext_grid``'s ``vm_pu``; the transformer's impedance is not modelled,
     as in the reference feeder, and its rating is kept in ``meta["transformer"]``). In-service lines only
-    between buses of one voltage level; no three-winding transformers, impedances, DC lines or switches.
+    between buses of one voltage level; no three-winding transformers, impedances or DC lines. Switches at
+    lines and transformers are read as they stand: a closed one changes nothing, an open line switch takes
+    its line out (a bus it leaves without supply is refused); an open transformer switch and bus-bus
+    switches are refused.
 
     Bus attributes written by :func:`to_pandapower` (``pvdr_id``, ``households``, ``has_ewh``,
     ``pv_share``) are read back if present. Otherwise bus ids are the pandapower indices; households are one
@@ -440,10 +472,7 @@ def from_pandapower(net: Any, name: str | None = None) -> Feeder:
     for table in ("trafo3w", "impedance", "dcline"):
         if table in net and len(net[table]) and net[table]["in_service"].astype(bool).any():
             issues.append(FeederIssue(table, f"{table} elements are not supported"))
-    if "switch" in net and len(net.switch):
-        issues.append(
-            FeederIssue("switch", "switches are not supported; resolve them into the topology first")
-        )
+    lines_open = _open_lines(net, issues)
 
     pp_to_id = {
         int(i): int(v)
@@ -473,7 +502,7 @@ def from_pandapower(net: Any, name: str | None = None) -> Feeder:
     elif bus["households"].sum() > 0:
         bus["pv_share"] = bus["households"] / bus["households"].sum()
 
-    lines = net.line[net.line["in_service"].astype(bool)]
+    lines = net.line[net.line["in_service"].astype(bool) & ~net.line.index.isin(lines_open)]
     if lv_slack is not None:  # lines wholly on the high-voltage side go with its buses
         kept = lines["from_bus"].isin(buses.index) | lines["to_bus"].isin(buses.index)
         lines = lines[kept]

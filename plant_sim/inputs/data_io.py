@@ -5,9 +5,9 @@ All file I/O of the reference data lives here. Format (also in ``docs/data.md``)
 =========== ============= ======================================================================
 file        resolution    columns
 =========== ============= ======================================================================
-load        1 minute      ``timestamp``, ``bus_<n>_p_kw`` (one per bus, n = 1, 2, ...),
+load        1 to 60 min   ``timestamp``, ``bus_<n>_p_kw`` (one per bus, n = 1, 2, ...),
                           optional ``bus_<n>_q_kvar`` (else constant power factor)
-pv          1 minute      ``timestamp``, ``pv_p_kw_per_kwp``, optional ``pv_q_kvar_per_kwp``
+pv          1 to 60 min   ``timestamp``, ``pv_p_kw_per_kwp``, optional ``pv_q_kvar_per_kwp``
 price       1 hour        ``timestamp``, ``price_eur_per_mwh``
 hot water   24/96/1440    ``hot_water_fraction`` (one row per hour, 15 min or minute of the day)
 =========== ============= ======================================================================
@@ -20,7 +20,11 @@ hot water   24/96/1440    ``hot_water_fraction`` (one row per hour, 15 min or mi
 * Rows must lie on the resolution grid, strictly increasing, without duplicates. Missing rows and
   empty cells are gaps: the missing-data rule (:mod:`plant_sim.inputs.gaps`) interpolates gaps under 15
   minutes and drops days with longer ones, and reports both.
-* Load and PV are in kW (per bus, per kWp); load must not be negative.
+* Load and PV are in kW (per bus, per kWp); load must not be negative. A column that names another
+  unit (``bus_1_p_w``, ``pv_p_w_per_wp``) or none (``bus_1_p``) is refused with the expected name.
+* Load and PV may be at 1, 5, 15, 30 or 60 minutes (:data:`SERIES_RESOLUTIONS_MIN`), each its own;
+  coarser series become minutes by the documented disaggregation, which keeps every interval's mean
+  (load: :func:`load_minutes`; PV: :func:`pv15_from_series` and the PV minute model).
 
 Every problem found in any file is collected and raised once as
 :class:`plant_sim.errors.DataValidationError` (one :class:`~plant_sim.errors.DataIssue` per file,
@@ -48,6 +52,16 @@ TIME_COLUMN = "timestamp"
 BUS_P_RE = re.compile(r"^bus_(\d+)_p_kw$")
 BUS_Q_RE = re.compile(r"^bus_(\d+)_q_kvar$")
 RFC3339_OFFSET_RE = re.compile(r"(?:Z|[+-]\d{2}:?\d{2})$", re.IGNORECASE)
+#: Load and PV columns whose unit is missing or not the one expected: (pattern, expected name).
+WRONG_UNIT_RES = (
+    (re.compile(r"^bus_(\d+)_p(?:_(?!kw$)\w+)?$"), "bus_<n>_p_kw"),
+    (re.compile(r"^bus_(\d+)_q(?:_(?!kvar$)\w+)?$"), "bus_<n>_q_kvar"),
+    (re.compile(r"^pv_p(?:_(?!kw_per_kwp$)\w+)?$"), "pv_p_kw_per_kwp"),
+    (re.compile(r"^pv_q(?:_(?!kvar_per_kwp$)\w+)?$"), "pv_q_kvar_per_kwp"),
+    (re.compile(r"^price(?:_(?!eur_per_mwh$)\w+)?$"), "price_eur_per_mwh"),
+)
+#: Resolutions accepted for the load and PV files [min]; price files are hourly.
+SERIES_RESOLUTIONS_MIN = (1, 5, 15, 30, 60)
 
 
 def read_table(path: str | Path) -> pd.DataFrame:
@@ -114,7 +128,11 @@ def _parse_times(df: pd.DataFrame, file: str, issues: list[DataIssue]) -> np.nda
     return ns // 60_000_000_000
 
 
-def _check_grid(minutes: np.ndarray, res_min: int, file: str, issues: list[DataIssue]) -> bool:
+def _check_grid(
+    minutes: np.ndarray, res_min: int | tuple[int, ...], file: str, issues: list[DataIssue]
+) -> int | None:
+    """The resolution of ``minutes`` [min] (one of ``res_min``); ``None``, the problem in ``issues``."""
+    allowed = (res_min,) if isinstance(res_min, int) else res_min
     ok = True
     d = np.diff(minutes)
     if np.any(d == 0):
@@ -126,19 +144,18 @@ def _check_grid(minutes: np.ndarray, res_min: int, file: str, issues: list[DataI
         issues.append(DataIssue(file, TIME_COLUMN, f"non-monotonic time: goes backwards at row {first}"))
         ok = False
     if not ok:
-        return False
+        return None
     if minutes.size < 2:
         issues.append(DataIssue(file, TIME_COLUMN, "fewer than two rows"))
-        return False
+        return None
     step = int(np.median(d))
-    if step != res_min or np.any(minutes % res_min) or np.any(d % res_min):
+    if step not in allowed or np.any(minutes % step) or np.any(d % step):
+        want = f"{allowed[0]} min" if len(allowed) == 1 else f"one of {', '.join(map(str, allowed))} min"
         issues.append(
-            DataIssue(
-                file, TIME_COLUMN, f"wrong resolution: expected {res_min} min, found steps of {step} min"
-            )
+            DataIssue(file, TIME_COLUMN, f"wrong resolution: expected {want}, found steps of {step} min")
         )
-        return False
-    return True
+        return None
+    return step
 
 
 def _numeric(df: pd.DataFrame, col: str, file: str, issues: list[DataIssue]) -> np.ndarray:
@@ -162,22 +179,28 @@ def _numeric(df: pd.DataFrame, col: str, file: str, issues: list[DataIssue]) -> 
 def _read_series(
     path: str | Path,
     required: list[str],
-    res_min: int,
+    res_min: int | tuple[int, ...],
     offset_min: int,
     issues: list[DataIssue],
     patterns: tuple[re.Pattern, ...] = (),
     optional: tuple[str, ...] = (),
     non_negative: tuple[str, ...] = (),
-) -> tuple[np.ndarray | None, dict[str, np.ndarray]]:
-    """Read one time-series file: local-standard minutes of each row and the numeric columns."""
+) -> tuple[np.ndarray | None, dict[str, np.ndarray], int]:
+    """Read one time-series file: local-standard minutes of each row, the numeric columns, the resolution."""
     file = str(path)
     try:
         df = read_table(path)
     except DataValidationError as exc:
         issues.extend(exc.issues)
-        return None, {}
+        return None, {}, 0
     minutes = _parse_times(df, file, issues)
     cols = [c for c in required if c in df.columns]
+    for c in df.columns:
+        for pat, want in WRONG_UNIT_RES:
+            if pat.match(str(c)):
+                issues.append(
+                    DataIssue(file, str(c), f"unit missing or not supported: name the column {want}")
+                )
     for c in required:
         if c not in df.columns:
             issues.append(DataIssue(file, c, "missing column"))
@@ -200,9 +223,10 @@ def _read_series(
                         f"negative load in {int(neg.sum())} rows, first {values[c][first]} at row {first}",
                     )
                 )
-    if minutes is None or not _check_grid(minutes, res_min, file, issues):
-        return None, values
-    return minutes + offset_min, values
+    res = None if minutes is None else _check_grid(minutes, res_min, file, issues)
+    if minutes is None or res is None:
+        return None, values, 0
+    return minutes + offset_min, values, res
 
 
 def _on_days(minutes: np.ndarray, values: np.ndarray, res_min: int, day0: int, n_days: int) -> np.ndarray:
@@ -244,7 +268,7 @@ def read_user_year(
     hot_water_path: str | Path | None = None,
     *,
     utc_offset_min: int = 60,
-    households_per_bus: int = 10,
+    households_per_bus: int | Sequence[int] = 10,
     hot_water_kwh_per_household_day: float = HOT_WATER_KWH_PER_HOUSEHOLD_DAY,
     load_cos_phi: float = 0.97,
     pv_cos_phi: float = 1.0,
@@ -252,15 +276,16 @@ def read_user_year(
     site_positions_m: Sequence[np.ndarray] | None = None,
     cloud_speed_m_per_s: float | None = None,
     seed: int = 0,
+    min_days: int = 1,
 ):
     """Read, validate and gap-fill user files; see :func:`plant_sim.inputs.reference_data.load_user_year`."""
     from plant_sim.inputs import pv_minute
 
     issues: list[DataIssue] = []
-    t_load, v_load = _read_series(
+    t_load, v_load, res_load = _read_series(
         load_path,
         [],
-        1,
+        SERIES_RESOLUTIONS_MIN,
         utc_offset_min,
         issues,
         patterns=(BUS_P_RE, BUS_Q_RE),
@@ -280,10 +305,27 @@ def read_user_year(
                         str(load_path), "bus_<n>_q_kvar", "q columns must match the p columns bus for bus"
                     )
                 )
-    t_pv, v_pv = _read_series(
-        pv_path, ["pv_p_kw_per_kwp"], 1, utc_offset_min, issues, optional=("pv_q_kvar_per_kwp",)
+    bus_households = None
+    if not isinstance(households_per_bus, int | np.integer):
+        bus_households = tuple(int(h) for h in households_per_bus)
+        if p_cols and len(bus_households) != len(p_cols):
+            issues.append(
+                DataIssue(
+                    str(load_path),
+                    "bus_<n>_p_kw",
+                    f"{len(p_cols)} bus columns, but the feeder has {len(bus_households)} load buses "
+                    "(one column per bus but the slack, in the feeder's order)",
+                )
+            )
+    t_pv, v_pv, res_pv = _read_series(
+        pv_path,
+        ["pv_p_kw_per_kwp"],
+        SERIES_RESOLUTIONS_MIN,
+        utc_offset_min,
+        issues,
+        optional=("pv_q_kvar_per_kwp",),
     )
-    t_pr, v_pr = _read_series(price_path, ["price_eur_per_mwh"], 60, utc_offset_min, issues)
+    t_pr, v_pr, _ = _read_series(price_path, ["price_eur_per_mwh"], 60, utc_offset_min, issues)
     hw = None
     if hot_water_path is not None:
         try:
@@ -296,16 +338,24 @@ def read_user_year(
     first = min(int(t.min()) for t in (t_load, t_pv, t_pr)) // MINUTES_PER_DAY
     last = max(int(t.max()) for t in (t_load, t_pv, t_pr)) // MINUTES_PER_DAY
     n_days = last - first + 1
-    p_load = _on_days(t_load, np.column_stack([v_load[c] for c in p_cols]), 1, first, n_days)
-    series = {"p_load_kw": (p_load, 1)}
+    _check_coverage(
+        {load_path: t_load, pv_path: t_pv, price_path: t_pr},
+        {load_path: res_load, pv_path: res_pv, price_path: 60},
+        min_days,
+    )
+    p_load = _on_days(t_load, np.column_stack([v_load[c] for c in p_cols]), res_load, first, n_days)
+    series = {"p_load_kw": (p_load, res_load)}
     if q_cols:
         series["q_load_kvar"] = (
-            _on_days(t_load, np.column_stack([v_load[c] for c in q_cols]), 1, first, n_days),
-            1,
+            _on_days(t_load, np.column_stack([v_load[c] for c in q_cols]), res_load, first, n_days),
+            res_load,
         )
-    series["pv_p_kw_per_kwp"] = (_on_days(t_pv, v_pv["pv_p_kw_per_kwp"], 1, first, n_days), 1)
+    series["pv_p_kw_per_kwp"] = (_on_days(t_pv, v_pv["pv_p_kw_per_kwp"], res_pv, first, n_days), res_pv)
     if "pv_q_kvar_per_kwp" in v_pv:
-        series["pv_q_kvar_per_kwp"] = (_on_days(t_pv, v_pv["pv_q_kvar_per_kwp"], 1, first, n_days), 1)
+        series["pv_q_kvar_per_kwp"] = (
+            _on_days(t_pv, v_pv["pv_q_kvar_per_kwp"], res_pv, first, n_days),
+            res_pv,
+        )
     series["price_eur_per_mwh"] = (_on_days(t_pr, v_pr["price_eur_per_mwh"], 60, first, n_days), 60)
     day_start = (np.datetime64(0, "D") + np.arange(first, last + 1)).astype("datetime64[m]")
     filled, keep, report = apply_gap_rule(series, day_start)
@@ -313,10 +363,24 @@ def read_user_year(
         raise DataValidationError(
             [DataIssue(str(load_path), "", "no day left after the missing-data rule:\n" + report.summary())]
         )
+    rng_pv = np.random.default_rng(np.random.SeedSequence([int(seed), 20150102]))
+    rng_load = np.random.default_rng(np.random.SeedSequence([int(seed), 20150103]))
+    n_bus = len(p_cols)
+    hh_per_bus = np.asarray(bus_households if bus_households is not None else [households_per_bus] * n_bus)
     p = filled["p_load_kw"]
-    q = filled["q_load_kvar"] if "q_load_kvar" in filled else q_from_cos_phi(p, load_cos_phi)
-    pv_measured = filled["pv_p_kw_per_kwp"]
-    n_bus = p.shape[1]
+    q_coarse = filled.get("q_load_kvar")
+    if res_load > 1:
+        p_minutes = load_minutes(p, hh_per_bus, res_load, rng_load)
+        if q_coarse is not None:  # the measured power factor of each interval, at every minute of it
+            ratio = np.divide(q_coarse, p, out=np.zeros_like(p), where=p > 0)
+            q_coarse = np.where(
+                np.repeat(p > 0, res_load, axis=0),
+                p_minutes * np.repeat(ratio, res_load, axis=0),
+                np.repeat(q_coarse, res_load, axis=0),
+            )
+        p = p_minutes
+    q = q_coarse if q_coarse is not None else q_from_cos_phi(p, load_cos_phi)
+    pv_coarse = filled["pv_p_kw_per_kwp"]
     if site_positions_m is None and pv_minute_model != "wvm":
         site_positions_m = [np.zeros((1, 2)) for _ in range(n_bus)]  # the other models ignore positions
     if site_positions_m is None:
@@ -334,21 +398,36 @@ def read_user_year(
     if len(site_positions_m) != n_bus:
         raise ValueError(f"site_positions_m has {len(site_positions_m)} buses, the load file {n_bus}")
     cloud = pv_minute.USER_CLOUD_SPEED_M_PER_S if cloud_speed_m_per_s is None else float(cloud_speed_m_per_s)
+    pv_params = pv_minute.PvMinuteParams.default()
+    n_kept = int(keep.sum())
     try:
-        pv_bus = pv_minute.pv_minutes_from_measured(
-            pv_minute_model,
-            pv_measured,
-            site_positions_m,
-            np.full(int(keep.sum()), cloud),
-            pv_minute.PvMinuteParams.default(),
-            np.random.default_rng(np.random.SeedSequence([int(seed), 20150102])),
-        )
+        if res_pv == 1:
+            pv_bus = pv_minute.pv_minutes_from_measured(
+                pv_minute_model,
+                pv_coarse,
+                site_positions_m,
+                np.full(n_kept, cloud),
+                pv_params,
+                rng_pv,
+            )
+        else:
+            pv15 = pv15_from_series(pv_coarse, res_pv, pv_params.ac_limit_kw_per_kwp)
+            pv_bus = pv_minute.pv_minutes(
+                pv_minute_model,
+                pv15,
+                pv_minute.clear_sky_envelope(pv15),
+                site_positions_m,
+                np.full(n_kept, cloud),
+                pv_params,
+                rng_pv,
+            )
     except ValueError as exc:
         raise DataValidationError([DataIssue(str(pv_path), "pv_p_kw_per_kwp", str(exc))]) from None
     pv = pv_bus.mean(axis=1)
+    pv_measured = np.repeat(pv_coarse, res_pv)
     if "pv_q_kvar_per_kwp" in filled:
-        # the measured power factor, minute by minute, at every bus; the measured Q where no P is fed in
-        q_measured = filled["pv_q_kvar_per_kwp"]
+        # the measured power factor, interval by interval, at every bus; the measured Q where no P is fed in
+        q_measured = np.repeat(filled["pv_q_kvar_per_kwp"], res_pv)
         ratio = np.divide(q_measured, pv_measured, out=np.zeros_like(pv_measured), where=pv_measured > 0)
         pv_bus_q = np.where((pv_measured > 0)[:, None], pv_bus * ratio[:, None], q_measured[:, None])
     else:
@@ -359,6 +438,7 @@ def read_user_year(
     arrays = (day_start[keep], p, q, pv, pv_q, filled["price_eur_per_mwh"], hw, pv_bus, pv_bus_q)
     for a in arrays:
         a.setflags(write=False)
+    with_hh = [h for h in hh_per_bus if h > 0]
     return ReferenceYear(
         day_start=arrays[0],
         utc_offset_min=int(utc_offset_min),
@@ -369,13 +449,19 @@ def read_user_year(
         price_eur_per_mwh=arrays[5],
         hot_water_profile=hw,
         hot_water_kwh_per_household_day=float(hot_water_kwh_per_household_day),
-        households_per_bus=int(households_per_bus),
+        households_per_bus=(
+            int(households_per_bus)  # type: ignore[arg-type]
+            if bus_households is None
+            else round(float(np.mean(with_hh or [0])))
+        ),
         gap_report=report,
         source=f"user: {Path(load_path).name}, {Path(pv_path).name}, {Path(price_path).name}",
         params={
             "load_cos_phi": load_cos_phi,
             "pv_cos_phi": pv_cos_phi,
             "bus_columns": p_cols,
+            "load_resolution_min": res_load,
+            "pv_resolution_min": res_pv,
             "pv_minute_model": pv_minute_model,
             "cloud_speed_m_per_s": cloud,
             "seed": int(seed),
@@ -383,7 +469,89 @@ def read_user_year(
         pv_bus_p_kw_per_kwp=pv_bus,
         pv_bus_q_kvar_per_kwp=pv_bus_q,
         pv_minute_model=pv_minute_model,
+        bus_households=bus_households,
     )
+
+
+def _check_coverage(times: dict, resolutions: dict, min_days: int) -> None:
+    """Refuse files that span fewer than ``min_days`` days (first to last interval, in local standard time).
+
+    Raises
+    ------
+    DataValidationError
+        One issue per file too short, with its first and last day.
+    """
+    if min_days <= 1:
+        return
+    issues = []
+    for path, t in times.items():
+        t0 = int(t.min())
+        t1 = int(t.max()) + int(resolutions[path])
+        span_days = (t1 - t0) / MINUTES_PER_DAY
+        if span_days < min_days:
+            d0 = np.datetime64(t0, "m").astype("datetime64[D]")
+            d1 = np.datetime64(t1 - 1, "m").astype("datetime64[D]")
+            issues.append(
+                DataIssue(
+                    str(path),
+                    TIME_COLUMN,
+                    f"covers {span_days:.1f} days ({d0} to {d1}); a hosting-capacity study needs a whole "
+                    f"year ({min_days} days)",
+                )
+            )
+    if issues:
+        raise DataValidationError(issues)
+
+
+def load_minutes(
+    p_kw: np.ndarray, households: np.ndarray, res_min: int, rng: np.random.Generator
+) -> np.ndarray:
+    """One-minute load of every bus from coarser bus means, each household's minute noise independent.
+
+    A bus with ``h`` households is disaggregated as ``h`` members of equal mean (the bus mean over ``h``)
+    with the embedded households' minute variability
+    (:func:`plant_sim.inputs.year.embedded_load_variability`),
+    by :func:`plant_sim.inputs.disaggregation.disaggregate_group_sums`; a bus with a load but no household
+    counts as one. Every interval's mean is kept exactly.
+
+    Parameters
+    ----------
+    p_kw : numpy.ndarray
+        Interval means per bus, shape (n_intervals, n_bus) [kW].
+    households : numpy.ndarray
+        Households per bus, shape (n_bus,) [-].
+    res_min : int
+        Interval length [min].
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (n_intervals * res_min, n_bus) [kW].
+    """
+    from plant_sim.inputs.disaggregation import disaggregate_group_sums
+    from plant_sim.inputs.year import embedded_load_variability
+
+    sigma_log, window_min = embedded_load_variability()
+    members = np.maximum(np.asarray(households, dtype=np.int64), 1)
+    group = np.repeat(np.arange(members.size), members)
+    means = p_kw[:, group] / members[group]
+    return disaggregate_group_sums(means, group, sigma_log, window_min, rng, block_min=res_min)
+
+
+def pv15_from_series(pv_kw_per_kwp: np.ndarray, res_min: int, ac_limit_kw_per_kwp: float) -> np.ndarray:
+    """15-minute means of a PV series at ``res_min`` minutes (5: averaged; 30, 60: the mean-preserving
+    smooth curve of :func:`plant_sim.inputs.disaggregation.mean_preserving_base`, capped at the AC limit
+    keeping each interval's mean) [kW/kWp], shape (n_days * 96,)."""
+    from plant_sim.inputs.disaggregation import cap_keeping_means, mean_preserving_base
+
+    x = np.asarray(pv_kw_per_kwp, dtype=np.float64)
+    if res_min == 15:
+        return x.copy()
+    if res_min < 15:
+        return x.reshape(-1, 15 // res_min).mean(axis=1)
+    base = cap_keeping_means(np.maximum(mean_preserving_base(x, res_min), 0.0), ac_limit_kw_per_kwp, res_min)
+    return base.reshape(-1, 15).mean(axis=1)
 
 
 #: Load buses of the reference feeder (user data with this many buses may use its rooftop positions).

@@ -459,6 +459,40 @@ def clear_sky_index(
         return np.where(cs > night_kw_per_kwp, pv / cs, 0.0)
 
 
+#: Half width of the window over which :func:`clear_sky_envelope` takes each slot's highest value [days].
+CLEAR_SKY_ENVELOPE_HALF_DAYS = 15
+
+
+def clear_sky_envelope(
+    pv15_kw_per_kwp: np.ndarray, half_window_days: int = CLEAR_SKY_ENVELOPE_HALF_DAYS
+) -> np.ndarray:
+    """Empirical clear-sky PV of a 15-minute series: each slot's highest value within a window of days.
+
+    For data without a site or a clear-sky model (a user's coarse PV file): the clear-sky power of
+    slot ``s`` of day ``d`` is the largest ``pv15`` of slot ``s`` over days ``d - half_window_days ..
+    d + half_window_days`` (fewer at the ends of the series), the usual envelope of a PV record that
+    has at least one clear day a month. It is what :func:`clear_sky_index` divides by.
+
+    Parameters
+    ----------
+    pv15_kw_per_kwp : numpy.ndarray
+        15-minute means of whole days, shape (n_days * 96,) [kW/kWp].
+    half_window_days : int
+        Days on each side [-].
+
+    Returns
+    -------
+    numpy.ndarray
+        Same shape [kW/kWp], at least ``pv15_kw_per_kwp`` everywhere.
+    """
+    x = np.asarray(pv15_kw_per_kwp, dtype=np.float64).reshape(-1, BLOCKS_PER_DAY)
+    n = x.shape[0]
+    out = np.empty_like(x)
+    for d in range(n):
+        out[d] = x[max(0, d - half_window_days) : d + half_window_days + 1].max(axis=0)
+    return out.ravel()
+
+
 def _block_spread_correction(window_min: int, block_min: int = BLOCK_MIN) -> float:
     """Expected within-block share of the variance of a unit boxcar-averaged noise (triangular rho)."""
     lag = np.abs(np.arange(block_min)[:, None] - np.arange(block_min)[None, :])

@@ -366,7 +366,7 @@ def load_user_year(
     hot_water_path: str | Path | None = None,
     *,
     utc_offset_min: int = 60,
-    households_per_bus: int = 10,
+    households_per_bus: int | Sequence[int] = 10,
     hot_water_kwh_per_household_day: float = HOT_WATER_KWH_PER_HOUSEHOLD_DAY,
     load_cos_phi: float = 0.97,
     pv_cos_phi: float = 1.0,
@@ -374,19 +374,21 @@ def load_user_year(
     site_positions_m: Sequence[np.ndarray] | None = None,
     cloud_speed_m_per_s: float | None = None,
     seed: int = 0,
+    min_days: int = 1,
 ) -> ReferenceYear:
     """Load a bring-your-own year (format in ``docs/data.md`` and :mod:`plant_sim.inputs.data_io`).
 
     Parameters
     ----------
     load_path, pv_path, price_path : str or pathlib.Path
-        CSV or Parquet files with minute load per bus, minute PV per kWp and hourly prices.
+        CSV or Parquet files with load per bus and PV per kWp (1, 5, 15, 30 or 60 minutes, coarser ones
+        disaggregated to minutes keeping every interval's mean) and hourly prices.
     hot_water_path : str or pathlib.Path, optional
         Daily draw shape (24, 96 or 1440 values); default the embedded profile.
     utc_offset_min : int
         Local standard time of the simulation, minutes east of UTC [min].
-    households_per_bus : int
-        Households behind each bus [-].
+    households_per_bus : int or sequence of int
+        Households behind each bus, one number for all or one per bus column (``Feeder.households``) [-].
     hot_water_kwh_per_household_day : float
         Daily hot-water demand per household [kWh].
     load_cos_phi, pv_cos_phi : float
@@ -401,7 +403,9 @@ def load_user_year(
     cloud_speed_m_per_s : float, optional
         Cloud speed of the WVM [m/s]; default ``plant_sim.inputs.pv_minute.USER_CLOUD_SPEED_M_PER_S``.
     seed : int
-        Seed of the WVM's noise realisations [-].
+        Seed of the WVM's noise realisations and of the load disaggregation [-].
+    min_days : int
+        Days each file must span, first to last interval (365 for a hosting-capacity study) [-].
 
     Returns
     -------
@@ -428,6 +432,7 @@ def load_user_year(
         site_positions_m=site_positions_m,
         cloud_speed_m_per_s=cloud_speed_m_per_s,
         seed=seed,
+        min_days=min_days,
     )
 
 

@@ -6,6 +6,7 @@ from a user's files; both import this module, neither imports the other's intern
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -199,3 +200,33 @@ def embedded_hot_water_profile(data_dir: Path | None = None) -> np.ndarray:
     path = (Path(data_dir) if data_dir is not None else DATA_DIR) / REFERENCE_FILE
     with np.load(path, allow_pickle=False) as z:
         return z["hot_water_profile"].astype(np.float64)
+
+
+def embedded_load_variability(data_dir: Path | None = None) -> tuple[float, int]:
+    """Minute variability of one embedded household: log-normal spread [-] and correlation window [min].
+
+    The values fitted to the embedded measurements (``docs/data.md``); :func:`plant_sim.inputs.data_io.
+    load_minutes` uses them for user load files coarser than one minute.
+    """
+    path = (Path(data_dir) if data_dir is not None else DATA_DIR) / REFERENCE_FILE
+    with np.load(path, allow_pickle=False) as z:
+        par = json.loads(str(z["meta_json"]))["parameters"]
+    return float(par["load_sigma_log"]), int(par["load_window_min"])
+
+
+def embedded_prices(data_dir: Path | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The embedded year's hourly day-ahead prices before the missing-data rule.
+
+    Returns
+    -------
+    day_start : numpy.ndarray
+        Local-standard-time midnight of each day, shape (D,) [datetime64[m]].
+    price_eur_per_mwh : numpy.ndarray
+        Shape (D * 24,), NaN where the source has no price [EUR/MWh].
+    """
+    path = (Path(data_dir) if data_dir is not None else DATA_DIR) / REFERENCE_FILE
+    with np.load(path, allow_pickle=False) as z:
+        meta = json.loads(str(z["meta_json"]))
+        price = z["price_eur_per_mwh"].astype(np.float64)
+    day0 = np.datetime64(meta["first_day"], "m")
+    return day0 + np.arange(int(meta["n_days"])) * np.timedelta64(1, "D"), price

@@ -193,12 +193,17 @@ def plot_hot_water(profile_frac_1min: np.ndarray, kwh_per_household_day: float, 
 def draw_figures(results: dict, out: Path) -> list[Path]:
     """Every figure of :data:`FIGURES` into ``out``."""
     from plant_sim.grid.feeder_io import load_reference_feeder
-    from plant_sim.inputs.reference_data import load_reference_year
+    from plant_sim.inputs.feeder_year import UserFiles, year_on_feeder
     from plant_sim.plots.feeder import plot_feeder
     from plant_sim.plots.forecast import plot_forecast_at_hour
     from plant_sim.studies.dachcz import kwp_per_household_at_penetration
 
-    year = load_reference_year(seed=int(results["settings"]["data_seed"]))
+    own = results["settings"].get("user_files")
+    year = year_on_feeder(
+        None,
+        seed=int(results["settings"]["data_seed"]),
+        files=UserFiles.from_description(own) if own else None,
+    )
     feeder = load_reference_feeder()
     paths = [plot_losses(results, out / "losses_vs_penetration.png")]
     paths.append(plot_dr_shed_and_violations(results, out / "dr_shed_and_violations.png"))

@@ -26,12 +26,14 @@ import math
 import time
 from collections.abc import Callable, Generator
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from plant_sim.devices.ewh import EwhParams
 from plant_sim.grid.feeder import REFERENCE_P_MAX_KW
+from plant_sim.inputs.feeder_year import UserFiles
 from plant_sim.inputs.pv_minute import PV_MINUTE_MODELS
 from plant_sim.loop.registration import CONTROLLER_MODES
 from plant_sim.reproduce import sweeps
@@ -107,6 +109,9 @@ class Settings:
         :func:`plant_sim.grid.feeder_io.read_network`); ``None``: the reference feeder. The embedded year
         is mapped onto its households; on a feeder stronger than the reference the searches' range, steps
         and resolutions scale with its DACHCZ capacity (:func:`penetration_scale`).
+    user_files : the user's own load, PV, price (and hot-water) files
+        (:class:`plant_sim.inputs.feeder_year.UserFiles`, formats in ``docs/data.md``), which must span a
+        year; ``None``: the embedded year.
     table1_only : run only Table I (DACHCZ, load correlation, the DR searches per controller mode, their
         runs at 70 % and above the DR capacity): ``pvdr hosting-capacity``'s study. The losses, grouping,
         switching penalty and Table II are left out.
@@ -127,6 +132,7 @@ class Settings:
     best_mode_studies: bool | None = None
     k: int | None = None
     feeder_file: str | None = None
+    user_files: UserFiles | None = None
     table1_only: bool = False
 
     def __post_init__(self) -> None:
@@ -588,33 +594,36 @@ def reproduce(
     settings : limits, seeds, the curtailment limit, the PV model and the sensitivities.
     say : called with a short message at each step (the CLI prints it).
     """
-    from plant_sim.grid.feeder_geometry import rooftop_positions_m
     from plant_sim.grid.feeder_io import feeder_to_dict, load_reference_feeder, read_network
-    from plant_sim.inputs.reference_data import load_reference_year
+    from plant_sim.inputs.feeder_year import YEAR_DAYS, year_on_feeder
 
     t0 = time.perf_counter()
     say = say or (lambda _m: None)
     st = settings or Settings()
     if st.feeder_file is None:
         feeder = load_reference_feeder()
-        year = load_reference_year(seed=st.data_seed, pv_minute_model=st.pv_minute_model)
         feeder_text = ""
     else:
         feeder = read_network(st.feeder_file)
         say(f"feeder {feeder.name}: {feeder.n_load_bus} buses, {int(feeder.households.sum())} households")
-        year = load_reference_year(
-            seed=st.data_seed,
-            pv_minute_model=st.pv_minute_model,
-            site_positions_m=rooftop_positions_m(feeder),
-            households_per_bus=feeder.households,
-        )
         feeder_text = json.dumps(feeder_to_dict(feeder), sort_keys=True, separators=(",", ":"))
+    if st.user_files is not None:
+        say(f"own data: {Path(st.user_files.load).name}, {Path(st.user_files.pv).name}, "
+            f"{Path(st.user_files.prices).name}")  # fmt: skip
+    year = year_on_feeder(
+        feeder if st.feeder_file is not None else None,
+        seed=st.data_seed,
+        pv_minute_model=st.pv_minute_model,
+        files=st.user_files,
+        min_days=YEAR_DAYS if st.user_files is not None else 1,
+    )
+    data_text = st.user_files.to_text() if st.user_files is not None else ""
     if st.p_max_kw is None:
         st = replace(st, p_max_kw=feeder.p_max_kw)
     dachcz = dachcz_hosting_capacity(feeder)
     cf = year.capacity_factor
     v: Variant = make_variant(variant_name, year.day_start, year.pv_p_kw_per_kwp)
-    if st.feeder_file is not None:
+    if st.feeder_file is not None or st.user_files is not None:
         cons0 = year.passive_kwh_per_household_year + 365.0 * EwhParams().demand_kwh_per_household_day
         v = scaled_variant(v, penetration_scale(penetration(dachcz.kwp_per_household, cf, cons0)))
     blocks = v.blocks
@@ -636,6 +645,8 @@ def reproduce(
         base["pv_minute_model"] = cfg.pv_minute_model
         if feeder_text:
             base["feeder"] = feeder_text
+        if data_text:
+            base["data"] = data_text
         if cfg.ewh_demand_kwh_per_household_day is not None:
             base["ewh_demand_kwh_per_household_day"] = cfg.ewh_demand_kwh_per_household_day
         cons = year.passive_kwh_per_household_year + 365.0 * cfg.demand_kwh_per_household_day()
@@ -872,6 +883,7 @@ def reproduce(
         "search_points_per_round": k,
         "search_days_simulated": int(sum(n_ for _, n_ in v.search_blocks)),
         "backflow_days_simulated": int(sum(n_ for _, n_ in v.backflow_blocks)),
+        "user_files": st.user_files.describe() if st.user_files is not None else None,
     }
     data_common = {
         "kept_days": int(year.n_days),

@@ -91,21 +91,24 @@ def _feeder(text: str = ""):
     return load_reference_feeder() if not text else feeder_from_dict(json.loads(text), "task feeder")
 
 
-def _year(data_seed: int, pv_minute_model: str, feeder_text: str = ""):
-    """The embedded year of a task, mapped onto its feeder's households and rooftops if not the reference."""
-    from plant_sim.inputs.reference_data import load_reference_year
+@functools.lru_cache(maxsize=2)
+def _year(data_seed: int, pv_minute_model: str, feeder_text: str = "", data_text: str = ""):
+    """The year of a task: the embedded year (mapped onto its feeder's households and rooftops if not the
+    reference) or, with ``data_text`` (:meth:`~plant_sim.inputs.feeder_year.UserFiles.to_text`), the
+    user's own files on its feeder."""
+    from plant_sim.inputs.feeder_year import UserFiles, year_on_feeder
 
-    if not feeder_text:
-        return load_reference_year(seed=data_seed, pv_minute_model=pv_minute_model)
-    from plant_sim.grid.feeder_geometry import rooftop_positions_m
-
-    feeder = _feeder(feeder_text)
-    return load_reference_year(
+    return year_on_feeder(
+        _feeder(feeder_text) if feeder_text else None,
         seed=data_seed,
         pv_minute_model=pv_minute_model,
-        site_positions_m=rooftop_positions_m(feeder),
-        households_per_bus=feeder.households,
+        files=UserFiles.from_text(data_text) if data_text else None,
     )
+
+
+def _task_year(task: Task):
+    """:func:`_year` of ``task``."""
+    return _year(task.data_seed, task.pv_minute_model, task.feeder, task.data)
 
 
 def _ewh_params(params: dict[str, Any]):
@@ -194,7 +197,7 @@ def _loop_results(task: Task, client_factory: ClientFactory, **override: Any):
     """Yield the :class:`~plant_sim.loop.closed_loop.LoopResult` of every block of ``task``."""
     from plant_sim.loop.closed_loop import ClosedLoop, Scenario
 
-    year, feeder = _year(task.data_seed, task.pv_minute_model, task.feeder), _feeder(task.feeder)
+    year, feeder = _task_year(task), _feeder(task.feeder)
     params = _scenario_kwargs({**task.params, **override})
     with _open_controller(client_factory, task.params) as client:
         for start_day, n_days in task.blocks:
@@ -239,7 +242,7 @@ def no_dr_schedule(task_no_pv: Task, client_factory: ClientFactory) -> tuple[np.
     """
     from plant_sim.loop.no_dr_schedule import no_dr_schedule as run_schedule
 
-    year = _year(task_no_pv.data_seed, task_no_pv.pv_minute_model, task_no_pv.feeder)
+    year = _task_year(task_no_pv)
     feeder = _feeder(task_no_pv.feeder)
     p = task_no_pv.params
     with client_factory() as client:
@@ -295,7 +298,7 @@ def run_load_correlation(
     from plant_sim.grid.powerflow import PowerFlowEngine
     from plant_sim.studies.dachcz import kwp_per_household_at_penetration
 
-    year, feeder = _year(task.data_seed, task.pv_minute_model, task.feeder), _feeder(task.feeder)
+    year, feeder = _task_year(task), _feeder(task.feeder)
     params = task.params
     rows, ewh_kw, switches = no_dr_schedule(_schedule_task(task), client_factory)
     cons = _consumption_kwh_per_household(year, params)
@@ -347,7 +350,7 @@ def run_backflow_limit(
     )
     from plant_sim.studies.feeder_report import limit_penetrations
 
-    year, feeder = _year(task.data_seed, task.pv_minute_model, task.feeder), _feeder(task.feeder)
+    year, feeder = _task_year(task), _feeder(task.feeder)
     params = task.params
     rows, ewh_kw, _ = no_dr_schedule(_schedule_task(task), client_factory)
     cons = _consumption_kwh_per_household(year, params)

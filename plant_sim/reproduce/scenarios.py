@@ -91,6 +91,9 @@ class Task:
     feeder : the feeder simulated, as its feeder file's compact JSON text (so the task's hash covers it);
         ``""``: the reference feeder. The embedded year is mapped onto its households
         (:func:`plant_sim.inputs.reference_data.load_reference_year`).
+    data : the user's own time series
+        (:meth:`plant_sim.inputs.feeder_year.UserFiles.to_text`: paths and SHA-256 digests, so the hash
+        covers their content); ``""``: the embedded year.
     """
 
     kind: str
@@ -99,6 +102,7 @@ class Task:
     data_seed: int = 0
     pv_minute_model: str = "wvm"
     feeder: str = ""
+    data: str = ""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -115,13 +119,17 @@ class Task:
         return dict(self.scenario)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "kind": self.kind,
-            "scenario": {k: list(v) if isinstance(v, tuple) else v for k, v in self.params.items()},
-            "blocks": [list(b) for b in self.blocks],
-            "data_seed": self.data_seed,
-            "pv_minute_model": self.pv_minute_model,
-        } | ({"feeder": self.feeder} if self.feeder else {})
+        return (
+            {
+                "kind": self.kind,
+                "scenario": {k: list(v) if isinstance(v, tuple) else v for k, v in self.params.items()},
+                "blocks": [list(b) for b in self.blocks],
+                "data_seed": self.data_seed,
+                "pv_minute_model": self.pv_minute_model,
+            }
+            | ({"feeder": self.feeder} if self.feeder else {})
+            | ({"data": self.data} if self.data else {})
+        )
 
     def label(self) -> str:
         """A short human-readable name (progress bars, logs)."""
@@ -141,6 +149,7 @@ def make_task(
     data_seed: int = 0,
     pv_minute_model: str = "wvm",
     feeder: str = "",
+    data: str = "",
     **scenario: Any,
 ) -> Task:
     """Build a :class:`Task`; penetrations are rounded to 1e-6 so that searches hit the cache exactly."""
@@ -157,6 +166,7 @@ def make_task(
         data_seed,
         pv_minute_model,
         feeder,
+        data,
     )
 
 

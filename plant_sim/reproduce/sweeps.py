@@ -79,7 +79,14 @@ def dr_task(blocks: Blocks, base: dict[str, Any], penetration: float) -> Task:
 
 
 #: Of a configuration's ``base``, what decides the backflow limit (the no-DR schedule and the PV).
-_BACKFLOW_FIELDS = ("pv_minute_model", "data_seed", "seed", "ewh_demand_kwh_per_household_day", "feeder")
+_BACKFLOW_FIELDS = (
+    "pv_minute_model",
+    "data_seed",
+    "seed",
+    "ewh_demand_kwh_per_household_day",
+    "feeder",
+    "data",
+)
 
 
 def backflow_limit_task(blocks: Blocks, base: dict[str, Any], p_min_quantile: float = 0.0) -> Task:

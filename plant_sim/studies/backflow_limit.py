@@ -201,12 +201,13 @@ def _head_limit(
     p_kw: np.ndarray, rise_pu: np.ndarray, v_rise_limit_pu: float, quantile: float
 ) -> BackflowLimit:
     """One feeder head's limit; a feeder none of whose minutes exceeded the rise limit gets the lowest power
-    seen on it, rounded towards zero to 1 kW (every power above it was safe in the simulated years)."""
+    seen on it, rounded towards zero to 1 kW (every power above it was safe in the simulated years), and
+    0 kW if it never exported (a limit above zero would ask the feeder to draw power, not limit backflow)."""
     if np.any(rise_pu > v_rise_limit_pu):
         return backflow_limit_from_samples(p_kw, rise_pu, v_rise_limit_pu, quantile=quantile)
     low = float(p_kw.min())
     return BackflowLimit(
-        p_min_kw=float(-np.floor(-low)) if low < 0 else low,
+        p_min_kw=float(-np.floor(-low)) if low < 0 else 0.0,
         n_minutes=int(p_kw.size),
         n_violating_minutes=0,
         p_transformer_min_kw=low,

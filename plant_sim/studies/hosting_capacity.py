@@ -155,6 +155,7 @@ def hosting_capacity_results(
         "feeder_heads": len(heads),
         "transformer": feeder.meta.get("transformer"),
         "data": year.source,
+        "user_files": table1["settings"].get("user_files"),
         "days_kept": int(year.n_days),
         "days_dropped": [{"date": str(d.date), "reasons": list(d.reasons)} for d in gaps.dropped_days],
         "search_days": int(table1["settings"]["search_days_simulated"]),

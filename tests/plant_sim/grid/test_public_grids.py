@@ -153,3 +153,34 @@ def test_the_paper_mode_on_another_feeder_needs_its_backflow_limit(landnetz_file
     res = _simulate("--feeder", str(landnetz_file), "--mode", "perfect", "--days", "1")
     assert res.exit_code == 2
     assert "--p-min-kw" in res.output and "feeder-report" in res.output
+
+
+def test_switches_are_read_as_they_stand():
+    """Closed line and transformer switches change nothing; an open line switch takes its line out; an open
+    transformer switch and a closed bus-bus switch are refused naming the switch."""
+    net = _net_with_loads()
+    plain = from_pandapower(net)
+    closed = copy.deepcopy(net)
+    for ln in closed.line.index:
+        pp.create_switch(closed, int(closed.line.at[ln, "from_bus"]), int(ln), et="l", closed=True)
+    pp.create_switch(closed, int(net.trafo.lv_bus.iloc[0]), int(net.trafo.index[0]), et="t", closed=True)
+    got = from_pandapower(closed)
+    assert np.array_equal(got.bus, plain.bus) and np.array_equal(got.line, plain.line)
+    # an open switch on a line at the end of a branch cuts its far bus off
+    ends = [ln for ln in net.line.index if int(net.line.at[ln, "to_bus"]) not in set(net.line.from_bus)]
+    opened = copy.deepcopy(net)
+    pp.create_switch(opened, int(net.line.at[ends[0], "from_bus"]), int(ends[0]), et="l", closed=False)
+    with pytest.raises(FeederValidationError, match="not connected to the slack bus"):
+        from_pandapower(opened)
+    no_supply = copy.deepcopy(net)
+    pp.create_switch(no_supply, int(net.trafo.lv_bus.iloc[0]), int(net.trafo.index[0]), et="t", closed=False)
+    with pytest.raises(FeederValidationError, match=r"switch 0: open transformer switch"):
+        from_pandapower(no_supply)
+    bus_bus = copy.deepcopy(net)
+    b = net.load.bus.to_numpy()
+    pp.create_switch(bus_bus, int(b[0]), int(b[1]), et="b", closed=True)
+    with pytest.raises(FeederValidationError, match=r"switch 0: closed bus-bus switches are not supported"):
+        from_pandapower(bus_bus)
+    open_bus_bus = copy.deepcopy(net)
+    pp.create_switch(open_bus_bus, int(b[0]), int(b[1]), et="b", closed=False)
+    assert np.array_equal(from_pandapower(open_bus_bus).line, plain.line)

@@ -119,13 +119,82 @@ def test_non_monotonic_and_duplicated_time(tmp_path):
 
 def test_wrong_resolution(tmp_path):
     load, pv, price = _frames()
-    load = load.iloc[::5].reset_index(drop=True)  # 5-minute data
+    load = load.iloc[::7].reset_index(drop=True)  # 7-minute data
     price = pd.DataFrame({"timestamp": _ts(DAY0, 96, 30), "price_eur_per_mwh": np.ones(96)})
     with pytest.raises(DataValidationError) as ei:
         read_user_year(*_write(tmp_path, load, pv, price))
     got = _issues(ei)
-    assert any(f.endswith("load.csv") and "wrong resolution" in p and "5 min" in p for f, _, p in got)
+    assert any(f.endswith("load.csv") and "wrong resolution" in p and "7 min" in p for f, _, p in got)
     assert any(f.endswith("price.csv") and "wrong resolution" in p for f, _, p in got)
+
+
+def _coarse(frame: pd.DataFrame, step_min: int) -> pd.DataFrame:
+    """Interval means of a minute frame at ``step_min`` minutes, stamped at each interval's start."""
+    values = frame.drop(columns="timestamp").to_numpy()
+    means = values.reshape(-1, step_min, values.shape[1]).mean(axis=1)
+    out = pd.DataFrame(means, columns=[c for c in frame.columns if c != "timestamp"])
+    out.insert(0, "timestamp", list(frame["timestamp"].iloc[::step_min]))
+    return out
+
+
+@pytest.mark.parametrize(("step_min", "model"), [(15, "wvm"), (15, "point_sensor"), (60, "interpolated")])
+def test_coarse_load_and_pv_become_minutes_keeping_every_interval_mean(tmp_path, step_min, model):
+    load, pv, price = _frames()
+    load15, pv15 = _coarse(load, step_min), _coarse(pv, step_min)
+    ry = _read_user_year(
+        *_write(tmp_path, load15, pv15, price),
+        households_per_bus=[3, 40],
+        pv_minute_model=model,
+        site_positions_m=[np.array([[0.0, 0.0]]), np.array([[200.0, 0.0]])],
+    )
+    assert ry.n_minutes == N_DAYS * 1440 and ry.bus_households == (3, 40)
+    got = ry.p_load_kw.reshape(-1, step_min, 2).mean(axis=1)
+    np.testing.assert_allclose(got, load15[["bus_1_p_kw", "bus_2_p_kw"]].to_numpy(), rtol=1e-9)
+    assert np.all(ry.p_load_kw >= 0.0)
+    # the minute noise of 3 households is larger than that of 40 (relative to the bus mean)
+    rel = ry.p_load_kw / np.repeat(got, step_min, axis=0) - 1.0
+    assert rel[:, 0].std() > rel[:, 1].std() > 0.0
+    pv_bus = ry.pv_bus_p_kw_per_kwp
+    np.testing.assert_allclose(
+        pv_bus.reshape(-1, step_min, 2).mean(axis=1),
+        np.repeat(pv15[["pv_p_kw_per_kwp"]].to_numpy(), 2, axis=1),
+        rtol=1e-9,
+        atol=1e-12,
+    )
+    assert pv_bus.min() >= 0.0 and pv_bus.max() <= 1.0
+    assert ry.params["load_resolution_min"] == step_min and ry.params["pv_resolution_min"] == step_min
+    if model != "interpolated":  # minute variability where the interval is not clear
+        assert (
+            np.abs(np.diff(pv_bus[:, 0])).max()
+            > np.abs(np.diff(np.repeat(pv15["pv_p_kw_per_kwp"], step_min))).max() / step_min
+        )
+
+
+def test_columns_without_their_unit_are_refused_with_the_expected_name(tmp_path):
+    load, pv, price = _frames()
+    load = load.rename(columns={"bus_2_p_kw": "bus_2_p_w"})
+    pv = pv.rename(columns={"pv_p_kw_per_kwp": "pv_p"})
+    with pytest.raises(DataValidationError) as ei:
+        read_user_year(*_write(tmp_path, load, pv, price))
+    got = _issues(ei)
+    assert any(f.endswith("load.csv") and c == "bus_2_p_w" and "bus_<n>_p_kw" in p for f, c, p in got)
+    assert any(f.endswith("pv.csv") and c == "pv_p" and "pv_p_kw_per_kwp" in p for f, c, p in got)
+
+
+def test_a_study_that_needs_a_year_refuses_shorter_files(tmp_path):
+    load, pv, price = _frames()
+    with pytest.raises(DataValidationError) as ei:
+        read_user_year(*_write(tmp_path, load, pv, price), min_days=365)
+    got = _issues(ei)
+    assert {f.rsplit("/", 1)[-1] for f, _, _ in got} == {"load.csv", "pv.csv", "price.csv"}
+    assert all("covers 2.0 days (2015-06-01 to 2015-06-02)" in p and "365" in p for _, _, p in got)
+
+
+def test_per_bus_households_must_match_the_bus_columns(tmp_path):
+    load, pv, price = _frames()
+    with pytest.raises(DataValidationError) as ei:
+        read_user_year(*_write(tmp_path, load, pv, price), households_per_bus=[1, 2, 3])
+    assert any("2 bus columns" in p and "3 load buses" in p for _, _, p in _issues(ei))
 
 
 def test_naive_timestamps(tmp_path):

@@ -38,3 +38,11 @@ def test_a_feeder_head_without_any_violation_gets_the_lowest_power_seen():
         bad.p_min_kw
         == backflow_limit_from_samples(np.array([-80.0, -60.5, 5.0]), np.array([0.035, 0.031, 0.0])).p_min_kw
     )
+
+
+def test_a_feeder_head_that_never_exported_gets_a_zero_limit():
+    """A feeder with loads only: the lowest power seen is an import; its limit is 0 kW, not that import."""
+    from plant_sim.studies.backflow_limit import _head_limit
+
+    only_load = _head_limit(np.array([1.2, 4.0, 9.5]), np.array([0.0, 0.001, 0.002]), 0.03, 0.0)
+    assert only_load.p_min_kw == 0.0 and only_load.p_transformer_min_kw == 1.2

@@ -1,0 +1,171 @@
+"""The year a study runs on a feeder: the embedded year mapped onto it, or the user's own files.
+
+:class:`UserFiles` names a user's load, PV, price and hot-water files and carries their SHA-256
+digests, so a study's cache key changes when a file's content does; :func:`year_on_feeder` builds the
+:class:`~plant_sim.inputs.year.ReferenceYear` of either source for a feeder.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from plant_sim.errors import DataIssue, DataValidationError
+from plant_sim.inputs.year import ReferenceYear
+
+if TYPE_CHECKING:
+    from plant_sim.grid.feeder import Feeder
+
+#: Days a hosting-capacity study's own files must span (first to last interval) [-].
+YEAR_DAYS = 365
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with Path(path).open("rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class UserFiles:
+    """A user's own time series (formats in ``docs/data.md``), with the digest of each file.
+
+    Attributes
+    ----------
+    load, pv, prices : absolute paths of the load, PV and price files (CSV or Parquet).
+    hot_water : absolute path of the daily hot-water shape, or ``None`` (the embedded shape).
+    sha256 : hex digests of the files, in the order load, pv, prices, hot_water (if given).
+    """
+
+    load: str
+    pv: str
+    prices: str
+    hot_water: str | None = None
+    sha256: tuple[str, ...] = ()
+
+    @classmethod
+    def of(
+        cls,
+        load: str | Path,
+        pv: str | Path,
+        prices: str | Path,
+        hot_water: str | Path | None = None,
+    ) -> UserFiles:
+        """The files at these paths, digested now.
+
+        Raises
+        ------
+        DataValidationError
+            A file that does not exist, naming its option.
+        """
+        named = {"load": load, "pv": pv, "prices": prices, "hot_water": hot_water}
+        issues = [
+            DataIssue(str(p), "", f"no such file (--{k.replace('_', '-')})")
+            for k, p in named.items()
+            if p is not None and not Path(p).is_file()
+        ]
+        if issues:
+            raise DataValidationError(issues)
+        paths = [str(Path(p).resolve()) for p in (load, pv, prices)]
+        hw = str(Path(hot_water).resolve()) if hot_water is not None else None
+        digests = tuple(file_sha256(p) for p in [*paths, *([hw] if hw else [])])
+        return cls(paths[0], paths[1], paths[2], hw, digests)
+
+    def to_text(self) -> str:
+        """Compact JSON (a task field: the cache key covers the digests)."""
+        return json.dumps(
+            {
+                "load": self.load,
+                "pv": self.pv,
+                "prices": self.prices,
+                "hot_water": self.hot_water,
+                "sha256": list(self.sha256),
+            },
+            sort_keys=True,
+            separators=(",", ":"),
+        )
+
+    @classmethod
+    def from_text(cls, text: str) -> UserFiles:
+        """Inverse of :meth:`to_text`."""
+        d = json.loads(text)
+        return cls(d["load"], d["pv"], d["prices"], d.get("hot_water"), tuple(d.get("sha256", ())))
+
+    @classmethod
+    def from_description(cls, d: dict) -> UserFiles:
+        """Inverse of :meth:`describe` (a results file's ``settings.user_files``)."""
+        keys = [k for k in ("load", "pv", "prices", "hot_water") if k in d]
+        return cls(
+            d["load"]["path"],
+            d["pv"]["path"],
+            d["prices"]["path"],
+            d["hot_water"]["path"] if "hot_water" in d else None,
+            tuple(d[k]["sha256"] for k in keys),
+        )
+
+    def describe(self) -> dict[str, dict[str, str]]:
+        """What was read, for a report: the file names and their digests."""
+        names = {"load": self.load, "pv": self.pv, "prices": self.prices}
+        if self.hot_water:
+            names["hot_water"] = self.hot_water
+        return {k: {"path": v, "sha256": d} for (k, v), d in zip(names.items(), self.sha256, strict=False)}
+
+
+def year_on_feeder(
+    feeder: Feeder | None,
+    *,
+    seed: int = 0,
+    pv_minute_model: str = "wvm",
+    files: UserFiles | None = None,
+    min_days: int = 1,
+) -> ReferenceYear:
+    """The year a study of ``feeder`` runs on.
+
+    Parameters
+    ----------
+    feeder : the feeder simulated; ``None``: the reference feeder (with the embedded year unchanged).
+    seed : seed of the minute disaggregation [-].
+    pv_minute_model : how PV becomes per-bus minutes (``docs/data.md``).
+    files : the user's own files; ``None``: the embedded year, mapped onto the feeder's households
+        (:func:`plant_sim.inputs.reference_data.load_reference_year`).
+    min_days : days the user's files must span (:data:`YEAR_DAYS` for a hosting-capacity study) [-].
+
+    Raises
+    ------
+    plant_sim.errors.DataValidationError
+        A user file's problems, each naming the file and column.
+    """
+    from plant_sim.grid.feeder_geometry import rooftop_positions_m
+    from plant_sim.inputs.reference_data import load_reference_year, load_user_year
+
+    if files is None:
+        if feeder is None:
+            return load_reference_year(seed=seed, pv_minute_model=pv_minute_model)
+        return load_reference_year(
+            seed=seed,
+            pv_minute_model=pv_minute_model,
+            site_positions_m=rooftop_positions_m(feeder),
+            households_per_bus=feeder.households,
+        )
+    if feeder is None:
+        from plant_sim.grid.feeder_io import load_reference_feeder
+
+        feeder = load_reference_feeder()
+    hh = [int(h) for h in feeder.households]
+    return load_user_year(
+        files.load,
+        files.pv,
+        files.prices,
+        files.hot_water,
+        households_per_bus=hh[0] if len(set(hh)) == 1 else hh,
+        pv_minute_model=pv_minute_model,
+        site_positions_m=rooftop_positions_m(feeder),
+        seed=seed,
+        min_days=min_days,
+    )
