@@ -36,7 +36,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -338,11 +338,12 @@ def read_user_year(
     first = min(int(t.min()) for t in (t_load, t_pv, t_pr)) // MINUTES_PER_DAY
     last = max(int(t.max()) for t in (t_load, t_pv, t_pr)) // MINUTES_PER_DAY
     n_days = last - first + 1
-    _check_coverage(
+    spans = _spans(
         {load_path: t_load, pv_path: t_pv, price_path: t_pr},
         {load_path: res_load, pv_path: res_pv, price_path: 60},
-        min_days,
     )
+    if min_days > 1:
+        check_coverage(spans, min_days)
     p_load = _on_days(t_load, np.column_stack([v_load[c] for c in p_cols]), res_load, first, n_days)
     series = {"p_load_kw": (p_load, res_load)}
     if q_cols:
@@ -462,6 +463,7 @@ def read_user_year(
             "bus_columns": p_cols,
             "load_resolution_min": res_load,
             "pv_resolution_min": res_pv,
+            "file_spans": spans,
             "pv_minute_model": pv_minute_model,
             "cloud_speed_m_per_s": cloud,
             "seed": int(seed),
@@ -473,32 +475,36 @@ def read_user_year(
     )
 
 
-def _check_coverage(times: dict, resolutions: dict, min_days: int) -> None:
-    """Refuse files that span fewer than ``min_days`` days (first to last interval, in local standard time).
+def _spans(times: dict, resolutions: dict) -> list[tuple[str, float, str, str]]:
+    """Per file: its path, the days it spans (first to last interval) and its first and last date."""
+    out = []
+    for path, t in times.items():
+        t0 = int(t.min())
+        t1 = int(t.max()) + int(resolutions[path])
+        d0 = str(np.datetime64(t0, "m").astype("datetime64[D]"))
+        d1 = str(np.datetime64(t1 - 1, "m").astype("datetime64[D]"))
+        out.append((str(path), (t1 - t0) / MINUTES_PER_DAY, d0, d1))
+    return out
+
+
+def check_coverage(spans: Sequence[Sequence[Any]], min_days: int) -> None:
+    """Refuse files that span fewer than ``min_days`` days (``spans`` as a year's ``params["file_spans"]``).
 
     Raises
     ------
     DataValidationError
         One issue per file too short, with its first and last day.
     """
-    if min_days <= 1:
-        return
-    issues = []
-    for path, t in times.items():
-        t0 = int(t.min())
-        t1 = int(t.max()) + int(resolutions[path])
-        span_days = (t1 - t0) / MINUTES_PER_DAY
-        if span_days < min_days:
-            d0 = np.datetime64(t0, "m").astype("datetime64[D]")
-            d1 = np.datetime64(t1 - 1, "m").astype("datetime64[D]")
-            issues.append(
-                DataIssue(
-                    str(path),
-                    TIME_COLUMN,
-                    f"covers {span_days:.1f} days ({d0} to {d1}); a hosting-capacity study needs a whole "
-                    f"year ({min_days} days)",
-                )
-            )
+    issues = [
+        DataIssue(
+            str(path),
+            TIME_COLUMN,
+            f"covers {float(days):.1f} days ({d0} to {d1}); a hosting-capacity study needs a whole "
+            f"year ({min_days} days)",
+        )
+        for path, days, d0, d1 in spans
+        if float(days) < min_days
+    ]
     if issues:
         raise DataValidationError(issues)
 

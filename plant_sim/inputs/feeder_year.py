@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -142,7 +143,7 @@ def year_on_feeder(
         A user file's problems, each naming the file and column.
     """
     from plant_sim.grid.feeder_geometry import rooftop_positions_m
-    from plant_sim.inputs.reference_data import load_reference_year, load_user_year
+    from plant_sim.inputs.reference_data import load_reference_year
 
     if files is None:
         if feeder is None:
@@ -157,15 +158,36 @@ def year_on_feeder(
         from plant_sim.grid.feeder_io import load_reference_feeder
 
         feeder = load_reference_feeder()
-    hh = [int(h) for h in feeder.households]
+    from plant_sim.inputs.reference_data import site_key
+
+    hh = tuple(int(h) for h in feeder.households)
+    year = _user_year(files, hh, site_key(rooftop_positions_m(feeder)), int(seed), pv_minute_model)
+    if min_days > 1:
+        from plant_sim.inputs.data_io import check_coverage
+
+        check_coverage(year.params["file_spans"], min_days)
+    return year
+
+
+@lru_cache(maxsize=2)  # a user year of a few hundred buses is a few GB; a study asks for it several times
+def _user_year(
+    files: UserFiles,
+    households: tuple[int, ...],
+    sites: tuple[tuple[tuple[float, float], ...], ...],
+    seed: int,
+    pv_minute_model: str,
+) -> ReferenceYear:
+    import numpy as np
+
+    from plant_sim.inputs.reference_data import load_user_year
+
     return load_user_year(
         files.load,
         files.pv,
         files.prices,
         files.hot_water,
-        households_per_bus=hh[0] if len(set(hh)) == 1 else hh,
+        households_per_bus=households[0] if len(set(households)) == 1 else list(households),
         pv_minute_model=pv_minute_model,
-        site_positions_m=rooftop_positions_m(feeder),
+        site_positions_m=[np.asarray(b, dtype=float) for b in sites],
         seed=seed,
-        min_days=min_days,
     )

@@ -71,6 +71,7 @@ def _report(r: dict[str, Any], figs: dict[str, Path]) -> str:
         "(derived: the lowest transformer power of a minute over 3 %, heaters on the no-DR schedule)",
         f"- per feeder head (controller mode `feeder_heads`): {heads}",
         f"- transformer import limit `p_max_kw`: {lim['p_max_kw']:.0f} kW",
+        *_backflow_lines(r),
         f"- registration for the service (best mode `{r['best_controller_mode']}` at its DR hosting "
         f"capacity): [`{r['registration_file']}`]({r['registration_file']}), the body of `POST /v1/feeders`",
         "",
@@ -91,3 +92,24 @@ def _report(r: dict[str, Any], figs: dict[str, Path]) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _backflow_lines(r: dict) -> list[str]:
+    """The PV at each mode's DR capacity and its largest export without heaters, against the rating."""
+    tb = r.get("transformer_backflow") or {}
+    sn = tb.get("sn_kva")
+    rows = tb.get("controller_modes") or {}
+    if not rows:
+        return []
+    key = "largest_backflow_kw_at_dr_without_heaters"
+    parts = [f"{m}: {v['pv_kwp_at_dr']:,.0f} kWp, export up to {v[key]:,.0f} kW" for m, v in rows.items()]
+    over = [m for m, v in rows.items() if sn and v[key] > sn]
+    note = (
+        f" The export exceeds the {sn:,.0f} kVA rating in {', '.join(over)}: the 3 % rise and the "
+        "curtailment limit are the criteria, not the transformer's loading (docs/hosting_capacity.md)."
+        if over
+        else ""
+    )
+    rating = f" (transformer {sn:,.0f} kVA)" if sn else ""
+    head = f"- PV at each mode's DR capacity and its largest export without heaters{rating}"
+    return [f"{head}: {'; '.join(parts)}.{note}"]

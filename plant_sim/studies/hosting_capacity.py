@@ -110,6 +110,18 @@ def registration(
     return json.loads(cfg.model_dump_json())
 
 
+def largest_backflow_kw(year: Any, feeder: Feeder, kwp_per_household: float) -> float:
+    """The largest export of the feeder's buses over ``year`` at ``kwp_per_household`` of PV, heaters off
+    and losses left out: sum over buses of PV minus passive load at its highest [kW] (0 if it never exports).
+
+    An upper bound of what the transformer carries backwards at that penetration without DR (heaters only
+    add load), set against its rating by the report.
+    """
+    kwp_bus = feeder.pv_kwp_per_bus(kwp_per_household)
+    export = np.asarray(year.pv_bus_p_kw_per_kwp) @ kwp_bus - np.asarray(year.p_load_kw).sum(axis=1)
+    return max(0.0, float(export.max()))
+
+
 def hosting_capacity_results(
     table1: dict[str, Any], feeder: Feeder, year: Any, client_factory: ClientFactory
 ) -> dict[str, Any]:
@@ -145,6 +157,14 @@ def hosting_capacity_results(
     kwp_hh = [kwp_per_household_at_penetration(p / 100.0, cf, cons) for p in pens]
     rise = rise_by_bus(feeder, kwp_hh)
     nodal = nodal_hosting_capacity_kwp(feeder)
+    backflow = {}
+    for mode, e in modes.items():
+        kwp = kwp_per_household_at_penetration(float(e["hosting_capacity_pct"]["dr"]) / 100.0, cf, cons)
+        backflow[mode] = {
+            "pv_kwp_at_dr": float(kwp * feeder.households.sum()),
+            "largest_backflow_kw_at_dr_without_heaters": largest_backflow_kw(year, feeder, kwp),
+        }
+    tr = feeder.meta.get("transformer") or {}
     gaps = year.gap_report
     inputs = {
         "feeder": feeder.name,
@@ -171,5 +191,6 @@ def hosting_capacity_results(
             "rise_pu": rise.tolist(),
         },
         "inputs": inputs,
+        "transformer_backflow": {"sn_kva": tr.get("sn_kva"), "controller_modes": backflow},
         "registration": registration(year, feeder, best, p_dr, mode_limits, client_factory),
     }

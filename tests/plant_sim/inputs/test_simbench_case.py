@@ -140,4 +140,10 @@ def test_hosting_capacity_of_a_simbench_grid_end_to_end(tmp_path):
     assert set(r["inputs"]["user_files"]) == {"load", "pv", "prices"}
     assert r["limits"]["p_max_kw"] == pytest.approx(160.0)
     assert all(v <= 0.0 for v in r["limits"]["p_min_head_kw"].values())
-    assert "Table I per controller mode" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "Table I per controller mode" in report
+    # a strong rural net: the paper's mode's DR capacity exports far more than the 160 kVA transformer carries
+    tb = r["transformer_backflow"]
+    assert tb["sn_kva"] == pytest.approx(160.0)
+    assert tb["controller_modes"]["transformer"]["largest_backflow_kw_at_dr_without_heaters"] > 160.0
+    assert "exceeds the 160 kVA rating in transformer" in report

@@ -125,3 +125,24 @@ def test_a_bad_import_limit_exits_2_naming_it(landnetz_json, tmp_path):
     )
     assert res.exit_code == 2 and "p_max_kw must be > 0" in res.output
     assert not (tmp_path / "results.json").exists()
+
+
+def test_the_largest_backflow_bounds_the_transformer_power_of_the_power_flow():
+    """Without heaters the transformer carries at most the buses' export (losses only reduce it), and the
+    two agree to the losses in the minute of the largest export."""
+    from plant_sim.inputs.feeder_year import year_on_feeder
+    from plant_sim.inputs.reference_data import select_days
+    from plant_sim.studies.hosting_capacity import largest_backflow_kw
+
+    feeder = from_pandapower(pn.create_kerber_landnetz_kabel_1())
+    year = year_on_feeder(feeder, pv_minute_model="interpolated")
+    d0 = int(np.flatnonzero(year.dates == np.datetime64("2015-06-20"))[0])
+    days = select_days(year, d0, 2)
+    kwp_hh = 6.0
+    export = largest_backflow_kw(days, feeder, kwp_hh)
+    kwp_bus = feeder.pv_kwp_per_bus(kwp_hh)
+    p = days.p_load_kw - days.pv_bus_p_kw_per_kwp * kwp_bus[None, :]
+    res = PowerFlowEngine(feeder).run(p, days.q_load_kvar - days.pv_bus_q_kvar_per_kwp * kwp_bus[None, :])
+    assert export > 0.0
+    assert -res.p_slack_kw.min() <= export + 1e-9
+    assert -res.p_slack_kw.min() == pytest.approx(export, rel=0.05)
