@@ -745,6 +745,20 @@ def hosting_capacity_cmd(
         float | None,
         typer.Option(help="Transformer import limit [kW] (default: the net's transformer rating, else 220)."),
     ] = None,
+    ewh_groups: Annotated[
+        int | None, typer.Option(help="EWH groups (default: one per heater, individual control).")
+    ] = None,
+    pv_groups: Annotated[
+        int | None, typer.Option(help="PV groups (default: one per PV bus, individual control).")
+    ] = None,
+    c_sw: Annotated[float, typer.Option(help="Switching penalty per group action [EUR].")] = 0.0,
+    ewh_kw: Annotated[
+        float | None, typer.Option(help="Rated power of each heater [kW] (default: 4.5, the reference's).")
+    ] = None,
+    ewh_storage_h: Annotated[
+        float | None,
+        typer.Option(help="Each tank in hours of its heater's average demand [h] (default: 24)."),
+    ] = None,
 ) -> None:
     """Hosting capacity of a feeder with and without DR under each controller mode, the limits to
     configure and the service registration (docs/hosting_capacity.md)."""
@@ -787,6 +801,7 @@ def hosting_capacity_cmd(
             feeder_file=str(path),
             user_files=files,
             table1_only=True,
+            closed_loop=_closed_loop_fields(ewh_groups, pv_groups, c_sw, ewh_kw, ewh_storage_h),
         )
         year = year_on_feeder(
             feeder,
@@ -809,6 +824,35 @@ def hosting_capacity_cmd(
     typer.echo(
         f"report: {paths['report']}\nresults: {paths['results']}\nregistration: {paths['registration']}"
     )
+
+
+def _closed_loop_fields(
+    ewh_groups: int | None,
+    pv_groups: int | None,
+    c_sw: float,
+    ewh_kw: float | None,
+    ewh_storage_h: float | None,
+) -> tuple[tuple[str, Any], ...]:
+    """The closed-loop options of ``hosting-capacity`` as :attr:`Settings.closed_loop` pairs (defaults left
+    out); ``typer.Exit`` naming the option if one is out of range."""
+    import math
+
+    given = {
+        "--ewh-groups": (ewh_groups, "n_ewh_groups", lambda v: v >= 1),
+        "--pv-groups": (pv_groups, "n_pv_groups", lambda v: v >= 1),
+        "--c-sw": (c_sw or None, "c_sw_eur", lambda v: math.isfinite(v) and v >= 0),
+        "--ewh-kw": (ewh_kw, "ewh_p_rated_kw", lambda v: math.isfinite(v) and v > 0),
+        "--ewh-storage-h": (ewh_storage_h, "ewh_storage_h", lambda v: math.isfinite(v) and v > 0),
+    }
+    out = []
+    for option, (value, field, ok) in given.items():
+        if value is None:
+            continue
+        if not ok(value):
+            bound = ">= 1" if "groups" in option else ">= 0" if option == "--c-sw" else "> 0"
+            raise _fail(f"{option}: must be {bound}, got {value}")
+        out.append((field, value))
+    return tuple(out)
 
 
 def register(app: typer.Typer) -> None:

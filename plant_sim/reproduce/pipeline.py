@@ -70,6 +70,10 @@ DEADLINE_S = 300.0
 MIP_MAX_NODES = 300
 
 
+#: Scenario fields a study may set for all its closed-loop tasks (:attr:`Settings.closed_loop`).
+CLOSED_LOOP_FIELDS = ("n_ewh_groups", "n_pv_groups", "c_sw_eur", "ewh_p_rated_kw", "ewh_storage_h")
+
+
 @dataclass(frozen=True)
 class Settings:
     """Inputs of a reproduction besides the variant.
@@ -112,6 +116,9 @@ class Settings:
     user_files : the user's own load, PV, price (and hot-water) files
         (:class:`plant_sim.inputs.feeder_year.UserFiles`, formats in ``docs/data.md``), which must span a
         year; ``None``: the embedded year.
+    closed_loop : scenario fields every closed-loop task of the study takes, as ``(name, value)`` pairs
+        among :data:`CLOSED_LOOP_FIELDS` (groups, the switching penalty, the heaters' size); ``()``: the
+        defaults (individual control, no penalty, the reference heaters).
     table1_only : run only Table I (DACHCZ, load correlation, the DR searches per controller mode, their
         runs at 70 % and above the DR capacity): ``pvdr hosting-capacity``'s study. The losses, grouping,
         switching penalty and Table II are left out.
@@ -134,6 +141,7 @@ class Settings:
     feeder_file: str | None = None
     user_files: UserFiles | None = None
     table1_only: bool = False
+    closed_loop: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         problems = []
@@ -158,6 +166,9 @@ class Settings:
         bad = [m for m in self.controller_modes or () if m not in CONTROLLER_MODES]
         if bad:
             problems.append(f"controller_modes must be among {list(CONTROLLER_MODES)}, got {bad}")
+        bad_fields = sorted(k for k, _ in self.closed_loop if k not in CLOSED_LOOP_FIELDS)
+        if bad_fields:
+            problems.append(f"closed_loop fields must be among {list(CLOSED_LOOP_FIELDS)}, got {bad_fields}")
         if problems:
             raise ValueError("; ".join(problems))
 
@@ -647,6 +658,7 @@ def reproduce(
             base["feeder"] = feeder_text
         if data_text:
             base["data"] = data_text
+        base.update(dict(st.closed_loop))
         if cfg.ewh_demand_kwh_per_household_day is not None:
             base["ewh_demand_kwh_per_household_day"] = cfg.ewh_demand_kwh_per_household_day
         cons = year.passive_kwh_per_household_year + 365.0 * cfg.demand_kwh_per_household_day()
@@ -884,6 +896,7 @@ def reproduce(
         "search_days_simulated": int(sum(n_ for _, n_ in v.search_blocks)),
         "backflow_days_simulated": int(sum(n_ for _, n_ in v.backflow_blocks)),
         "user_files": st.user_files.describe() if st.user_files is not None else None,
+        "closed_loop": dict(st.closed_loop),
     }
     data_common = {
         "kept_days": int(year.n_days),

@@ -21,7 +21,8 @@ the same no-DR schedule (:func:`plant_sim.studies.backflow_limit.derive_backflow
 docs/decisions.md #5).
 
 Scenario fields besides :class:`~plant_sim.loop.closed_loop.Scenario`'s: ``ewh_demand_kwh_per_household_day``
-(the heaters' daily hot-water energy, and with it their tanks), for ``backflow_limit``
+(the heaters' daily hot-water energy, and with it their tanks), ``ewh_p_rated_kw`` and ``ewh_storage_h``
+(each heater's power and its tank in hours of its average demand), for ``backflow_limit``
 ``p_min_quantile``, and ``solver_mip_max_nodes``, the solver's work limit: a setting of the controller
 service, so a task with it opens its client factory with service settings (as
 :func:`api.inprocess.direct_client` takes them): the work limit, and the task's ``deadline_s`` as the
@@ -111,16 +112,24 @@ def _task_year(task: Task):
     return _year(task.data_seed, task.pv_minute_model, task.feeder, task.data)
 
 
+#: Task scenario fields that size the heaters, and the EwhParams field each sets.
+_EWH_FIELDS = {
+    "ewh_demand_kwh_per_household_day": "demand_kwh_per_household_day",
+    "ewh_p_rated_kw": "p_rated_kw",
+    "ewh_storage_h": "storage_h",
+}
+
+
 def _ewh_params(params: dict[str, Any]):
     from plant_sim.devices.ewh import EwhParams
 
-    demand = params.get("ewh_demand_kwh_per_household_day")
-    return EwhParams() if demand is None else EwhParams(demand_kwh_per_household_day=float(demand))
+    kw: dict[str, Any] = {field: float(params[k]) for k, field in _EWH_FIELDS.items() if k in params}
+    return EwhParams(**kw)
 
 
 def _scenario_kwargs(params: dict[str, Any]) -> dict[str, Any]:
     """Task scenario fields -> :class:`~plant_sim.loop.closed_loop.Scenario` keyword arguments."""
-    drop = ("ewh_demand_kwh_per_household_day", "p_min_quantile", *_SERVICE_FIELDS)
+    drop = (*_EWH_FIELDS, "p_min_quantile", *_SERVICE_FIELDS)
     out = {k: v for k, v in params.items() if k not in drop}
     out["ewh"] = _ewh_params(params)
     return out
@@ -267,7 +276,7 @@ SCHEDULE_PV_MINUTE_MODEL = "interpolated"
 def _schedule_task(task: Task) -> Task:
     """The no-DR schedule task of a load-correlation or backflow-limit task (PV and limits ignored)."""
     params = task.params
-    base: dict[str, Any] = {k: params[k] for k in ("seed", "ewh_demand_kwh_per_household_day") if k in params}
+    base: dict[str, Any] = {k: params[k] for k in ("seed", *_EWH_FIELDS) if k in params}
     base.update(mode="no_dr", guard=False)
     return Task(
         "loop",
@@ -276,6 +285,7 @@ def _schedule_task(task: Task) -> Task:
         task.data_seed,
         SCHEDULE_PV_MINUTE_MODEL,
         task.feeder,
+        task.data,
     )
 
 

@@ -49,6 +49,8 @@ SCENARIO_FIELDS = (
     "seed",
     "guard",
     "ewh_demand_kwh_per_household_day",
+    "ewh_p_rated_kw",
+    "ewh_storage_h",
     "p_min_quantile",
     "deadline_s",
     "solver_mip_max_nodes",

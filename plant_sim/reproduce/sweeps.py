@@ -84,6 +84,8 @@ _BACKFLOW_FIELDS = (
     "data_seed",
     "seed",
     "ewh_demand_kwh_per_household_day",
+    "ewh_p_rated_kw",
+    "ewh_storage_h",
     "feeder",
     "data",
 )

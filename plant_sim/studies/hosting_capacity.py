@@ -90,11 +90,19 @@ def registration(
     penetration: float,
     limits: dict[str, Any],
     client_factory: ClientFactory,
+    closed_loop: dict[str, Any] | None = None,
 ) -> dict:
     """The service's registration body (``FeederCreate``, JSON) for ``feeder`` in controller ``mode`` at
-    ``penetration`` [-] with the study's ``limits`` (``p_min_kw``, ``p_max_kw``, ``p_min_head_kw``); the
-    closed loop that builds it is opened on a controller of ``client_factory`` but asks it nothing."""
+    ``penetration`` [-] with the study's ``limits`` (``p_min_kw``, ``p_max_kw``, ``p_min_head_kw``) and its
+    ``closed_loop`` settings (groups, heater size: :data:`plant_sim.reproduce.pipeline.CLOSED_LOOP_FIELDS`);
+    the closed loop that builds it is opened on a controller of ``client_factory`` but asks it nothing."""
+    from plant_sim.devices.ewh import EwhParams
     from plant_sim.loop.closed_loop import ClosedLoop, Scenario
+
+    cl = dict(closed_loop or {})
+    sizes = (("ewh_p_rated_kw", "p_rated_kw"), ("ewh_storage_h", "storage_h"))
+    kw: dict[str, Any] = {f: float(cl[k]) for k, f in sizes if k in cl}
+    ewh = EwhParams(**kw)
 
     sc = Scenario(
         mode="mpc",
@@ -104,6 +112,8 @@ def registration(
         controller_mode=mode,
         p_min_head_kw=tuple(limits.get("p_min_head_kw") or ()),
         feeder_id=feeder_id_of(feeder.name),
+        ewh=ewh,
+        **{k: cl[k] for k in ("n_ewh_groups", "n_pv_groups", "c_sw_eur") if k in cl},
     )
     with client_factory() as client:
         cfg = ClosedLoop(year, feeder, sc, client).feeder_config()
@@ -192,5 +202,7 @@ def hosting_capacity_results(
         },
         "inputs": inputs,
         "transformer_backflow": {"sn_kva": tr.get("sn_kva"), "controller_modes": backflow},
-        "registration": registration(year, feeder, best, p_dr, mode_limits, client_factory),
+        "registration": registration(
+            year, feeder, best, p_dr, mode_limits, client_factory, table1["settings"].get("closed_loop")
+        ),
     }

@@ -797,3 +797,19 @@ def test_a_task_with_feeder_head_limits_is_found_in_the_cache(tmp_path):
     cache = ResultCache(tmp_path, "v1")
     cache.put(task, {"x": 1.0})
     assert cache.get(task) == {"x": 1.0}  # the stored JSON lists compare equal to the task's tuples
+
+
+def test_the_no_dr_schedule_of_a_task_runs_on_the_tasks_own_data():
+    """The schedule a load-correlation or backflow-limit task derives keeps the task's feeder, user files and
+    heater size: without them it would run on the embedded year and the reference heaters."""
+    from plant_sim.reproduce.runner import _schedule_task
+    from plant_sim.reproduce.scenarios import make_task
+
+    task = make_task(
+        "load_correlation", ((0, 2),), feeder='{"f":1}', data='{"load":"x"}', penetration=0.5,
+        mode="no_dr", guard=False, ewh_p_rated_kw=3.0, ewh_storage_h=48.0,
+    )  # fmt: skip
+    sched = _schedule_task(task)
+    assert sched.feeder == task.feeder and sched.data == task.data
+    assert sched.params["ewh_p_rated_kw"] == 3.0 and sched.params["ewh_storage_h"] == 48.0
+    assert "penetration" not in sched.params

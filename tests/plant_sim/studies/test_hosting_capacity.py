@@ -146,3 +146,38 @@ def test_the_largest_backflow_bounds_the_transformer_power_of_the_power_flow():
     assert export > 0.0
     assert -res.p_slack_kw.min() <= export + 1e-9
     assert -res.p_slack_kw.min() == pytest.approx(export, rel=0.05)
+
+
+def test_the_registration_carries_the_groups_and_heater_size_of_the_study():
+    from api.inprocess import direct_client
+    from plant_sim.inputs.feeder_year import year_on_feeder
+    from plant_sim.studies.hosting_capacity import registration
+
+    feeder = from_pandapower(pn.create_kerber_landnetz_kabel_1())
+    year = year_on_feeder(feeder, pv_minute_model="interpolated")
+    limits = {"p_min_kw": -80.0, "p_max_kw": 100.0}
+    body = registration(
+        year, feeder, "transformer", 1.0, limits, direct_client,
+        {"n_ewh_groups": 2, "c_sw_eur": 0.1, "ewh_p_rated_kw": 3.0, "ewh_storage_h": 48.0},
+    )  # fmt: skip
+    assert len(body["ewh_groups"]) == 2 and body["c_sw_eur"] == pytest.approx(0.1)
+    members = sum(len(g["members"]) for g in body["ewh_groups"])
+    assert members == int(feeder.has_ewh.sum())
+    assert {g["p_rated_kw"] for g in body["ewh_groups"]} == {
+        3.0 * len(g["members"]) for g in body["ewh_groups"]
+    }
+    # a one-household heater with 48 h of its 1.03 kWh a day
+    per_heater = [g["soc_max_kwh"] / len(g["members"]) for g in body["ewh_groups"]]
+    assert per_heater == pytest.approx([2.06, 2.06])
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [("--ewh-groups", "0", "--ewh-groups: must be >= 1"), ("--ewh-kw", "-1", "--ewh-kw: must be > 0"),
+     ("--c-sw", "-0.5", "--c-sw: must be >= 0")],
+)  # fmt: skip
+def test_bad_closed_loop_options_exit_2_naming_them(landnetz_json, tmp_path, option, value, message):
+    res = CliRunner().invoke(
+        app, ["hosting-capacity", "--feeder", str(landnetz_json), option, value, "--out", str(tmp_path)]
+    )
+    assert res.exit_code == 2 and message in res.output
