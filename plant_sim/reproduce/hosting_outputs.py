@@ -95,21 +95,33 @@ def _report(r: dict[str, Any], figs: dict[str, Path]) -> str:
 
 
 def _backflow_lines(r: dict) -> list[str]:
-    """The PV at each mode's DR capacity and its largest export without heaters, against the rating."""
+    """Each mode's PV at its DR capacity, the lowest transformer power of its DR run there and the largest
+    export without heaters, against the transformer's rating."""
     tb = r.get("transformer_backflow") or {}
     sn = tb.get("sn_kva")
     rows = tb.get("controller_modes") or {}
     if not rows:
         return []
-    key = "largest_backflow_kw_at_dr_without_heaters"
-    parts = [f"{m}: {v['pv_kwp_at_dr']:,.0f} kWp, export up to {v[key]:,.0f} kW" for m, v in rows.items()]
-    over = [m for m, v in rows.items() if sn and v[key] > sn]
+
+    def one(m: str, v: dict) -> str:
+        low = v.get("lowest_transformer_power_kw_at_dr")
+        seen = f"lowest transformer power in the DR run {low:,.0f} kW" if low is not None else "no DR run"
+        export = v["largest_backflow_kw_at_dr_without_heaters"]
+        return f"{m}: {v['pv_kwp_at_dr']:,.0f} kWp, {seen}, export up to {export:,.0f} kW without heaters"
+
+    over = [
+        m
+        for m, v in rows.items()
+        if sn
+        and v.get("lowest_transformer_power_kw_at_dr") is not None
+        and -v["lowest_transformer_power_kw_at_dr"] > sn
+    ]
     note = (
-        f" The export exceeds the {sn:,.0f} kVA rating in {', '.join(over)}: the 3 % rise and the "
+        f" The DR run exceeds the {sn:,.0f} kVA rating in reverse in {', '.join(over)}: the 3 % rise and the "
         "curtailment limit are the criteria, not the transformer's loading (docs/hosting_capacity.md)."
         if over
         else ""
     )
     rating = f" (transformer {sn:,.0f} kVA)" if sn else ""
-    head = f"- PV at each mode's DR capacity and its largest export without heaters{rating}"
-    return [f"{head}: {'; '.join(parts)}.{note}"]
+    head = f"- At each mode's DR capacity{rating}"
+    return [f"{head}: {'; '.join(one(m, v) for m, v in rows.items())}.{note}"]

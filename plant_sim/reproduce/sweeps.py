@@ -170,6 +170,7 @@ def dr_run_row(penetration: float, result: Result, curtailment_limit_pct: float)
         "energy_shed_kwh": float(result["energy_shed_kwh"]),
         "shed_pct_of_available": shed_pct_of_available(result),
         "pv_energy_kwh": float(result["pv_energy_kwh"]),
+        "min_transformer_power_kw": float(result.get("min_transformer_power_kw", float("nan"))),
         **guard_split(result),
         "days_with_violations": list(result.get("days_with_violations", [])),
         "top_shed_days": list(result.get("top_shed_days", [])),

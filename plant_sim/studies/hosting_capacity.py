@@ -132,6 +132,16 @@ def largest_backflow_kw(year: Any, feeder: Feeder, kwp_per_household: float) -> 
     return max(0.0, float(export.max()))
 
 
+def _lowest_transformer_power_at_dr(entry: dict[str, Any]) -> float | None:
+    """The lowest transformer power [kW] of a mode's DR run at its DR hosting capacity (closed loop with the
+    controller and the guard), ``None`` if the search has no run there (a capacity below its first point)."""
+    dr = float(entry["hosting_capacity_pct"]["dr"])
+    for row in entry.get("hosting_search", {}).get("runs", []):
+        if abs(float(row["penetration_pct"]) - dr) < 1e-6 and "min_transformer_power_kw" in row:
+            return float(row["min_transformer_power_kw"])
+    return None
+
+
 def hosting_capacity_results(
     table1: dict[str, Any], feeder: Feeder, year: Any, client_factory: ClientFactory
 ) -> dict[str, Any]:
@@ -173,6 +183,7 @@ def hosting_capacity_results(
         backflow[mode] = {
             "pv_kwp_at_dr": float(kwp * feeder.households.sum()),
             "largest_backflow_kw_at_dr_without_heaters": largest_backflow_kw(year, feeder, kwp),
+            "lowest_transformer_power_kw_at_dr": _lowest_transformer_power_at_dr(e),
         }
     tr = feeder.meta.get("transformer") or {}
     gaps = year.gap_report

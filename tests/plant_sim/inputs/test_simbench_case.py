@@ -145,5 +145,7 @@ def test_hosting_capacity_of_a_simbench_grid_end_to_end(tmp_path):
     # a strong rural net: the paper's mode's DR capacity exports far more than the 160 kVA transformer carries
     tb = r["transformer_backflow"]
     assert tb["sn_kva"] == pytest.approx(160.0)
-    assert tb["controller_modes"]["transformer"]["largest_backflow_kw_at_dr_without_heaters"] > 160.0
-    assert "exceeds the 160 kVA rating in transformer" in report
+    paper = tb["controller_modes"]["transformer"]
+    assert paper["lowest_transformer_power_kw_at_dr"] < -160.0
+    assert paper["largest_backflow_kw_at_dr_without_heaters"] >= -paper["lowest_transformer_power_kw_at_dr"]
+    assert "exceeds the 160 kVA rating in reverse in transformer" in report
