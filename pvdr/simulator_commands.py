@@ -803,13 +803,6 @@ def hosting_capacity_cmd(
             table1_only=True,
             closed_loop=_closed_loop_fields(ewh_groups, pv_groups, c_sw, ewh_kw, ewh_storage_h),
         )
-        year = year_on_feeder(
-            feeder,
-            seed=settings.data_seed,
-            pv_minute_model=pv_minute_model,
-            files=files,
-            min_days=YEAR_DAYS if files is not None else 1,
-        )
     except (PlantSimError, ValueError) as exc:
         raise _fail(str(exc)) from None
     with _task_progress(f"hosting capacity ({variant})") as (on_task, say):
@@ -818,6 +811,14 @@ def hosting_capacity_cmd(
                 out, variant, client_factory=direct_client, engine=engine, workers=workers,
                 cache_dir=cache, settings=settings, on_task=on_task, say=say,
             )  # fmt: skip
+            # the pipeline's year (kept in memory)
+            year = year_on_feeder(
+                feeder,
+                seed=settings.data_seed,
+                pv_minute_model=pv_minute_model,
+                files=files,
+                min_days=YEAR_DAYS if files is not None else 1,
+            )
             paths = write_hosting_outputs(hosting_capacity_results(table1, feeder, year, direct_client), out)
         except (PlantSimError, ValueError, OSError) as exc:
             raise _fail(str(exc)) from None

@@ -3,12 +3,20 @@
 :class:`UserFiles` names a user's load, PV, price and hot-water files and carries their SHA-256
 digests, so a study's cache key changes when a file's content does; :func:`year_on_feeder` builds the
 :class:`~plant_sim.inputs.year.ReferenceYear` of either source for a feeder.
+
+A year on another feeder takes tens of seconds to build (the per-bus minute PV above all). It is kept in
+memory per process and, where the environment variable :data:`YEAR_CACHE_ENV` names a directory, on disk
+there, so the worker processes of a study load the year the main process built instead of building it
+again (:func:`plant_sim.reproduce.run.run_pipeline` sets it to a temporary folder for the run).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
+import pickle
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -22,6 +30,8 @@ if TYPE_CHECKING:
 
 #: Days a hosting-capacity study's own files must span (first to last interval) [-].
 YEAR_DAYS = 365
+#: Environment variable naming a directory where built years are kept for the other processes of a study.
+YEAR_CACHE_ENV = "PVDR_YEAR_CACHE_DIR"
 
 
 def file_sha256(path: str | Path) -> str:
@@ -143,23 +153,17 @@ def year_on_feeder(
         A user file's problems, each naming the file and column.
     """
     from plant_sim.grid.feeder_geometry import rooftop_positions_m
-    from plant_sim.inputs.reference_data import load_reference_year
+    from plant_sim.inputs.reference_data import load_reference_year, site_key
 
     if files is None:
         if feeder is None:
             return load_reference_year(seed=seed, pv_minute_model=pv_minute_model)
-        return load_reference_year(
-            seed=seed,
-            pv_minute_model=pv_minute_model,
-            site_positions_m=rooftop_positions_m(feeder),
-            households_per_bus=feeder.households,
-        )
+        hh = tuple(int(h) for h in feeder.households)
+        return _mapped_year(int(seed), pv_minute_model, site_key(rooftop_positions_m(feeder)), hh)
     if feeder is None:
         from plant_sim.grid.feeder_io import load_reference_feeder
 
         feeder = load_reference_feeder()
-    from plant_sim.inputs.reference_data import site_key
-
     hh = tuple(int(h) for h in feeder.households)
     year = _user_year(files, hh, site_key(rooftop_positions_m(feeder)), int(seed), pv_minute_model)
     if min_days > 1:
@@ -169,25 +173,73 @@ def year_on_feeder(
     return year
 
 
-@lru_cache(maxsize=2)  # a user year of a few hundred buses is a few GB; a study asks for it several times
+Sites = tuple[tuple[tuple[float, float], ...], ...]
+
+
+@lru_cache(maxsize=2)  # a year of a few hundred buses is a few GB; a study asks for it several times
+def _mapped_year(seed: int, pv_minute_model: str, sites: Sites, households: tuple[int, ...]) -> ReferenceYear:
+    import numpy as np
+
+    from plant_sim.inputs.reference_data import load_reference_year
+
+    return _kept(
+        ("embedded", seed, pv_minute_model, sites, households),
+        lambda: load_reference_year(
+            seed=seed,
+            pv_minute_model=pv_minute_model,
+            site_positions_m=[np.asarray(b, dtype=float) for b in sites],
+            households_per_bus=households,
+        ),
+    )
+
+
+@lru_cache(maxsize=2)
 def _user_year(
-    files: UserFiles,
-    households: tuple[int, ...],
-    sites: tuple[tuple[tuple[float, float], ...], ...],
-    seed: int,
-    pv_minute_model: str,
+    files: UserFiles, households: tuple[int, ...], sites: Sites, seed: int, pv_minute_model: str
 ) -> ReferenceYear:
     import numpy as np
 
     from plant_sim.inputs.reference_data import load_user_year
 
-    return load_user_year(
-        files.load,
-        files.pv,
-        files.prices,
-        files.hot_water,
-        households_per_bus=households[0] if len(set(households)) == 1 else list(households),
-        pv_minute_model=pv_minute_model,
-        site_positions_m=[np.asarray(b, dtype=float) for b in sites],
-        seed=seed,
+    return _kept(
+        ("user", files.to_text(), households, sites, seed, pv_minute_model),
+        lambda: load_user_year(
+            files.load,
+            files.pv,
+            files.prices,
+            files.hot_water,
+            households_per_bus=households[0] if len(set(households)) == 1 else list(households),
+            pv_minute_model=pv_minute_model,
+            site_positions_m=[np.asarray(b, dtype=float) for b in sites],
+            seed=seed,
+        ),
     )
+
+
+def _kept(key: tuple, build: Callable[[], ReferenceYear]) -> ReferenceYear:
+    """``build()``, or the year kept under ``key`` in the :data:`YEAR_CACHE_ENV` directory (written there
+    after building; a file that cannot be read is built again). Loaded arrays are read-only, as built."""
+    import numpy as np
+
+    folder = os.environ.get(YEAR_CACHE_ENV)
+    if not folder:
+        return build()
+    name = hashlib.sha256(json.dumps(key, separators=(",", ":")).encode()).hexdigest()[:32]
+    path = Path(folder) / f"{name}.pickle"
+    if path.is_file():
+        try:
+            with path.open("rb") as f:
+                year = pickle.load(f)
+            for value in vars(year).values():
+                if isinstance(value, np.ndarray):
+                    value.setflags(write=False)
+            return year
+        except (OSError, EOFError, pickle.UnpicklingError, AttributeError):
+            pass
+    year = build()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{name}.{os.getpid()}.tmp")
+    with tmp.open("wb") as f:
+        pickle.dump(year, f, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)
+    return year

@@ -378,8 +378,10 @@ def mix_wvm(
     n_t, n_bus = f.shape
     n_days = n_t // MINUTES_PER_DAY
     ts = wvm_timescales_s(DT_S)
-    lmat = symmetric_sqrt(wvm_bus_correlation(site_positions_m, cloud_speed_m_per_s, ts))
-    ltr = np.swapaxes(lmat, -1, -2)  # (D, J, k, i): f_mixed[t, i] = sum_k f[t, k] L[i, k]
+    # one mixing matrix per distinct cloud speed (a user year has one speed on every day)
+    speeds, day_speed = np.unique(np.asarray(cloud_speed_m_per_s, dtype=np.float64), return_inverse=True)
+    lmat = symmetric_sqrt(wvm_bus_correlation(site_positions_m, speeds, ts))
+    ltr = np.swapaxes(lmat, -1, -2)  # (speed, J, k, i): f_mixed[t, i] = sum_k f[t, k] L[i, k]
     pad = int(2 ** (ts.size - 1))
     out = np.empty_like(f)
     for d0 in range(0, n_days, _CHUNK_DAYS):
@@ -392,7 +394,7 @@ def mix_wvm(
         acc = np.zeros((d1 - d0, _DAY_PARTS, MINUTES_PER_DAY // _DAY_PARTS, n_bus))
         for j in range(ts.size):
             part = modes[j].reshape(d1 - d0, _DAY_PARTS, -1, n_bus)
-            acc += part @ ltr[d0:d1, j, None]
+            acc += part @ ltr[day_speed[d0:d1], j, None]
         out[t0:t1] = acc.reshape(-1, n_bus)
     return out
 

@@ -78,8 +78,13 @@ def run_pipeline(
         :func:`api.inprocess.direct_client`).
     """
     import functools
+    import os
+    import shutil
+    import tempfile
     import time
+    from typing import cast
 
+    from plant_sim.inputs.feeder_year import YEAR_CACHE_ENV
     from plant_sim.reproduce.cache import CachedRunner, ResultCache
     from plant_sim.reproduce.engine import make_engine
     from plant_sim.reproduce.pipeline import reproduce
@@ -89,16 +94,27 @@ def run_pipeline(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     version = code_version()
-    cache = ResultCache(cache_dir if cache_dir is not None else out / "cache", version)
+    cache_path = Path(cache_dir) if cache_dir is not None else out / "cache"
+    cache = ResultCache(cache_path, version)
     t0 = time.perf_counter()
-    with make_engine(engine, workers, scheduler_address) as eng:
-        fn = functools.partial(run_task, client_factory=client_factory)
-        runner = CachedRunner(eng, cache, fn=fn, on_done=on_task)
-        results = reproduce(variant, runner, settings, say)
-        results["run"].update(
-            engine=eng.name if scheduler_address is None else f"dask @ {scheduler_address}",
-            workers=eng.n_workers,
-            code_version=version,
-        )
+    # the workers load the year the main process builds (plant_sim.inputs.feeder_year) from a folder that
+    # lives as long as the run, unless the environment names one
+    own = os.environ.get(YEAR_CACHE_ENV)
+    years = None if own else tempfile.mkdtemp(prefix="pvdr-years-")
+    os.environ[YEAR_CACHE_ENV] = own or cast(str, years)
+    try:
+        with make_engine(engine, workers, scheduler_address) as eng:
+            fn = functools.partial(run_task, client_factory=client_factory)
+            runner = CachedRunner(eng, cache, fn=fn, on_done=on_task)
+            results = reproduce(variant, runner, settings, say)
+            results["run"].update(
+                engine=eng.name if scheduler_address is None else f"dask @ {scheduler_address}",
+                workers=eng.n_workers,
+                code_version=version,
+            )
+    finally:
+        if years is not None:
+            del os.environ[YEAR_CACHE_ENV]
+            shutil.rmtree(years, ignore_errors=True)
     results["run"]["wall_seconds"] = time.perf_counter() - t0
     return results
