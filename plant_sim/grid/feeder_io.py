@@ -424,13 +424,22 @@ def _open_lines(net: Any, issues: list[FeederIssue]) -> set[int]:
     return out
 
 
-def _households_from_loads(net: Any, bus_index: Any) -> np.ndarray:
+def _households_from_loads(net: Any, bus_index: Any, issues: list[FeederIssue] | None = None) -> np.ndarray:
     """Households per bus of ``bus_index`` (pandapower indices): one per in-service ``load`` element, or its
-    ``households`` column where the load table has one."""
+    ``households`` column where the load table has one. An in-service load at a bus outside ``bus_index``
+    (unknown, out of service, or on the transformer's high-voltage side) goes to ``issues``."""
     out = np.zeros(len(bus_index), dtype=np.int32)
     if "load" not in net or not len(net.load):
         return out
     loads = net.load[net.load["in_service"].astype(bool)]
+    if issues is not None:
+        known = set(int(b) for b in bus_index)
+        for idx, b in loads["bus"].items():
+            if int(b) not in known:
+                where = (
+                    "an unknown bus" if int(b) not in set(net.bus.index) else "a bus outside the LV feeder"
+                )
+                issues.append(FeederIssue(f"load {idx}", f"at {where} ({int(b)}): it cannot be simulated"))
     per_load = loads["households"] if "households" in loads else 1
     count = (loads.assign(_hh=per_load)).groupby("bus")["_hh"].sum()
     pos = {int(b): k for k, b in enumerate(bus_index)}
@@ -487,7 +496,7 @@ def from_pandapower(net: Any, name: str | None = None) -> Feeder:
     if "households" in buses:
         bus["households"] = buses["households"].to_numpy(dtype=np.int32)
     else:
-        bus["households"] = _households_from_loads(net, buses.index)
+        bus["households"] = _households_from_loads(net, buses.index, issues)
     if "has_ewh" in buses:
         bus["has_ewh"] = buses["has_ewh"].to_numpy(dtype=bool)
     else:

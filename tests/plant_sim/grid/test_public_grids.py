@@ -184,3 +184,16 @@ def test_switches_are_read_as_they_stand():
     open_bus_bus = copy.deepcopy(net)
     pp.create_switch(open_bus_bus, int(b[0]), int(b[1]), et="b", closed=False)
     assert np.array_equal(from_pandapower(open_bus_bus).line, plain.line)
+
+
+def test_a_load_at_an_unknown_or_cut_away_bus_is_refused_naming_it():
+    net = _net_with_loads()
+    unknown = copy.deepcopy(net)
+    unknown.load.loc[unknown.load.index[0], "bus"] = 9999
+    with pytest.raises(FeederValidationError, match=r"load 0: at an unknown bus \(9999\)"):
+        from_pandapower(unknown)
+    mv = copy.deepcopy(net)
+    hv = int(net.trafo.hv_bus.iloc[0])
+    pp.create_load(mv, hv, p_mw=0.01)
+    with pytest.raises(FeederValidationError, match=rf"at a bus outside the LV feeder \({hv}\)"):
+        from_pandapower(mv)
