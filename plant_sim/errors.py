@@ -5,8 +5,10 @@
     PlantSimError
     ├── DataValidationError     input data (file, column, problem); carries every issue found
     ├── FeederValidationError   feeder description (bus, line, problem); carries every issue found
-    └── PowerFlowError          (plant_sim.grid.powerflow) a snapshot did not converge or its input was
-                                rejected
+    ├── PowerFlowError          (plant_sim.grid.powerflow) a snapshot did not converge or its input was
+    │                           rejected
+    └── SimbenchError           (plant_sim.inputs.simbench_case) an unknown SimBench code, a grid without
+                                profiles, or no simbench package
 """
 
 from __future__ import annotations

@@ -776,7 +776,8 @@ def hosting_capacity_cmd(
     if (feeder_file is None) == (simbench is None):
         raise _fail("--feeder or --simbench: give exactly one of them")
     variant = "smoke" if smoke else "quick" if quick else "full"
-    files = _own_files(load, pv, prices, hot_water)
+    own_series = any(x is not None for x in (load, pv, prices))
+    files = _own_files(load, pv, prices, hot_water) if own_series or simbench is None else None
     if simbench is not None:
         from plant_sim.inputs.simbench_case import write_simbench_case
 
@@ -786,7 +787,7 @@ def hosting_capacity_cmd(
         except (PlantSimError, OSError) as exc:
             raise _fail(str(exc)) from None
         feeder_file = case.network
-        if files is None:
+        if not own_series:
             files = _own_files(case.load, case.pv, case.prices, hot_water)
     path = cast(Path, feeder_file)
     try:

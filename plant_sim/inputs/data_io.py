@@ -24,7 +24,8 @@ hot water   24/96/1440    ``hot_water_fraction`` (one row per hour, 15 min or mi
   unit (``bus_1_p_w``, ``pv_p_w_per_wp``) or none (``bus_1_p``) is refused with the expected name.
 * Load and PV may be at 1, 5, 15, 30 or 60 minutes (:data:`SERIES_RESOLUTIONS_MIN`), each its own;
   coarser series become minutes by the documented disaggregation, which keeps every interval's mean
-  (load: :func:`load_minutes`; PV: :func:`pv15_from_series` and the PV minute model).
+  (load: :func:`load_minutes`; PV: :func:`pv15_from_series` and the PV minute model, then each interval's
+  mean again where it is shorter than 15 minutes).
 
 Every problem found in any file is collected and raised once as
 :class:`plant_sim.errors.DataValidationError` (one :class:`~plant_sim.errors.DataIssue` per file,
@@ -223,10 +224,11 @@ def _read_series(
                         f"negative load in {int(neg.sum())} rows, first {values[c][first]} at row {first}",
                     )
                 )
-    res = None if minutes is None else _check_grid(minutes, res_min, file, issues)
-    if minutes is None or res is None:
+    local = None if minutes is None else minutes + offset_min
+    res = None if local is None else _check_grid(local, res_min, file, issues)
+    if local is None or res is None:
         return None, values, 0
-    return minutes + offset_min, values, res
+    return local, values, res
 
 
 def _on_days(minutes: np.ndarray, values: np.ndarray, res_min: int, day0: int, n_days: int) -> np.ndarray:
@@ -282,7 +284,7 @@ def read_user_year(
     from plant_sim.inputs import pv_minute
 
     issues: list[DataIssue] = []
-    t_load, v_load, res_load = _read_series(
+    t_load, v_load, res_load_min = _read_series(
         load_path,
         [],
         SERIES_RESOLUTIONS_MIN,
@@ -317,7 +319,7 @@ def read_user_year(
                     "(one column per bus but the slack, in the feeder's order)",
                 )
             )
-    t_pv, v_pv, res_pv = _read_series(
+    t_pv, v_pv, res_pv_min = _read_series(
         pv_path,
         ["pv_p_kw_per_kwp"],
         SERIES_RESOLUTIONS_MIN,
@@ -340,22 +342,25 @@ def read_user_year(
     n_days = last - first + 1
     spans = _spans(
         {load_path: t_load, pv_path: t_pv, price_path: t_pr},
-        {load_path: res_load, pv_path: res_pv, price_path: 60},
+        {load_path: res_load_min, pv_path: res_pv_min, price_path: 60},
     )
     if min_days > 1:
         check_coverage(spans, min_days)
-    p_load = _on_days(t_load, np.column_stack([v_load[c] for c in p_cols]), res_load, first, n_days)
-    series = {"p_load_kw": (p_load, res_load)}
+    p_load = _on_days(t_load, np.column_stack([v_load[c] for c in p_cols]), res_load_min, first, n_days)
+    series = {"p_load_kw": (p_load, res_load_min)}
     if q_cols:
         series["q_load_kvar"] = (
-            _on_days(t_load, np.column_stack([v_load[c] for c in q_cols]), res_load, first, n_days),
-            res_load,
+            _on_days(t_load, np.column_stack([v_load[c] for c in q_cols]), res_load_min, first, n_days),
+            res_load_min,
         )
-    series["pv_p_kw_per_kwp"] = (_on_days(t_pv, v_pv["pv_p_kw_per_kwp"], res_pv, first, n_days), res_pv)
+    series["pv_p_kw_per_kwp"] = (
+        _on_days(t_pv, v_pv["pv_p_kw_per_kwp"], res_pv_min, first, n_days),
+        res_pv_min,
+    )
     if "pv_q_kvar_per_kwp" in v_pv:
         series["pv_q_kvar_per_kwp"] = (
-            _on_days(t_pv, v_pv["pv_q_kvar_per_kwp"], res_pv, first, n_days),
-            res_pv,
+            _on_days(t_pv, v_pv["pv_q_kvar_per_kwp"], res_pv_min, first, n_days),
+            res_pv_min,
         )
     series["price_eur_per_mwh"] = (_on_days(t_pr, v_pr["price_eur_per_mwh"], 60, first, n_days), 60)
     day_start = (np.datetime64(0, "D") + np.arange(first, last + 1)).astype("datetime64[m]")
@@ -370,14 +375,14 @@ def read_user_year(
     hh_per_bus = np.asarray(bus_households if bus_households is not None else [households_per_bus] * n_bus)
     p = filled["p_load_kw"]
     q_coarse = filled.get("q_load_kvar")
-    if res_load > 1:
-        p_minutes = load_minutes(p, hh_per_bus, res_load, rng_load)
+    if res_load_min > 1:
+        p_minutes = load_minutes(p, hh_per_bus, res_load_min, rng_load)
         if q_coarse is not None:  # the measured power factor of each interval, at every minute of it
             ratio = np.divide(q_coarse, p, out=np.zeros_like(p), where=p > 0)
             q_coarse = np.where(
-                np.repeat(p > 0, res_load, axis=0),
-                p_minutes * np.repeat(ratio, res_load, axis=0),
-                np.repeat(q_coarse, res_load, axis=0),
+                np.repeat(p > 0, res_load_min, axis=0),
+                p_minutes * np.repeat(ratio, res_load_min, axis=0),
+                np.repeat(q_coarse, res_load_min, axis=0),
             )
         p = p_minutes
     q = q_coarse if q_coarse is not None else q_from_cos_phi(p, load_cos_phi)
@@ -397,12 +402,21 @@ def read_user_year(
             )
         site_positions_m = _reference_sites()
     if len(site_positions_m) != n_bus:
-        raise ValueError(f"site_positions_m has {len(site_positions_m)} buses, the load file {n_bus}")
+        raise DataValidationError(
+            [
+                DataIssue(
+                    str(load_path),
+                    "bus_<n>_p_kw",
+                    f"{n_bus} bus columns, but the feeder has {len(site_positions_m)} load buses "
+                    "(one column per bus but the slack, in the feeder's order)",
+                )
+            ]
+        )
     cloud = pv_minute.USER_CLOUD_SPEED_M_PER_S if cloud_speed_m_per_s is None else float(cloud_speed_m_per_s)
     pv_params = pv_minute.PvMinuteParams.default()
     n_kept = int(keep.sum())
     try:
-        if res_pv == 1:
+        if res_pv_min == 1:
             pv_bus = pv_minute.pv_minutes_from_measured(
                 pv_minute_model,
                 pv_coarse,
@@ -412,7 +426,7 @@ def read_user_year(
                 rng_pv,
             )
         else:
-            pv15 = pv15_from_series(pv_coarse, res_pv, pv_params.ac_limit_kw_per_kwp)
+            pv15 = pv15_from_series(pv_coarse, res_pv_min, pv_params.ac_limit_kw_per_kwp)
             pv_bus = pv_minute.pv_minutes(
                 pv_minute_model,
                 pv15,
@@ -422,13 +436,20 @@ def read_user_year(
                 pv_params,
                 rng_pv,
             )
+            if res_pv_min < 15:  # the model keeps the 15-minute means; each finer interval's mean too
+                means = np.repeat(pv_coarse[:, None], n_bus, axis=1)
+                pv_bus = pv_minute.cap_columns_keeping_means(
+                    pv_minute.rescale_to_block_means(pv_bus, means, res_pv_min),
+                    pv_params.ac_limit_kw_per_kwp,
+                    res_pv_min,
+                )
     except ValueError as exc:
         raise DataValidationError([DataIssue(str(pv_path), "pv_p_kw_per_kwp", str(exc))]) from None
     pv = pv_bus.mean(axis=1)
-    pv_measured = np.repeat(pv_coarse, res_pv)
+    pv_measured = np.repeat(pv_coarse, res_pv_min)
     if "pv_q_kvar_per_kwp" in filled:
         # the measured power factor, interval by interval, at every bus; the measured Q where no P is fed in
-        q_measured = np.repeat(filled["pv_q_kvar_per_kwp"], res_pv)
+        q_measured = np.repeat(filled["pv_q_kvar_per_kwp"], res_pv_min)
         ratio = np.divide(q_measured, pv_measured, out=np.zeros_like(pv_measured), where=pv_measured > 0)
         pv_bus_q = np.where((pv_measured > 0)[:, None], pv_bus * ratio[:, None], q_measured[:, None])
     else:
@@ -461,8 +482,8 @@ def read_user_year(
             "load_cos_phi": load_cos_phi,
             "pv_cos_phi": pv_cos_phi,
             "bus_columns": p_cols,
-            "load_resolution_min": res_load,
-            "pv_resolution_min": res_pv,
+            "load_resolution_min": res_load_min,
+            "pv_resolution_min": res_pv_min,
             "file_spans": spans,
             "pv_minute_model": pv_minute_model,
             "cloud_speed_m_per_s": cloud,
@@ -488,23 +509,37 @@ def _spans(times: dict, resolutions: dict) -> list[tuple[str, float, str, str]]:
 
 
 def check_coverage(spans: Sequence[Sequence[Any]], min_days: int) -> None:
-    """Refuse files that span fewer than ``min_days`` days (``spans`` as a year's ``params["file_spans"]``).
+    """Refuse files that span fewer than ``min_days`` days, each or together (``spans`` as a year's
+    ``params["file_spans"]``: path, days spanned, first and last date).
 
     Raises
     ------
     DataValidationError
-        One issue per file too short, with its first and last day.
+        One issue per file too short, or one naming all files when their common period is too short.
     """
     issues = [
         DataIssue(
             str(path),
             TIME_COLUMN,
-            f"covers {float(days):.1f} days ({d0} to {d1}); a hosting-capacity study needs a whole "
-            f"year ({min_days} days)",
+            f"covers {float(days):.1f} days ({d0} to {d1}); a yearly study needs a whole year "
+            f"({min_days} days)",
         )
         for path, days, d0, d1 in spans
         if float(days) < min_days
     ]
+    if not issues and spans:
+        first = max(np.datetime64(str(s[2]), "D") for s in spans)
+        last = min(np.datetime64(str(s[3]), "D") for s in spans)
+        common = int((last - first).astype(int)) + 1
+        if common < min_days:
+            issues.append(
+                DataIssue(
+                    ", ".join(str(s[0]) for s in spans),
+                    TIME_COLUMN,
+                    f"the files have {max(common, 0)} days in common ({first} to {last}); a yearly study "
+                    f"needs a whole year ({min_days} days)",
+                )
+            )
     if issues:
         raise DataValidationError(issues)
 

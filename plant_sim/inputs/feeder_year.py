@@ -43,6 +43,19 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def _digests(paths: list[str]) -> tuple[str, ...]:
+    """SHA-256 of each file; an unreadable one is a :class:`DataValidationError` naming it."""
+    out = []
+    for p in paths:
+        try:
+            out.append(file_sha256(p))
+        except OSError as exc:
+            raise DataValidationError(
+                [DataIssue(p, "", f"cannot read file: {exc.strerror or exc}")]
+            ) from None
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class UserFiles:
     """A user's own time series (formats in ``docs/data.md``), with the digest of each file.
@@ -75,9 +88,9 @@ class UserFiles:
         DataValidationError
             A file that does not exist, naming its option.
         """
-        named = {"load": load, "pv": pv, "prices": prices, "hot_water": hot_water}
+        named = {"load": load, "pv": pv, "prices": prices, "hot water": hot_water}
         issues = [
-            DataIssue(str(p), "", f"no such file (--{k.replace('_', '-')})")
+            DataIssue(str(p), "", f"no such file (the {k} file)")
             for k, p in named.items()
             if p is not None and not Path(p).is_file()
         ]
@@ -85,8 +98,23 @@ class UserFiles:
             raise DataValidationError(issues)
         paths = [str(Path(p).resolve()) for p in (load, pv, prices)]
         hw = str(Path(hot_water).resolve()) if hot_water is not None else None
-        digests = tuple(file_sha256(p) for p in [*paths, *([hw] if hw else [])])
-        return cls(paths[0], paths[1], paths[2], hw, digests)
+        return cls(paths[0], paths[1], paths[2], hw, _digests([*paths, *([hw] if hw else [])]))
+
+    def check_unchanged(self) -> None:
+        """Refuse files whose content is not the one digested (changed since the study started).
+
+        Raises
+        ------
+        DataValidationError
+            Naming each changed or unreadable file.
+        """
+        paths = [self.load, self.pv, self.prices, *([self.hot_water] if self.hot_water else [])]
+        now = _digests(paths)
+        changed = [p for p, a, b in zip(paths, now, self.sha256, strict=False) if a != b]
+        if changed:
+            raise DataValidationError(
+                [DataIssue(p, "", "changed since the study started (its SHA-256 differs)") for p in changed]
+            )
 
     def to_text(self) -> str:
         """Compact JSON (a task field: the cache key covers the digests)."""
@@ -201,6 +229,7 @@ def _user_year(
 
     from plant_sim.inputs.reference_data import load_user_year
 
+    files.check_unchanged()
     return _kept(
         ("user", files.to_text(), households, sites, seed, pv_minute_model),
         lambda: load_user_year(
@@ -237,9 +266,12 @@ def _kept(key: tuple, build: Callable[[], ReferenceYear]) -> ReferenceYear:
         except (OSError, EOFError, pickle.UnpicklingError, AttributeError):
             pass
     year = build()
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{name}.{os.getpid()}.tmp")
-    with tmp.open("wb") as f:
-        pickle.dump(year, f, protocol=pickle.HIGHEST_PROTOCOL)
-    os.replace(tmp, path)
+    try:  # a folder that cannot take the year (full, gone) only costs the other processes a build
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tmp.open("wb") as f:
+            pickle.dump(year, f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
     return year

@@ -84,7 +84,7 @@ def simbench_net(code: str) -> Any:
     sb = _simbench()
     if code not in set(sb.collect_all_simbench_codes()):
         raise SimbenchError(
-            f"--simbench: unknown SimBench code {code!r}; low-voltage grids: {', '.join(low_voltage_codes())}"
+            f"unknown SimBench code {code!r}; low-voltage grids: {', '.join(low_voltage_codes())}"
         )
     return sb.get_simbench_net(code)
 
@@ -143,18 +143,27 @@ def write_simbench_case(code: str, directory: str | Path) -> SimbenchCase:
     prof = sb.get_absolute_values(net, profiles_instead_of_study_cases=True)
     p_load, q_load, p_sgen = prof[("load", "p_mw")], prof[("load", "q_mvar")], prof[("sgen", "p_mw")]
     if p_load.shape[1] == 0 or p_sgen.shape[1] == 0:
-        raise SimbenchError(f"--simbench {code}: the grid has no load or no PV profiles")
+        raise SimbenchError(f"SimBench grid {code}: no load or no PV profiles")
     times = _times_rfc3339(net.profiles["load"]["time"])
     col = {int(b): j for j, b in enumerate(feeder.load_bus_ids)}
     n = len(times)
-    p_bus = np.zeros((n, len(col)))
-    q_bus = np.zeros((n, len(col)))
-    load_bus = net.load.loc[p_load.columns, "bus"].astype(int).to_numpy()
-    for k, b in enumerate(load_bus):
-        p_bus[:, col[int(b)]] += p_load.iloc[:, k].to_numpy() * 1e3
-        q_bus[:, col[int(b)]] += q_load.iloc[:, k].to_numpy() * 1e3
-    kwp = float(net.sgen.loc[p_sgen.columns, "sn_mva"].sum()) * 1e3
-    pv = np.clip(p_sgen.to_numpy().sum(axis=1) * 1e3 / kwp, 0.0, None)
+    p_bus_kw = np.zeros((n, len(col)))
+    q_bus_kvar = np.zeros((n, len(col)))
+    loads = net.load.loc[p_load.columns]
+    in_service = loads["in_service"].astype(bool).to_numpy()
+    for k, (idx, b) in enumerate(loads["bus"].astype(int).items()):
+        if not in_service[k]:
+            continue
+        if int(b) not in col:
+            raise SimbenchError(
+                f"SimBench grid {code}: load {idx} at bus {b}, which is not a load bus of the feeder"
+            )
+        p_bus_kw[:, col[int(b)]] += p_load.iloc[:, k].to_numpy() * 1e3
+        q_bus_kvar[:, col[int(b)]] += q_load.iloc[:, k].to_numpy() * 1e3
+    sgens = net.sgen.loc[p_sgen.columns]
+    on = sgens["in_service"].astype(bool).to_numpy()
+    kwp = float(sgens["sn_mva"].to_numpy()[on].sum()) * 1e3
+    pv_kw_per_kwp = np.clip(p_sgen.to_numpy()[:, on].sum(axis=1) * 1e3 / kwp, 0.0, None)
 
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
@@ -162,16 +171,18 @@ def write_simbench_case(code: str, directory: str | Path) -> SimbenchCase:
     pandapower.to_json(net, str(network))
     load_df = {"timestamp": times}
     for j in range(len(col)):
-        load_df[f"bus_{j + 1}_p_kw"] = p_bus[:, j]
+        load_df[f"bus_{j + 1}_p_kw"] = p_bus_kw[:, j]
     for j in range(len(col)):
-        load_df[f"bus_{j + 1}_q_kvar"] = q_bus[:, j]
+        load_df[f"bus_{j + 1}_q_kvar"] = q_bus_kvar[:, j]
     load_path, pv_path, price_path = d / "load.parquet", d / "pv.parquet", d / "prices.csv"
     pd.DataFrame(load_df).to_parquet(load_path, index=False)
-    pd.DataFrame({"timestamp": times, "pv_p_kw_per_kwp": pv}).to_parquet(pv_path, index=False)
+    pd.DataFrame({"timestamp": times, "pv_p_kw_per_kwp": pv_kw_per_kwp}).to_parquet(pv_path, index=False)
     first = np.datetime64(str(times[0])[:10], "D")  # midnight of 1 January is standard time
     days = first + np.arange(n // 96)
-    hours, price = _prices_on(days)
+    hours, price_eur_per_mwh = _prices_on(days)
     h, m = divmod(SIMBENCH_UTC_OFFSET_MIN, 60)
     stamps = np.char.add(hours.astype("datetime64[s]").astype(str), f"+{h:02d}:{m:02d}")
-    pd.DataFrame({"timestamp": stamps, "price_eur_per_mwh": price}).to_csv(price_path, index=False)
-    return SimbenchCase(code, network, load_path, pv_path, price_path, len(load_bus), int(p_sgen.shape[1]))
+    pd.DataFrame({"timestamp": stamps, "price_eur_per_mwh": price_eur_per_mwh}).to_csv(
+        price_path, index=False
+    )
+    return SimbenchCase(code, network, load_path, pv_path, price_path, int(in_service.sum()), int(on.sum()))

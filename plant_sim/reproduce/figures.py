@@ -202,6 +202,7 @@ def draw_figures(results: dict, out: Path) -> list[Path]:
     year = year_on_feeder(
         None,
         seed=int(results["settings"]["data_seed"]),
+        pv_minute_model=str(results["settings"].get("pv_minute_model", "wvm")),
         files=UserFiles.from_description(own) if own else None,
     )
     feeder = load_reference_feeder()

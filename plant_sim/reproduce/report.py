@@ -681,9 +681,14 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
             "violations); the DR shed share of the available PV is that of the simulated days.",
             "",
         ]
+    own = st.get("user_files")
+    if own:
+        names = ", ".join(f"{k} `{Path(v['path']).name}`" for k, v in own.items())
+        lines += [f"> **Data: your own files** ({names}), not the embedded reference year.", ""]
+    source = "your own files" if own else "an embedded 2015 reference year"
     lines += [
         "Our numbers differ from the paper's, and are not tuned toward them. The inputs differ: other "
-        "load, PV and price data (an embedded 2015 reference year), a reconstructed feeder (calibrated "
+        f"load, PV and price data ({source}), a reconstructed feeder (calibrated "
         "only to the paper's stated inputs: DACHCZ 3 % at 0.865 kWp per household, >= 0.96 p.u. at peak), "
         f"a substituted hot-water profile, and a passive peak of {data['passive_peak_kw']:.0f} kW instead "
         "of the paper's 220 kVA (the controller's p_max stays 220 kW as the paper states). Where a "

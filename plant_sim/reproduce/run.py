@@ -82,7 +82,6 @@ def run_pipeline(
     import shutil
     import tempfile
     import time
-    from typing import cast
 
     from plant_sim.inputs.feeder_year import YEAR_CACHE_ENV
     from plant_sim.reproduce.cache import CachedRunner, ResultCache
@@ -97,11 +96,13 @@ def run_pipeline(
     cache_path = Path(cache_dir) if cache_dir is not None else out / "cache"
     cache = ResultCache(cache_path, version)
     t0 = time.perf_counter()
-    # the workers load the year the main process builds (plant_sim.inputs.feeder_year) from a folder that
-    # lives as long as the run, unless the environment names one
-    own = os.environ.get(YEAR_CACHE_ENV)
-    years = None if own else tempfile.mkdtemp(prefix="pvdr-years-")
-    os.environ[YEAR_CACHE_ENV] = own or cast(str, years)
+    # the workers of a pool or a local Dask cluster load the year the main process builds
+    # (plant_sim.inputs.feeder_year) from a folder of the result cache that lives as long as the run
+    years = None
+    if engine != "serial" and scheduler_address is None:
+        cache_path.mkdir(parents=True, exist_ok=True)
+        years = tempfile.mkdtemp(prefix="years-", dir=cache_path)
+        os.environ[YEAR_CACHE_ENV] = years
     try:
         with make_engine(engine, workers, scheduler_address) as eng:
             fn = functools.partial(run_task, client_factory=client_factory)
@@ -114,7 +115,7 @@ def run_pipeline(
             )
     finally:
         if years is not None:
-            del os.environ[YEAR_CACHE_ENV]
+            os.environ.pop(YEAR_CACHE_ENV, None)
             shutil.rmtree(years, ignore_errors=True)
     results["run"]["wall_seconds"] = time.perf_counter() - t0
     return results

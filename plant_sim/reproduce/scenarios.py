@@ -208,8 +208,12 @@ def code_version(root: Path | None = None) -> str:
 
 
 def task_key(task: Task, version: str) -> str:
-    """Content hash of ``task`` under code ``version`` (hex SHA-256)."""
-    blob = json.dumps({"task": task.to_dict(), "code": version}, sort_keys=True, separators=(",", ":"))
+    """Content hash of ``task`` under code ``version`` (hex SHA-256); of a task's user files only their
+    digests count, so moved or renamed files with the same content hit the same cache entries."""
+    d = task.to_dict()
+    if "data" in d:
+        d["data"] = json.loads(d["data"]).get("sha256", d["data"])
+    blob = json.dumps({"task": d, "code": version}, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()
 
 

@@ -63,7 +63,7 @@ def test_a_missing_own_file_is_named(two_days, tmp_path):
     args = ["simulate", "--load", str(tmp_path / "nope.csv"), "--pv", str(paths["pv"]), "--prices",
             str(paths["price"]), "--p-min-kw", "-150"]  # fmt: skip
     res = CliRunner().invoke(app, args)
-    assert res.exit_code == 2 and "nope.csv" in res.output and "--load" in res.output
+    assert res.exit_code == 2 and "nope.csv: no such file (the load file)" in res.output
 
 
 @pytest.mark.parametrize("command", ["reproduce", "hosting-capacity"])

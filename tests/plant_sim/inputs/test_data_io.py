@@ -137,7 +137,10 @@ def _coarse(frame: pd.DataFrame, step_min: int) -> pd.DataFrame:
     return out
 
 
-@pytest.mark.parametrize(("step_min", "model"), [(15, "wvm"), (15, "point_sensor"), (60, "interpolated")])
+@pytest.mark.parametrize(
+    ("step_min", "model"),
+    [(5, "wvm"), (15, "wvm"), (15, "point_sensor"), (30, "point_sensor"), (60, "interpolated")],
+)
 def test_coarse_load_and_pv_become_minutes_keeping_every_interval_mean(tmp_path, step_min, model):
     load, pv, price = _frames()
     load15, pv15 = _coarse(load, step_min), _coarse(pv, step_min)
@@ -188,6 +191,25 @@ def test_a_study_that_needs_a_year_refuses_shorter_files(tmp_path):
     got = _issues(ei)
     assert {f.rsplit("/", 1)[-1] for f, _, _ in got} == {"load.csv", "pv.csv", "price.csv"}
     assert all("covers 2.0 days (2015-06-01 to 2015-06-02)" in p and "365" in p for _, _, p in got)
+
+
+def test_files_that_share_too_few_days_are_refused(tmp_path):
+    from plant_sim.inputs.data_io import check_coverage
+
+    spans = [("load.csv", 366.0, "2015-01-01", "2015-12-31"), ("pv.csv", 366.0, "2015-07-01", "2016-06-30")]
+    with pytest.raises(DataValidationError, match=r"184 days in common \(2015-07-01 to 2015-12-31\)"):
+        check_coverage(spans, 365)
+    check_coverage(spans[:1], 365)  # one file spanning the year passes
+
+
+def test_a_bus_column_count_that_is_not_the_feeders_is_named(tmp_path):
+    """Equal households on every bus: the count is checked against the feeder's buses (its rooftops)."""
+    load, pv, price = _frames()
+    sites = [np.zeros((1, 2)) for _ in range(3)]
+    with pytest.raises(DataValidationError) as ei:
+        _read_user_year(*_write(tmp_path, load, pv, price), households_per_bus=1, site_positions_m=sites)
+    got = _issues(ei)
+    assert any(f.endswith("load.csv") and "2 bus columns" in p and "3 load buses" in p for f, _, p in got)
 
 
 def test_per_bus_households_must_match_the_bus_columns(tmp_path):

@@ -21,8 +21,10 @@ def test_user_files_carry_their_digests_and_round_trip(tmp_path):
     (tmp_path / "pv.csv").write_text("changed")
     again = UserFiles.of(tmp_path / "load.csv", tmp_path / "pv.csv", tmp_path / "price.csv")
     assert again.sha256[1] != files.sha256[1] and again.sha256[0] == files.sha256[0]
-    with pytest.raises(DataValidationError, match=r"nope.csv: no such file \(--hot-water\)"):
-        UserFiles.of(tmp_path / "load.csv", tmp_path / "pv.csv", tmp_path / "price.csv", tmp_path / "nope.csv")
+    with pytest.raises(DataValidationError, match=r"nope.csv: no such file \(the hot water file\)"):
+        UserFiles.of(
+            tmp_path / "load.csv", tmp_path / "pv.csv", tmp_path / "price.csv", tmp_path / "nope.csv"
+        )
 
 
 def test_a_worker_loads_the_year_the_main_process_kept(tmp_path, monkeypatch):
@@ -45,3 +47,25 @@ def test_a_worker_loads_the_year_the_main_process_kept(tmp_path, monkeypatch):
     assert loaded.gap_report == built.gap_report and loaded.bus_households == built.bus_households
     assert not loaded.p_load_kw.flags.writeable
     feeder_year._mapped_year.cache_clear()
+
+
+def test_a_file_changed_after_its_digest_is_refused(tmp_path):
+    for name in ("load.csv", "pv.csv", "price.csv"):
+        (tmp_path / name).write_text(name)
+    files = UserFiles.of(tmp_path / "load.csv", tmp_path / "pv.csv", tmp_path / "price.csv")
+    files.check_unchanged()
+    (tmp_path / "price.csv").write_text("other prices")
+    with pytest.raises(DataValidationError, match=r"price.csv: changed since the study started"):
+        files.check_unchanged()
+
+
+def test_the_cache_key_of_a_task_on_user_files_is_their_content_not_their_path():
+    from plant_sim.reproduce.scenarios import make_task, task_key
+
+    a = UserFiles("/a/load.csv", "/a/pv.csv", "/a/price.csv", None, ("1", "2", "3"))
+    b = UserFiles("/b/l.parquet", "/b/p.parquet", "/b/c.csv", None, ("1", "2", "3"))
+    c = UserFiles("/a/load.csv", "/a/pv.csv", "/a/price.csv", None, ("1", "2", "4"))
+    key = {
+        f: task_key(make_task("loop", ((0, 1),), data=f.to_text(), mode="perfect"), "v") for f in (a, b, c)
+    }
+    assert key[a] == key[b] != key[c]

@@ -119,13 +119,18 @@ def test_an_unknown_code_names_the_grids_there_are(tmp_path):
 
 
 def test_hosting_capacity_of_a_simbench_grid_end_to_end(tmp_path):
+    """With the grid's own year and an own hot-water shape beside it."""
     out = tmp_path / "hc"
+    hot_water = tmp_path / "hot_water.csv"
+    hot_water.write_text("hot_water_fraction\n" + "\n".join(["1"] * 12 + ["3"] * 12) + "\n")
     res = CliRunner().invoke(
         app,
         [
             "hosting-capacity",
             "--simbench",
             "1-LV-rural1--0-sw",
+            "--hot-water",
+            str(hot_water),
             "--smoke",
             "--engine",
             "serial",
@@ -137,7 +142,7 @@ def test_hosting_capacity_of_a_simbench_grid_end_to_end(tmp_path):
     r = json.loads((out / "results.json").read_text())
     assert r["inputs"]["households"] == 13 and r["inputs"]["days_kept"] == 364
     assert [d["date"] for d in r["inputs"]["days_dropped"]] == ["2016-08-30", "2016-08-31"]
-    assert set(r["inputs"]["user_files"]) == {"load", "pv", "prices"}
+    assert set(r["inputs"]["user_files"]) == {"load", "pv", "prices", "hot_water"}
     assert r["limits"]["p_max_kw"] == pytest.approx(160.0)
     assert all(v <= 0.0 for v in r["limits"]["p_min_head_kw"].values())
     report = (out / "report.md").read_text()

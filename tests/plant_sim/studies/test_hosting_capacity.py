@@ -163,9 +163,9 @@ def test_the_registration_carries_the_groups_and_heater_size_of_the_study():
     assert len(body["ewh_groups"]) == 2 and body["c_sw_eur"] == pytest.approx(0.1)
     members = sum(len(g["members"]) for g in body["ewh_groups"])
     assert members == int(feeder.has_ewh.sum())
-    assert {g["p_rated_kw"] for g in body["ewh_groups"]} == {
+    assert [g["p_rated_kw"] for g in body["ewh_groups"]] == [
         3.0 * len(g["members"]) for g in body["ewh_groups"]
-    }
+    ]
     # a one-household heater with 48 h of its 1.03 kWh a day
     per_heater = [g["soc_max_kwh"] / len(g["members"]) for g in body["ewh_groups"]]
     assert per_heater == pytest.approx([2.06, 2.06])
