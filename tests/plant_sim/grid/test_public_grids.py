@@ -13,6 +13,7 @@ import pytest
 from plant_sim.errors import FeederValidationError
 from plant_sim.grid.feeder_io import feeder_from_dict, feeder_to_dict, from_pandapower
 from plant_sim.grid.powerflow import run_power_flow
+from tests.plant_sim.pandapower_reference import ideal_busbar, solve
 
 KERBER = {
     "landnetz_kabel_1": pn.create_kerber_landnetz_kabel_1,
@@ -91,10 +92,7 @@ def test_power_flow_matches_pandapower_on_kerber_nets(name):
     its transformer replaced by the ideal busbar (the import's model), on sampled random minutes."""
     net = KERBER[name]()
     f = from_pandapower(net)
-    ref = copy.deepcopy(net)
-    lv = int(ref.trafo.lv_bus.iloc[0])
-    ref.trafo.loc[:, "in_service"] = False
-    ref.ext_grid.loc[ref.ext_grid.index[0], "bus"] = lv
+    ref = ideal_busbar(net)
     ref.load.drop(ref.load.index, inplace=True)
     for b in f.load_bus_ids:
         pp.create_load(ref, int(b), p_mw=0.0, q_mvar=0.0)
@@ -110,10 +108,9 @@ def test_power_flow_matches_pandapower_on_kerber_nets(name):
     for t in range(n_t):
         ref.load["p_mw"] = p_kw[t, order] / 1e3
         ref.load["q_mvar"] = q_kvar[t, order] / 1e3
-        pp.runpp(ref, algorithm="nr", tolerance_mva=1e-10, init="flat", numba=False, lightsim2grid=False)
-        v_ref = ref.res_bus.loc[f.load_bus_ids, "vm_pu"].to_numpy()
+        v_ref, p_ref_kw = solve(ref, f.load_bus_ids)
         assert np.max(np.abs(res.v_pu[t] - v_ref)) <= 1e-6
-        assert res.p_slack_kw[t] == pytest.approx(float(ref.res_ext_grid["p_mw"].iloc[0]) * 1e3, abs=1e-5)
+        assert res.p_slack_kw[t] == pytest.approx(p_ref_kw, abs=1e-5)
 
 
 @pytest.fixture(scope="module")

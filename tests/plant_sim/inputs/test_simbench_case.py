@@ -3,11 +3,9 @@ user files."""
 
 from __future__ import annotations
 
-import copy
 import json
 
 import numpy as np
-import pandapower as pp
 import pytest
 import simbench as sb
 from typer.testing import CliRunner
@@ -17,6 +15,7 @@ from plant_sim.grid.powerflow import run_power_flow
 from plant_sim.inputs.feeder_year import YEAR_DAYS, UserFiles, year_on_feeder
 from plant_sim.inputs.simbench_case import SimbenchError, low_voltage_codes, write_simbench_case
 from pvdr.cli import app
+from tests.plant_sim.pandapower_reference import ideal_busbar, solve
 
 CODES = [
     "1-LV-rural1--0-sw",
@@ -44,10 +43,7 @@ def test_power_flow_matches_pandapower_on_simbench_grids_with_their_profiles(cod
     prof = sb.get_absolute_values(net, profiles_instead_of_study_cases=True)
     p_load, q_load, p_sgen = prof[("load", "p_mw")], prof[("load", "q_mvar")], prof[("sgen", "p_mw")]
     steps = sorted({int(p_sgen.sum(axis=1).to_numpy().argmax()), 100, 17_000, 30_000})
-    ref = copy.deepcopy(net)
-    lv = int(ref.trafo.lv_bus.iloc[0])
-    ref.trafo.loc[:, "in_service"] = False
-    ref.ext_grid.loc[ref.ext_grid.index[0], "bus"] = lv
+    ref = ideal_busbar(net)
     col = {int(b): j for j, b in enumerate(f.load_bus_ids)}
     p_kw = np.zeros((len(steps), f.n_load_bus))
     q_kvar = np.zeros_like(p_kw)
@@ -63,10 +59,9 @@ def test_power_flow_matches_pandapower_on_simbench_grids_with_their_profiles(cod
         ref.load["q_mvar"] = q_load.iloc[t].to_numpy()
         ref.sgen["p_mw"] = p_sgen.iloc[t].to_numpy()
         ref.sgen["q_mvar"] = 0.0
-        pp.runpp(ref, algorithm="nr", tolerance_mva=1e-10, init="flat", numba=False, lightsim2grid=False)
-        v_ref = ref.res_bus.loc[f.load_bus_ids, "vm_pu"].to_numpy()
+        v_ref, p_ref_kw = solve(ref, f.load_bus_ids)
         assert np.max(np.abs(res.v_pu[k] - v_ref)) <= 1e-6
-        assert res.p_slack_kw[k] == pytest.approx(float(ref.res_ext_grid["p_mw"].iloc[0]) * 1e3, abs=1e-5)
+        assert res.p_slack_kw[k] == pytest.approx(p_ref_kw, abs=1e-5)
 
 
 @pytest.fixture(scope="module")
