@@ -759,6 +759,17 @@ def hosting_capacity_cmd(
         float | None,
         typer.Option(help="Each tank in hours of its heater's average demand [h] (default: 24)."),
     ] = None,
+    ewh_share: Annotated[
+        float | None,
+        typer.Option(
+            help="Share of the households served by a heater, whole buses chosen in a seeded order "
+            "(default: the network's, a heater on every bus with households)."
+        ),
+    ] = None,
+    pv_distribution: Annotated[
+        str,
+        typer.Option(help="net (the network's generators, else the households) or even (by households)."),
+    ] = "net",
 ) -> None:
     """Hosting capacity of a feeder with and without DR under each controller mode, the limits to
     configure and the service registration (docs/hosting_capacity.md)."""
@@ -790,8 +801,24 @@ def hosting_capacity_cmd(
         if not own_series:
             files = _own_files(case.load, case.pv, case.prices, hot_water)
     path = cast(Path, feeder_file)
+    if pv_distribution not in ("net", "even"):
+        raise _fail(f"--pv-distribution: net or even, got {pv_distribution!r}")
+    if ewh_share is not None and not 0.0 < ewh_share <= 1.0:
+        raise _fail(f"--ewh-share: must be in (0, 1], got {ewh_share}")
     try:
         feeder = read_network(path)
+        if ewh_share is not None or pv_distribution == "even":
+            from plant_sim.grid.feeder_io import write_feeder
+            from plant_sim.grid.placement import with_even_pv, with_heater_share
+
+            if ewh_share is not None:
+                feeder = with_heater_share(feeder, ewh_share)
+            if pv_distribution == "even":
+                feeder = with_even_pv(feeder)
+            path = out / "inputs" / "feeder.json"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            write_feeder(feeder, path)
+            feeder = read_network(path)
         settings = Settings(
             p_min_quantile=p_min_quantile,
             curtailment_limit_pct=curtailment_limit_pct,
