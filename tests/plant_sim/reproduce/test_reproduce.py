@@ -813,3 +813,41 @@ def test_the_no_dr_schedule_of_a_task_runs_on_the_tasks_own_data():
     assert sched.feeder == task.feeder and sched.data == task.data
     assert sched.params["ewh_p_rated_kw"] == 3.0 and sched.params["ewh_storage_h"] == 48.0
     assert "penetration" not in sched.params
+
+
+@pytest.mark.parametrize(("engine", "kept"), [("pool", True), ("serial", False)])
+def test_a_run_keeps_its_year_folder_for_its_workers_only_while_it_runs(tmp_path, monkeypatch, engine, kept):
+    """A pool or local Dask run names a year folder in its result cache for the workers and removes it (and
+    the environment variable) afterwards, also when the study fails; a serial run has no workers to share
+    with and names none."""
+    import contextlib
+
+    from plant_sim.inputs.feeder_year import YEAR_CACHE_ENV
+    from plant_sim.reproduce import engine as engine_mod
+    from plant_sim.reproduce import pipeline, run
+
+    monkeypatch.delenv(YEAR_CACHE_ENV, raising=False)
+    seen = []
+
+    class _Engine(SerialEngine):
+        pass
+
+    @contextlib.contextmanager
+    def fake_engine(name, n_workers=None, scheduler_address=None):
+        yield _Engine()
+
+    def fake_reproduce(variant, runner, settings, say):
+        folder = os.environ.get(YEAR_CACHE_ENV)
+        seen.append(folder)
+        if folder is not None:
+            assert Path(folder).is_dir() and Path(folder).parent == tmp_path / "cache"
+        raise RuntimeError("study failed")
+
+    monkeypatch.setattr(engine_mod, "make_engine", fake_engine)
+    monkeypatch.setattr(pipeline, "reproduce", fake_reproduce)
+    with pytest.raises(RuntimeError, match="study failed"):
+        run.run_pipeline(tmp_path, "smoke", client_factory=direct_client, engine=engine)
+    assert (seen[0] is not None) is kept
+    assert YEAR_CACHE_ENV not in os.environ
+    if kept:
+        assert not Path(seen[0]).exists()
