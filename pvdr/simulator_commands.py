@@ -110,11 +110,9 @@ def feeder_report(
 ) -> None:
     """Calibration of the reference data and feeder, the DACHCZ hosting capacity and the backflow limit."""
     from api.inprocess import direct_client
-    from plant_sim.grid.feeder_geometry import rooftop_positions_m
     from plant_sim.grid.feeder_io import load_reference_feeder, read_network
     from plant_sim.inputs.feeder_year import year_on_feeder
     from plant_sim.inputs.pv_minute import PV_MINUTE_MODELS
-    from plant_sim.inputs.reference_data import load_reference_year
     from plant_sim.loop.no_dr_schedule import no_dr_schedule
     from plant_sim.studies.feeder_report import build_feeder_report
 
@@ -122,19 +120,11 @@ def feeder_report(
     files = _own_files(load, pv, prices, hot_water)
     try:
         feeder = read_network(feeder_file) if feeder_file else load_reference_feeder()
-        sites = rooftop_positions_m(feeder)
+        year = year_on_feeder(feeder, seed=seed, pv_minute_model=pv_minute_model, files=files)
         others = {}
-        if files is not None:
-            year = year_on_feeder(feeder, seed=seed, pv_minute_model=pv_minute_model, files=files)
-        else:
-            hh = feeder.households
-            year = load_reference_year(
-                seed=seed, pv_minute_model=pv_minute_model, site_positions_m=sites, households_per_bus=hh
-            )
+        if files is None:  # the embedded year under the other PV minute models, for comparison
             others = {
-                m: load_reference_year(
-                    seed=seed, pv_minute_model=m, site_positions_m=sites, households_per_bus=hh
-                )
+                m: year_on_feeder(feeder, seed=seed, pv_minute_model=m)
                 for m in PV_MINUTE_MODELS
                 if m != pv_minute_model
             }

@@ -27,7 +27,9 @@ except in the full-tank (rule 2) and safety (rule 3) minutes. See ``docs/ewh.md`
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -484,3 +486,18 @@ def _result(
         forced_on=forced,
         unmet_kwh=unmet,
     )
+
+
+#: Study fields that size the heaters (task scenario fields, ``Settings.closed_loop``), and the
+#: :class:`EwhParams` field each sets.
+EWH_SIZE_FIELDS = {
+    "ewh_demand_kwh_per_household_day": "demand_kwh_per_household_day",
+    "ewh_p_rated_kw": "p_rated_kw",
+    "ewh_storage_h": "storage_h",
+}
+
+
+def ewh_params_from_fields(fields: Mapping[str, Any]) -> EwhParams:
+    """The :class:`EwhParams` that the :data:`EWH_SIZE_FIELDS` among ``fields`` set (the rest default)."""
+    kw: dict[str, Any] = {f: float(fields[k]) for k, f in EWH_SIZE_FIELDS.items() if k in fields}
+    return EwhParams(**kw)

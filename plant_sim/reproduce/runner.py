@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from api.client import ControllerApi
+from plant_sim.devices.ewh import EWH_SIZE_FIELDS
 from plant_sim.reproduce.scenarios import Task
 
 #: Opens a controller (an :data:`api.client.ClientFactory`); keyword arguments, when given, are settings
@@ -92,11 +93,11 @@ def _feeder(text: str = ""):
     return load_reference_feeder() if not text else feeder_from_dict(json.loads(text), "task feeder")
 
 
-@functools.lru_cache(maxsize=2)
 def _year(data_seed: int, pv_minute_model: str, feeder_text: str = "", data_text: str = ""):
     """The year of a task: the embedded year (mapped onto its feeder's households and rooftops if not the
     reference) or, with ``data_text`` (:meth:`~plant_sim.inputs.feeder_year.UserFiles.to_text`), the
-    user's own files on its feeder."""
+    user's own files on its feeder (each kept in memory by
+    :func:`~plant_sim.inputs.feeder_year.year_on_feeder`)."""
     from plant_sim.inputs.feeder_year import UserFiles, year_on_feeder
 
     return year_on_feeder(
@@ -112,24 +113,15 @@ def _task_year(task: Task):
     return _year(task.data_seed, task.pv_minute_model, task.feeder, task.data)
 
 
-#: Task scenario fields that size the heaters, and the EwhParams field each sets.
-_EWH_FIELDS = {
-    "ewh_demand_kwh_per_household_day": "demand_kwh_per_household_day",
-    "ewh_p_rated_kw": "p_rated_kw",
-    "ewh_storage_h": "storage_h",
-}
-
-
 def _ewh_params(params: dict[str, Any]):
-    from plant_sim.devices.ewh import EwhParams
+    from plant_sim.devices.ewh import ewh_params_from_fields
 
-    kw: dict[str, Any] = {field: float(params[k]) for k, field in _EWH_FIELDS.items() if k in params}
-    return EwhParams(**kw)
+    return ewh_params_from_fields(params)
 
 
 def _scenario_kwargs(params: dict[str, Any]) -> dict[str, Any]:
     """Task scenario fields -> :class:`~plant_sim.loop.closed_loop.Scenario` keyword arguments."""
-    drop = (*_EWH_FIELDS, "p_min_quantile", *_SERVICE_FIELDS)
+    drop = (*EWH_SIZE_FIELDS, "p_min_quantile", *_SERVICE_FIELDS)
     out = {k: v for k, v in params.items() if k not in drop}
     out["ewh"] = _ewh_params(params)
     return out
@@ -276,7 +268,7 @@ SCHEDULE_PV_MINUTE_MODEL = "interpolated"
 def _schedule_task(task: Task) -> Task:
     """The no-DR schedule task of a load-correlation or backflow-limit task (PV and limits ignored)."""
     params = task.params
-    base: dict[str, Any] = {k: params[k] for k in ("seed", *_EWH_FIELDS) if k in params}
+    base: dict[str, Any] = {k: params[k] for k in ("seed", *EWH_SIZE_FIELDS) if k in params}
     base.update(mode="no_dr", guard=False)
     return Task(
         "loop",

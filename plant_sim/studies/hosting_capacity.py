@@ -96,13 +96,11 @@ def registration(
     ``penetration`` [-] with the study's ``limits`` (``p_min_kw``, ``p_max_kw``, ``p_min_head_kw``) and its
     ``closed_loop`` settings (groups, heater size: :data:`plant_sim.reproduce.pipeline.CLOSED_LOOP_FIELDS`);
     the closed loop that builds it is opened on a controller of ``client_factory`` but asks it nothing."""
-    from plant_sim.devices.ewh import EwhParams
+    from plant_sim.devices.ewh import ewh_params_from_fields
     from plant_sim.loop.closed_loop import ClosedLoop, Scenario
 
     cl = dict(closed_loop or {})
-    sizes = (("ewh_p_rated_kw", "p_rated_kw"), ("ewh_storage_h", "storage_h"))
-    kw: dict[str, Any] = {f: float(cl[k]) for k, f in sizes if k in cl}
-    ewh = EwhParams(**kw)
+    ewh = ewh_params_from_fields(cl)
 
     sc = Scenario(
         mode="mpc",
