@@ -805,10 +805,9 @@ def hosting_capacity_cmd(
                 feeder = with_heater_share(feeder, ewh_share)
             if pv_distribution == "even":
                 feeder = with_even_pv(feeder)
-            path = out / "inputs" / "feeder.json"
+            path = out / "inputs" / "feeder.json"  # the pipeline and its workers read the feeder studied
             path.parent.mkdir(parents=True, exist_ok=True)
             write_feeder(feeder, path)
-            feeder = read_network(path)
         settings = Settings(
             p_min_quantile=p_min_quantile,
             curtailment_limit_pct=curtailment_limit_pct,

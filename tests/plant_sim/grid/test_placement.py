@@ -63,3 +63,26 @@ def test_bad_placement_options_exit_2_naming_them(tmp_path):
             app, ["hosting-capacity", "--feeder", str(path), option, value, "--out", str(tmp_path)]
         )
         assert res.exit_code == 2 and message in res.output
+
+
+def test_hosting_capacity_studies_the_placed_feeder(tmp_path):
+    """With --ewh-share and --pv-distribution even the study runs on the feeder written to OUT/inputs."""
+    import json
+
+    import pandapower as pp
+
+    from plant_sim.grid.feeder_io import read_network
+
+    path = tmp_path / "landnetz.json"
+    pp.to_json(pn.create_kerber_landnetz_kabel_1(), str(path))
+    out = tmp_path / "hc"
+    res = CliRunner().invoke(
+        app,
+        ["hosting-capacity", "--feeder", str(path), "--ewh-share", "0.5", "--pv-distribution", "even",
+         "--controller-modes", "transformer", "--smoke", "--engine", "serial", "--out", str(out)],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    placed = read_network(out / "inputs" / "feeder.json")
+    r = json.loads((out / "results.json").read_text())
+    assert r["inputs"]["heaters"] == int(placed.has_ewh.sum()) == 4  # 8 one-household buses, half served
+    assert r["inputs"]["feeder_file"] == str(out / "inputs" / "feeder.json")
