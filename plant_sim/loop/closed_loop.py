@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import datetime as dt
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Literal, cast
 
@@ -213,6 +213,9 @@ class LoopResult:
     missed_hours, fallback_hours, control_hours : counts [-]; solve_seconds, http_seconds,
     powerflow_seconds, wall_seconds : timings [s].
     bus_feeder : (n,) outgoing feeder of each load bus (:func:`plant_sim.grid.network_model.bus_feeder`).
+    ewh_cmd_before, ewh_applied_before : (n,) commanded and applied (command or guard) heater states in the
+        minute before the record, when the record continues a run (:meth:`ClosedLoop.run_chunks`), else
+        ``None`` [bool].
     """
 
     scenario: Scenario
@@ -236,6 +239,27 @@ class LoopResult:
     wall_seconds: float
     decision_sources: dict[str, int]
     bus_feeder: np.ndarray | None = None
+    ewh_cmd_before: np.ndarray | None = None
+    ewh_applied_before: np.ndarray | None = None
+
+
+#: Days per record when a long run is summarised as it goes (:meth:`ClosedLoop.run_chunks`): a year of a
+#: 127-bus feeder held whole takes about 4 GB, 14 days of it about 0.2 GB.
+CHUNK_DAYS = 14
+
+
+@dataclass
+class _LoopState:
+    """What a closed-loop run carries from one chunk of days to the next."""
+
+    soc: np.ndarray
+    held: np.ndarray
+    total_hours: int
+    plan: PlanPublic | None = None
+    plan_day: int | None = None
+    p_tr_last_kw: float = 0.0
+    cmd_last: np.ndarray | None = None
+    applied_last: np.ndarray | None = None
 
 
 def _guard_limit_config(feeder: Feeder, sc: Scenario) -> dict:
@@ -449,25 +473,53 @@ class ClosedLoop:
 
     def run(self, progress: Callable[[int, int], None] | None = None) -> LoopResult:
         """Run every day of the scenario; ``progress(done_hours, total_hours)`` is called each hour."""
+        (result,) = self.run_chunks(None, progress)
+        return result
+
+    def run_chunks(
+        self, chunk_days: int | None = None, progress: Callable[[int, int], None] | None = None
+    ) -> Iterator[LoopResult]:
+        """Run every day of the scenario and yield it as consecutive records of ``chunk_days`` days each
+        (the last one shorter; ``None``: one record of every day).
+
+        The run is the same whatever the chunks: heater SoC, the guard's hold state, the plan in force and
+        the last measured transformer power carry over. Each record holds only its own minutes, so a long
+        run of a large feeder summarised chunk by chunk needs memory for one chunk, not for the year; its
+        ``ewh_cmd_before`` / ``ewh_applied_before`` are the last minute's states of the chunk before, so
+        that switchings across the boundary are counted. Counts and timings are the chunk's own.
+        ``progress(done_hours, total_hours)`` is called each hour.
+        """
+        days = self.days()
+        if chunk_days is not None and chunk_days < 1:
+            raise ValueError(f"chunk_days must be >= 1, got {chunk_days}")
+        step = len(days) if chunk_days is None else chunk_days
+        n = self.feeder.n_load_bus
+        self.client.register_or_update_feeder(self.feeder_config())
+        state = _LoopState(soc=self.soc0.copy(), held=np.zeros(n, dtype=np.int64), total_hours=len(days) * 24)
+        for first in range(0, len(days), step):
+            yield self._run_days(days[first : first + step], first, state, progress)
+
+    def _run_days(
+        self,
+        days: range,
+        done_days: int,
+        state: _LoopState,
+        progress: Callable[[int, int], None] | None,
+    ) -> LoopResult:
+        """The closed loop over ``days`` from ``state`` (updated in place); ``done_days`` days of the run
+        come before them."""
         t_wall = time.perf_counter()
         year, sc, cfg = self.year, self.sc, self.config
-        days = self.days()
         n = self.feeder.n_load_bus
         t_len = len(days) * MINUTES_PER_DAY
         blocks: list[PlantMinutes] = []
         cmd_rec = np.zeros((t_len, n), dtype=bool)
         g_mat = cfg.ewh_group_matrix()
-
-        self.client.register_or_update_feeder(self.feeder_config())
-        soc = self.soc0.copy()
-        held = np.zeros(n, dtype=np.int64)  # the guard's hold state, carried from block to block
-        plan: PlanPublic | None = None
-        plan_day: int | None = None
+        cmd_before, applied_before = state.cmd_last, state.applied_last
+        soc, held = state.soc, state.held
         missed = fallback = asked = 0
         solve_s = http_s = pf_s = 0.0
         sources: dict[str, int] = {}
-        p_tr_last = 0.0
-        total_hours = len(days) * 24
         for di, d in enumerate(days):
             day_date = local_date(year.day_start[d])
             t0 = time.perf_counter()
@@ -478,14 +530,14 @@ class ClosedLoop:
             while hour < 24:
                 if self._asks(hour):
                     asked += 1
-                    req = self._request(d, hour, soc, p_tr_last)
+                    req = self._request(d, hour, soc, state.p_tr_last_kw)
                     t0 = time.perf_counter()
                     try:
                         resp = self.client.control(sc.feeder_id, req)
                     except (TransportError, ServerError):
                         missed += 1
                     else:
-                        plan, plan_day = resp.plan, d
+                        state.plan, state.plan_day = resp.plan, d
                         diag = resp.diagnostics
                         solve_s += diag.solve_time_s
                         fallback += int(diag.fallback_used)
@@ -496,7 +548,7 @@ class ClosedLoop:
                 end = hour + 1
                 while end < 24 and not self._asks(end):
                     end += 1
-                cmds = [self._hour_commands(plan, plan_day, d, h) for h in range(hour, end)]
+                cmds = [self._hour_commands(state.plan, state.plan_day, d, h) for h in range(hour, end)]
                 on_g = np.concatenate([c[0] for c in cmds], axis=0)
                 limit = np.concatenate([c[1] for c in cmds], axis=0)
                 first_min, end_min = hour * MINUTES_PER_HOUR, end * MINUTES_PER_HOUR  # minutes of the day
@@ -522,10 +574,13 @@ class ClosedLoop:
                 blocks.append(blk.plant)
                 cmd_rec[rows] = (on_g.astype(np.int8) @ g_mat.astype(np.int8)) > 0
                 # the transformer power measured over the last hour
-                p_tr_last = float(blk.plant.p_transformer_kw[-MINUTES_PER_HOUR:].mean())
+                state.p_tr_last_kw = float(blk.plant.p_transformer_kw[-MINUTES_PER_HOUR:].mean())
                 hour = end
                 if progress is not None:
-                    progress(di * 24 + hour, total_hours)
+                    progress((done_days + di) * 24 + hour, state.total_hours)
+        state.soc, state.held = soc, held
+        state.cmd_last = cmd_rec[-1].copy()
+        state.applied_last = cmd_rec[-1] | blocks[-1].ewh_guard_on[-1]
         first = days.start * MINUTES_PER_DAY
         sl = slice(first, first + t_len)
         minute_times = year.minute_times[sl]
@@ -553,4 +608,6 @@ class ClosedLoop:
             wall_seconds=time.perf_counter() - t_wall,
             decision_sources=sources,
             bus_feeder=bus_feeder(self.feeder),
+            ewh_cmd_before=cmd_before,
+            ewh_applied_before=applied_before,
         )

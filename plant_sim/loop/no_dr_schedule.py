@@ -17,7 +17,7 @@ from api.client import ControllerApi
 from plant_sim.devices.ewh import EwhParams
 from plant_sim.grid.feeder import Feeder
 from plant_sim.inputs.reference_data import ReferenceYear
-from plant_sim.loop.closed_loop import ClosedLoop, Scenario
+from plant_sim.loop.closed_loop import CHUNK_DAYS, ClosedLoop, Scenario
 from plant_sim.loop.summary import switches_per_ewh_per_day
 from plant_sim.timebase import MINUTES_PER_DAY
 
@@ -77,9 +77,13 @@ def no_dr_schedule(
             ewh=ewh or EwhParams(),
             feeder_id=feeder_id,
         )
-        res = ClosedLoop(year, feeder, sc, client).run()
+        for res in ClosedLoop(year, feeder, sc, client).run_chunks(CHUNK_DAYS):
+            chunk_days = res.ewh_cmd.shape[0] // MINUTES_PER_DAY
+            power.append(res.plant.ewh_p_kw)
+            switches += (
+                switches_per_ewh_per_day(res.ewh_cmd, feeder.has_ewh, chunk_days, res.ewh_cmd_before)
+                * chunk_days
+            )
         rows.append(np.arange(start_day * MINUTES_PER_DAY, (start_day + n_days) * MINUTES_PER_DAY))
-        power.append(res.plant.ewh_p_kw)
-        switches += switches_per_ewh_per_day(res.ewh_cmd, feeder.has_ewh, n_days) * n_days
         days += n_days
     return NoDrSchedule(np.concatenate(rows), np.concatenate(power), switches / days)

@@ -10,7 +10,9 @@ from plant_sim.timebase import MINUTES_PER_DAY, MINUTES_PER_HOUR
 MIN_PER_H = float(MINUTES_PER_HOUR)
 
 
-def switches_per_ewh_per_day(ewh_cmd: np.ndarray, has_ewh: np.ndarray, n_days: int) -> float:
+def switches_per_ewh_per_day(
+    ewh_cmd: np.ndarray, has_ewh: np.ndarray, n_days: int, before: np.ndarray | None = None
+) -> float:
     """Switching actions per heater and day (on and off each count one) [-].
 
     Parameters
@@ -19,8 +21,13 @@ def switches_per_ewh_per_day(ewh_cmd: np.ndarray, has_ewh: np.ndarray, n_days: i
         the command or the guard (``ewh_cmd | ewh_guard_on``) to count the guard's switchings too [bool].
     has_ewh : (n,) which buses have a heater [bool].
     n_days : days covered [-].
+    before : (n,) the states in the minute before ``ewh_cmd`` when it continues a run (a switching into
+        its first minute counts), else ``None`` [bool].
     """
-    cmd = np.asarray(ewh_cmd, dtype=np.int8)[:, np.asarray(has_ewh, dtype=bool)]
+    cmd = np.asarray(ewh_cmd, dtype=np.int8)
+    if before is not None:
+        cmd = np.concatenate([np.asarray(before, dtype=np.int8)[None, :], cmd], axis=0)
+    cmd = cmd[:, np.asarray(has_ewh, dtype=bool)]
     if cmd.shape[1] == 0 or n_days <= 0:
         return 0.0
     changes = np.abs(np.diff(cmd, axis=0)).sum()
@@ -111,8 +118,12 @@ def summarise(res: LoopResult, has_ewh: np.ndarray, v_rise_limit_pu: float = 0.0
         "spot_cost_eur": spot,
         "shed_cost_eur": shed_cost,
         "total_cost_eur": spot + shed_cost,
-        "switches_per_ewh_per_day": switches_per_ewh_per_day(applied, has_ewh, n_days),
-        "switches_commanded_per_ewh_per_day": switches_per_ewh_per_day(res.ewh_cmd, has_ewh, n_days),
+        "switches_per_ewh_per_day": switches_per_ewh_per_day(
+            applied, has_ewh, n_days, res.ewh_applied_before
+        ),
+        "switches_commanded_per_ewh_per_day": switches_per_ewh_per_day(
+            res.ewh_cmd, has_ewh, n_days, res.ewh_cmd_before
+        ),
         "max_voltage_rise_pu": float(plant.v_rise_max_pu.max()),
         "min_voltage_pu": float(plant.v_min_pu.min()),
         "violation_minutes": int((plant.v_rise_max_pu > v_rise_limit_pu).sum()),

@@ -37,6 +37,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+from collections import OrderedDict
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from typing import Any
@@ -194,46 +195,60 @@ def combine_summaries(parts: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _loop_results(task: Task, client_factory: ClientFactory, **override: Any):
-    """Yield the :class:`~plant_sim.loop.closed_loop.LoopResult` of every block of ``task``."""
-    from plant_sim.loop.closed_loop import ClosedLoop, Scenario
+def _loop_chunks(task: Task, client_factory: ClientFactory, **override: Any):
+    """Yield ``(block, record)`` for every record (:class:`~plant_sim.loop.closed_loop.LoopResult`) of
+    :data:`~plant_sim.loop.closed_loop.CHUNK_DAYS` days of every block of ``task``, in order: a block's
+    memory is that of one record, whatever its length."""
+    from plant_sim.loop.closed_loop import CHUNK_DAYS, ClosedLoop, Scenario
 
     year, feeder = _task_year(task), _feeder(task.feeder)
     params = _scenario_kwargs({**task.params, **override})
     with _open_controller(client_factory, task.params) as client:
-        for start_day, n_days in task.blocks:
+        for b, (start_day, n_days) in enumerate(task.blocks):
             sc = Scenario(**params, start_day=start_day, n_days=n_days)
-            yield ClosedLoop(year, feeder, sc, client).run()
+            for res in ClosedLoop(year, feeder, sc, client).run_chunks(CHUNK_DAYS):
+                yield b, res
 
 
 def run_loop(task: Task, client_factory: ClientFactory) -> dict[str, Any]:
     """Closed loop over every block of ``task`` against a controller of ``client_factory``; the combined
-    summary."""
+    summary (``blocks``: the task's blocks)."""
     from plant_sim.loop.linear_check import linear_rise_in_violations
     from plant_sim.loop.summary import summarise
 
     feeder = _feeder(task.feeder)
     voltage = task.params.get("controller_mode") == "voltage"
-    parts = []
-    for res in _loop_results(task, client_factory):
+    parts: list[list[dict[str, Any]]] = [[] for _ in task.blocks]
+    for b, res in _loop_chunks(task, client_factory):
         part = summarise(res, feeder.has_ewh)
         if voltage:  # how close the plan's linear model came in the minutes over the limit
             p_inj = res.plant.pv_kw - res.p_load_kw - res.plant.ewh_p_kw
             part["linear_rise_in_violations"] = linear_rise_in_violations(
                 p_inj, res.plant.v_rise_max_pu, feeder
             )
-        parts.append(part)
-    return combine_summaries(parts)
+        parts[b].append(part)
+    blocks = [combine_summaries(chunks) for chunks in parts]
+    return combine_summaries(blocks)
 
 
-@functools.lru_cache(maxsize=4)
-def no_dr_schedule(task_no_pv: Task, client_factory: ClientFactory) -> tuple[np.ndarray, np.ndarray, float]:
+#: The no-DR schedules this process has run, newest last: ``(schedule task, client factory) -> result``.
+_SCHEDULES: OrderedDict[tuple[Task, ClientFactory], tuple[np.ndarray, np.ndarray, float]] = OrderedDict()
+_SCHEDULES_KEPT = 4
+
+
+def no_dr_schedule(
+    task_no_pv: Task, client_factory: ClientFactory, year: Any = None
+) -> tuple[np.ndarray, np.ndarray, float]:
     """EWH power of the no-DR schedule over the task's blocks (memoised per process).
 
     Parameters
     ----------
-    task_no_pv : a ``loop`` task in mode ``no_dr`` with the guard off (penetration ignored).
+    task_no_pv : a ``loop`` task in mode ``no_dr`` with the guard off (penetration ignored), as
+        :func:`_schedule_task` makes it.
     client_factory : opens the controller the schedule is asked from.
+    year : the data to run it on: the task's data under any PV minute model (the schedule runs at zero PV,
+        so every model gives the same schedule, bit for bit; a caller passes the year it already holds
+        rather than have another model's year built). Default: the task's own.
 
     Returns
     -------
@@ -243,7 +258,11 @@ def no_dr_schedule(task_no_pv: Task, client_factory: ClientFactory) -> tuple[np.
     """
     from plant_sim.loop.no_dr_schedule import no_dr_schedule as run_schedule
 
-    year = _task_year(task_no_pv)
+    key = (task_no_pv, client_factory)
+    if key in _SCHEDULES:
+        _SCHEDULES.move_to_end(key)
+        return _SCHEDULES[key]
+    year = _task_year(task_no_pv) if year is None else year
     feeder = _feeder(task_no_pv.feeder)
     p = task_no_pv.params
     with client_factory() as client:
@@ -257,11 +276,15 @@ def no_dr_schedule(task_no_pv: Task, client_factory: ClientFactory) -> tuple[np.
             p_min_kw=float(p.get("p_min_kw", -150.0)),
             p_max_kw=float(p.get("p_max_kw", 220.0)),
         )
-    return sched.minute_index, sched.ewh_p_kw, sched.switches_per_ewh_per_day
+    out = (sched.minute_index, sched.ewh_p_kw, sched.switches_per_ewh_per_day)
+    _SCHEDULES[key] = out
+    while len(_SCHEDULES) > _SCHEDULES_KEPT:
+        _SCHEDULES.popitem(last=False)
+    return out
 
 
-#: The no-DR schedule runs at zero PV, so it does not depend on the PV minute model: one model (the
-#: quickest to load) serves them all.
+#: The no-DR schedule runs at zero PV, so it does not depend on the PV minute model: its task names one
+#: model for all (so that one schedule serves every model), and runs on whichever year the caller holds.
 SCHEDULE_PV_MINUTE_MODEL = "interpolated"
 
 
@@ -302,7 +325,7 @@ def run_load_correlation(
 
     year, feeder = _task_year(task), _feeder(task.feeder)
     params = task.params
-    rows, ewh_kw, switches = no_dr_schedule(_schedule_task(task), client_factory)
+    rows, ewh_kw, switches = no_dr_schedule(_schedule_task(task), client_factory, year)
     cons = _consumption_kwh_per_household(year, params)
     kwp_hh = kwp_per_household_at_penetration(float(params["penetration"]), year.capacity_factor, cons)
     kwp_bus = feeder.pv_kwp_per_bus(kwp_hh)
@@ -354,7 +377,7 @@ def run_backflow_limit(
 
     year, feeder = _task_year(task), _feeder(task.feeder)
     params = task.params
-    rows, ewh_kw, _ = no_dr_schedule(_schedule_task(task), client_factory)
+    rows, ewh_kw, _ = no_dr_schedule(_schedule_task(task), client_factory, year)
     cons = _consumption_kwh_per_household(year, params)
     dachcz = penetration(dachcz_hosting_capacity(feeder).kwp_per_household, year.capacity_factor, cons)
     pens = limit_penetrations(dachcz)

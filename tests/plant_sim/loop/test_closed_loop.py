@@ -256,3 +256,49 @@ def test_invariants_module_detects_broken_results(runs, feeder):
     report = invariants_report(_with_plant(res, p_transformer_kw=p_tr), feeder.has_ewh)
     assert not report["guard_limit_held"]["ok"]
     assert report["guard_limit_held"]["max_violation"] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("chunk_days", [1, 2])
+def test_a_run_in_chunks_is_the_whole_run(year, feeder, chunk_days):
+    """Chunks carry SoC, guard hold, plan and measured power over: their minutes joined are the whole
+    run's minutes, and their summaries combined are its summary, switchings across a boundary included."""
+    from plant_sim.loop.plant import PlantMinutes
+    from plant_sim.reproduce.runner import combine_summaries
+
+    sc = _scenario("mpc", n_days=3, penetration=0.8)
+    with in_process_client() as c:
+        whole = ClosedLoop(year, feeder, sc, c).run()
+    with in_process_client() as c:
+        chunks = list(ClosedLoop(year, feeder, sc, c).run_chunks(chunk_days))
+    assert [r.ewh_cmd.shape[0] for r in chunks] == [
+        1440 * min(chunk_days, 3 - k) for k in range(0, 3, chunk_days)
+    ]
+    assert chunks[0].ewh_cmd_before is None and chunks[1].ewh_cmd_before is not None
+    joined = PlantMinutes.concatenate([r.plant for r in chunks])
+    for f in dataclasses.fields(PlantMinutes):
+        np.testing.assert_array_equal(getattr(joined, f.name), getattr(whole.plant, f.name), err_msg=f.name)
+    np.testing.assert_array_equal(np.concatenate([r.ewh_cmd for r in chunks]), whole.ewh_cmd)
+    assert sum(r.control_hours for r in chunks) == whole.control_hours
+    one = _numbers(summarise(whole, feeder.has_ewh))
+    combined = _numbers(combine_summaries([summarise(r, feeder.has_ewh) for r in chunks]))
+    assert one["switches_per_ewh_per_day"] > 0
+    for key, value in one.items():
+        if isinstance(value, float):
+            assert combined[key] == pytest.approx(value, rel=1e-12, abs=1e-12), key
+        else:
+            assert combined[key] == value, key
+
+
+def test_chunks_must_hold_a_day(year, feeder):
+    with in_process_client() as c, pytest.raises(ValueError, match="chunk_days"):
+        next(ClosedLoop(year, feeder, _scenario("perfect"), c).run_chunks(0))
+
+
+def test_a_switching_into_a_continued_record_counts():
+    from plant_sim.loop.summary import switches_per_ewh_per_day
+
+    cmd = np.array([[True, False], [True, False]])
+    has = np.array([True, True])
+    assert switches_per_ewh_per_day(cmd, has, 1) == 0.0
+    # heater 0 was off in the minute before (one switching on), heater 1 unchanged
+    assert switches_per_ewh_per_day(cmd, has, 1, before=np.array([False, False])) == 0.5
