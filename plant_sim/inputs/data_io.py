@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, cast
 
@@ -45,7 +46,7 @@ import pandas as pd
 from plant_sim.errors import DataIssue, DataValidationError
 from plant_sim.inputs.gaps import apply_gap_rule
 from plant_sim.inputs.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY, normalise_profile
-from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL
+from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL, USER_CLOUD_SPEED_M_PER_S
 from plant_sim.inputs.year import ReferenceYear, embedded_hot_water_profile, q_from_cos_phi
 from plant_sim.timebase import MINUTES_PER_DAY
 
@@ -263,6 +264,83 @@ def read_hot_water_profile(path: str | Path) -> np.ndarray:
         raise DataValidationError([DataIssue(file, "hot_water_fraction", str(exc))]) from exc
 
 
+def _pv_bus_minutes(
+    pv_coarse: np.ndarray,
+    res_pv_min: int,
+    n_bus: int,
+    *,
+    n_kept: int,
+    pv_minute_model: str,
+    site_positions_m: Sequence[np.ndarray] | None,
+    cloud_speed_m_per_s: float,
+    rng_pv: np.random.Generator,
+    load_path: str | Path,
+    pv_path: str | Path,
+) -> np.ndarray:
+    """Per-bus minute PV [kW/kWp], shape (n_kept x 1440, n_bus), from the gap-filled PV file series
+    ``pv_coarse`` at ``res_pv_min`` minutes (see :func:`read_user_year`)."""
+    from plant_sim.inputs import pv_minute
+
+    if site_positions_m is None and pv_minute_model != "wvm":
+        site_positions_m = [np.zeros((1, 2)) for _ in range(n_bus)]  # the other models ignore positions
+    if site_positions_m is None:
+        if n_bus != REFERENCE_N_BUS:
+            raise DataValidationError(
+                [
+                    DataIssue(
+                        str(load_path),
+                        "bus_<n>_p_kw",
+                        f"{n_bus} buses: give the feeder (its rooftop positions) for the PV minute model",
+                    )
+                ]
+            )
+        site_positions_m = _reference_sites()
+    if len(site_positions_m) != n_bus:
+        raise DataValidationError(
+            [
+                DataIssue(
+                    str(load_path),
+                    "bus_<n>_p_kw",
+                    f"{n_bus} bus columns, but the feeder has {len(site_positions_m)} load buses "
+                    "(one column per bus but the slack, in the feeder's order)",
+                )
+            ]
+        )
+    cloud = float(cloud_speed_m_per_s)
+    pv_params = pv_minute.PvMinuteParams.default()
+    try:
+        if res_pv_min == 1:
+            pv_bus = pv_minute.pv_minutes_from_measured(
+                pv_minute_model,
+                pv_coarse,
+                site_positions_m,
+                np.full(n_kept, cloud),
+                pv_params,
+                rng_pv,
+            )
+        else:
+            pv15 = pv15_from_series(pv_coarse, res_pv_min, pv_params.ac_limit_kw_per_kwp)
+            pv_bus = pv_minute.pv_minutes(
+                pv_minute_model,
+                pv15,
+                pv_minute.clear_sky_envelope(pv15),
+                site_positions_m,
+                np.full(n_kept, cloud),
+                pv_params,
+                rng_pv,
+            )
+            if res_pv_min < 15:  # the model keeps the 15-minute means; each finer interval's mean too
+                means = np.repeat(pv_coarse[:, None], n_bus, axis=1)
+                pv_bus = pv_minute.cap_columns_keeping_means(
+                    pv_minute.rescale_to_block_means(pv_bus, means, res_pv_min),
+                    pv_params.ac_limit_kw_per_kwp,
+                    res_pv_min,
+                )
+    except ValueError as exc:
+        raise DataValidationError([DataIssue(str(pv_path), "pv_p_kw_per_kwp", str(exc))]) from None
+    return pv_bus
+
+
 def read_user_year(
     load_path: str | Path,
     pv_path: str | Path,
@@ -281,7 +359,6 @@ def read_user_year(
     min_days: int = 1,
 ):
     """Read, validate and gap-fill user files; see :func:`plant_sim.inputs.reference_data.load_user_year`."""
-    from plant_sim.inputs import pv_minute
 
     issues: list[DataIssue] = []
     t_load, v_load, res_load_min = _read_series(
@@ -373,78 +450,42 @@ def read_user_year(
     rng_load = np.random.default_rng(np.random.SeedSequence([int(seed), 20150103]))
     n_bus = len(p_cols)
     hh_per_bus = np.asarray(bus_households if bus_households is not None else [households_per_bus] * n_bus)
-    p = filled["p_load_kw"]
-    q_coarse = filled.get("q_load_kvar")
-    if res_load_min > 1:
-        p_minutes = load_minutes(p, hh_per_bus, res_load_min, rng_load)
-        if q_coarse is not None:  # the measured power factor of each interval, at every minute of it
-            ratio = np.divide(q_coarse, p, out=np.zeros_like(p), where=p > 0)
-            q_coarse = np.where(
-                np.repeat(p > 0, res_load_min, axis=0),
-                p_minutes * np.repeat(ratio, res_load_min, axis=0),
-                np.repeat(q_coarse, res_load_min, axis=0),
-            )
-        p = p_minutes
-    q = q_coarse if q_coarse is not None else q_from_cos_phi(p, load_cos_phi)
     pv_coarse = filled["pv_p_kw_per_kwp"]
-    if site_positions_m is None and pv_minute_model != "wvm":
-        site_positions_m = [np.zeros((1, 2)) for _ in range(n_bus)]  # the other models ignore positions
-    if site_positions_m is None:
-        if n_bus != REFERENCE_N_BUS:
-            raise DataValidationError(
-                [
-                    DataIssue(
-                        str(load_path),
-                        "bus_<n>_p_kw",
-                        f"{n_bus} buses: give the feeder (its rooftop positions) for the PV minute model",
-                    )
-                ]
-            )
-        site_positions_m = _reference_sites()
-    if len(site_positions_m) != n_bus:
-        raise DataValidationError(
-            [
-                DataIssue(
-                    str(load_path),
-                    "bus_<n>_p_kw",
-                    f"{n_bus} bus columns, but the feeder has {len(site_positions_m)} load buses "
-                    "(one column per bus but the slack, in the feeder's order)",
+
+    def load_part() -> tuple[np.ndarray, np.ndarray]:
+        p = filled["p_load_kw"]
+        q_coarse = filled.get("q_load_kvar")
+        if res_load_min > 1:
+            p_minutes = load_minutes(p, hh_per_bus, res_load_min, rng_load)
+            if q_coarse is not None:  # the measured power factor of each interval, at every minute of it
+                ratio = np.divide(q_coarse, p, out=np.zeros_like(p), where=p > 0)
+                q_coarse = np.where(
+                    np.repeat(p > 0, res_load_min, axis=0),
+                    p_minutes * np.repeat(ratio, res_load_min, axis=0),
+                    np.repeat(q_coarse, res_load_min, axis=0),
                 )
-            ]
+            p = p_minutes
+        q = q_coarse if q_coarse is not None else q_from_cos_phi(p, load_cos_phi)
+        return p, q
+
+    cloud = USER_CLOUD_SPEED_M_PER_S if cloud_speed_m_per_s is None else float(cloud_speed_m_per_s)
+    # the load's and the PV's minutes come from their own random streams, so they are built side by side
+    # (numpy releases the GIL in the large array operations that make up most of both)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        load_future = pool.submit(load_part)
+        pv_bus = _pv_bus_minutes(
+            pv_coarse,
+            res_pv_min,
+            n_bus,
+            n_kept=int(keep.sum()),
+            pv_minute_model=pv_minute_model,
+            site_positions_m=site_positions_m,
+            cloud_speed_m_per_s=cloud,
+            rng_pv=rng_pv,
+            load_path=load_path,
+            pv_path=pv_path,
         )
-    cloud = pv_minute.USER_CLOUD_SPEED_M_PER_S if cloud_speed_m_per_s is None else float(cloud_speed_m_per_s)
-    pv_params = pv_minute.PvMinuteParams.default()
-    n_kept = int(keep.sum())
-    try:
-        if res_pv_min == 1:
-            pv_bus = pv_minute.pv_minutes_from_measured(
-                pv_minute_model,
-                pv_coarse,
-                site_positions_m,
-                np.full(n_kept, cloud),
-                pv_params,
-                rng_pv,
-            )
-        else:
-            pv15 = pv15_from_series(pv_coarse, res_pv_min, pv_params.ac_limit_kw_per_kwp)
-            pv_bus = pv_minute.pv_minutes(
-                pv_minute_model,
-                pv15,
-                pv_minute.clear_sky_envelope(pv15),
-                site_positions_m,
-                np.full(n_kept, cloud),
-                pv_params,
-                rng_pv,
-            )
-            if res_pv_min < 15:  # the model keeps the 15-minute means; each finer interval's mean too
-                means = np.repeat(pv_coarse[:, None], n_bus, axis=1)
-                pv_bus = pv_minute.cap_columns_keeping_means(
-                    pv_minute.rescale_to_block_means(pv_bus, means, res_pv_min),
-                    pv_params.ac_limit_kw_per_kwp,
-                    res_pv_min,
-                )
-    except ValueError as exc:
-        raise DataValidationError([DataIssue(str(pv_path), "pv_p_kw_per_kwp", str(exc))]) from None
+        p, q = load_future.result()
     pv = pv_bus.mean(axis=1)
     pv_measured = np.repeat(pv_coarse, res_pv_min)
     if "pv_q_kvar_per_kwp" in filled:
