@@ -779,10 +779,7 @@ def reproduce(
             c.p_min["controller_mode_limits"] = {
                 key: c.base[key] for key in ("p_min_kw", "p_min_head_kw") if key in c.base
             }
-        say(f"[{c.cfg.name}] p_min = {c.p_min['p_min_kw']:g} kW ({how}); searches start")
-        names = ("dr", "load_correlation") if mode == "transformer" else ("dr",)
-        if "load_correlation" in names:
-            c.searches["load_correlation"] = k_section(0.0, hi, c.cfg.lc_resolution, k)
+        say(f"[{c.cfg.name}] p_min = {c.p_min['p_min_kw']:g} kW ({how}); DR search starts")
         c.searches["dr"] = scan_refine(
             sweeps.DR_CRITERIA,
             c.cfg.scan_start(c.dachcz_pct / 100.0),
@@ -794,8 +791,12 @@ def reproduce(
         )
         if c.cfg.headline and not st.table1_only:
             queue_independent(c)
-        for name in names:
-            search_round(c, name, next(c.searches[name]))
+        search_round(c, "dr", next(c.searches["dr"]))
+
+    def start_load_correlation(c: _ConfigRun) -> None:
+        """The load-correlation search: it needs no backflow limit (no DR, no guard), so it starts at once."""
+        c.searches["load_correlation"] = k_section(0.0, hi, c.cfg.lc_resolution, k)
+        search_round(c, "load_correlation", next(c.searches["load_correlation"]))
 
     independent: dict[str, list] = {}
 
@@ -815,14 +816,16 @@ def reproduce(
     for c in runs.values():
         if st.p_min_kw is not None and c.cfg.controller_mode != "feeder_heads":
             start(c, None)
-            continue
-        task = sweeps.backflow_limit_task(v.backflow_blocks, c.base, st.p_min_quantile)
-        say(f"[{c.cfg.name}] backflow limit: deriving p_min")
+        else:
+            task = sweeps.backflow_limit_task(v.backflow_blocks, c.base, st.p_min_quantile)
+            say(f"[{c.cfg.name}] backflow limit: deriving p_min")
 
-        def backflow_done(outs: list[dict[str, Any]], c: _ConfigRun = c) -> None:
-            start(c, outs[0])
+            def backflow_done(outs: list[dict[str, Any]], c: _ConfigRun = c) -> None:
+                start(c, outs[0])
 
-        queue.add([task], c.priority, backflow_done)
+            queue.add([task], c.priority, backflow_done)
+        if c.cfg.controller_mode == "transformer":
+            start_load_correlation(c)
     queue.run()
 
     # ------------------------------------------------------------------------------ numbers

@@ -66,8 +66,9 @@ def loop(blocks: Blocks, base: dict[str, Any], **kw: Any) -> Task:
 
 # ------------------------------------------------------------------------------------------- hosting
 def load_correlation_task(blocks: Blocks, base: dict[str, Any], penetration: float) -> Task:
-    """Load correlation at ``penetration``: no-DR EWH schedule, guard off (violations counted)."""
-    kw = {k: v for k, v in base.items() if k != "mode"}
+    """Load correlation at ``penetration``: no-DR EWH schedule, guard off (violations counted). The
+    backflow limit plays no part (no DR, no guard), so the task is the same whatever ``base`` holds of it."""
+    kw = {k: v for k, v in base.items() if k not in ("mode", "p_min_kw")}
     return make_task(
         "load_correlation", blocks, **{**kw, "mode": "no_dr", "guard": False}, penetration=penetration
     )

@@ -617,7 +617,9 @@ def test_pipeline_with_a_given_p_min_and_no_sensitivity_runs_one_configuration_w
     r = reproduce("smoke", runner, st)
     assert all(t.kind != "backflow_limit" for t in eng.seen)
     assert {t.pv_minute_model for t in eng.seen} == {"point_sensor"}
-    assert {t.params["p_min_kw"] for t in eng.seen} == {-200.0}
+    # every task that has a backflow limit has the given one; load correlation has none (no DR, no guard)
+    assert {t.params["p_min_kw"] for t in eng.seen if t.kind != "load_correlation"} == {-200.0}
+    assert all("p_min_kw" not in t.params for t in eng.seen if t.kind == "load_correlation")
     assert r["p_min_kw"] == {"point_sensor": {"p_min_kw": -200.0, "derived": False, "quantile": None}}
     assert list(r["sensitivity"]["pv_minute_model"]) == ["point_sensor"]
     assert list(r["controller_modes"]) == ["transformer"] and r["best_controller_mode"] == "transformer"
@@ -813,6 +815,26 @@ def test_the_no_dr_schedule_of_a_task_runs_on_the_tasks_own_data():
     assert sched.feeder == task.feeder and sched.data == task.data
     assert sched.params["ewh_p_rated_kw"] == 3.0 and sched.params["ewh_storage_h"] == 48.0
     assert "penetration" not in sched.params
+
+
+def test_the_no_dr_schedule_is_the_same_on_every_pv_minute_model():
+    """The schedule runs at zero PV, so the runner may run it on whichever year a task holds: two models'
+    years give the same heater power bit for bit, and the memo returns it without running again."""
+    from api.inprocess import direct_client
+    from plant_sim.inputs.reference_data import load_reference_year
+    from plant_sim.reproduce import runner
+    from plant_sim.reproduce.scenarios import make_task
+
+    task = runner._schedule_task(make_task("load_correlation", ((170, 1),), penetration=0.5))
+    by_model = {}
+    for model in ("wvm", "interpolated"):
+        runner._SCHEDULES.clear()
+        year = load_reference_year(pv_minute_model=model)
+        by_model[model] = runner.no_dr_schedule(task, direct_client, year)
+    np.testing.assert_array_equal(by_model["wvm"][1], by_model["interpolated"][1])
+    assert by_model["wvm"][1].sum() > 0
+    assert runner.no_dr_schedule(task, direct_client, None) is by_model["interpolated"]  # memoised
+    runner._SCHEDULES.clear()
 
 
 @pytest.mark.parametrize(("engine", "kept"), [("pool", True), ("serial", False)])
