@@ -264,23 +264,11 @@ def read_hot_water_profile(path: str | Path) -> np.ndarray:
         raise DataValidationError([DataIssue(file, "hot_water_fraction", str(exc))]) from exc
 
 
-def _pv_bus_minutes(
-    pv_coarse: np.ndarray,
-    res_pv_min: int,
-    n_bus: int,
-    *,
-    n_kept: int,
-    pv_minute_model: str,
-    site_positions_m: Sequence[np.ndarray] | None,
-    cloud_speed_m_per_s: float,
-    rng_pv: np.random.Generator,
-    load_path: str | Path,
-    pv_path: str | Path,
-) -> np.ndarray:
-    """Per-bus minute PV [kW/kWp], shape (n_kept x 1440, n_bus), from the gap-filled PV file series
-    ``pv_coarse`` at ``res_pv_min`` minutes (see :func:`read_user_year`)."""
-    from plant_sim.inputs import pv_minute
-
+def _checked_sites(
+    site_positions_m: Sequence[np.ndarray] | None, pv_minute_model: str, n_bus: int, load_path: str | Path
+) -> Sequence[np.ndarray]:
+    """The rooftop positions the PV minute model uses, one (n_sites, 2) array per bus [m]; a
+    :class:`DataValidationError` naming the load file when they do not fit its bus columns."""
     if site_positions_m is None and pv_minute_model != "wvm":
         site_positions_m = [np.zeros((1, 2)) for _ in range(n_bus)]  # the other models ignore positions
     if site_positions_m is None:
@@ -306,6 +294,25 @@ def _pv_bus_minutes(
                 )
             ]
         )
+    return site_positions_m
+
+
+def _pv_bus_minutes(
+    pv_coarse: np.ndarray,
+    res_pv_min: int,
+    n_bus: int,
+    *,
+    n_kept: int,
+    pv_minute_model: str,
+    site_positions_m: Sequence[np.ndarray],
+    cloud_speed_m_per_s: float,
+    rng_pv: np.random.Generator,
+    pv_path: str | Path,
+) -> np.ndarray:
+    """Per-bus minute PV [kW/kWp], shape (n_kept x 1440, n_bus), from the gap-filled PV file series
+    ``pv_coarse`` at ``res_pv_min`` minutes (see :func:`read_user_year`)."""
+    from plant_sim.inputs import pv_minute
+
     cloud = float(cloud_speed_m_per_s)
     pv_params = pv_minute.PvMinuteParams.default()
     try:
@@ -469,6 +476,7 @@ def read_user_year(
         return p, q
 
     cloud = USER_CLOUD_SPEED_M_PER_S if cloud_speed_m_per_s is None else float(cloud_speed_m_per_s)
+    sites = _checked_sites(site_positions_m, pv_minute_model, n_bus, load_path)
     # the load's and the PV's minutes come from their own random streams, so they are built side by side
     # (numpy releases the GIL in the large array operations that make up most of both)
     with ThreadPoolExecutor(max_workers=1) as pool:
@@ -479,10 +487,9 @@ def read_user_year(
             n_bus,
             n_kept=int(keep.sum()),
             pv_minute_model=pv_minute_model,
-            site_positions_m=site_positions_m,
+            site_positions_m=sites,
             cloud_speed_m_per_s=cloud,
             rng_pv=rng_pv,
-            load_path=load_path,
             pv_path=pv_path,
         )
         p, q = load_future.result()

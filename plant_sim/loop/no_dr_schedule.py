@@ -84,6 +84,7 @@ def no_dr_schedule(
                 switches_per_ewh_per_day(res.ewh_cmd, feeder.has_ewh, chunk_days, res.ewh_cmd_before)
                 * chunk_days
             )
+            del res  # not held while the next record is built
         rows.append(np.arange(start_day * MINUTES_PER_DAY, (start_day + n_days) * MINUTES_PER_DAY))
         days += n_days
     return NoDrSchedule(np.concatenate(rows), np.concatenate(power), switches / days)

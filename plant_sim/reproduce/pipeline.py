@@ -5,11 +5,11 @@ data's flexible energy) and, as sensitivities, each other PV minute model and ea
 energy of the heaters (default PV model). Per configuration:
 
 1. a ``backflow_limit`` task derives ``p_min_kw`` for that PV model and heater demand (skipped when the
-   user overrides ``p_min_kw``, which then applies to every configuration);
-2. with that ``p_min_kw``, the load-correlation search (:func:`~plant_sim.reproduce.hosting.k_section`;
-   the outcome is physically monotone) and the DR search
-   (:func:`~plant_sim.reproduce.hosting.scan_refine`: scan from the DACHCZ capacity, then refinement;
-   no monotonicity assumed) run; the DR search judges the three DR criteria
+   user overrides ``p_min_kw``, which then applies to every configuration); beside it, from the start,
+   the load-correlation search runs (:func:`~plant_sim.reproduce.hosting.k_section`; the outcome is
+   physically monotone; no DR and no guard, so no ``p_min_kw``);
+2. with that ``p_min_kw``, the DR search (:func:`~plant_sim.reproduce.hosting.scan_refine`: scan from the
+   DACHCZ capacity, then refinement; no monotonicity assumed) runs; it judges the three DR criteria
    (:data:`~plant_sim.reproduce.sweeps.DR_CRITERIA`) on the same closed-loop runs.
 
 The independent runs (losses, grouping, switching penalty, Table II at 70 %) use the headline

@@ -37,6 +37,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import threading
 from collections import OrderedDict
 from collections.abc import Callable
 from contextlib import AbstractContextManager
@@ -208,32 +209,47 @@ def _loop_chunks(task: Task, client_factory: ClientFactory, **override: Any):
             sc = Scenario(**params, start_day=start_day, n_days=n_days)
             for res in ClosedLoop(year, feeder, sc, client).run_chunks(CHUNK_DAYS):
                 yield b, res
+                del res  # not held while the next record is built
 
 
 def run_loop(task: Task, client_factory: ClientFactory) -> dict[str, Any]:
     """Closed loop over every block of ``task`` against a controller of ``client_factory``; the combined
-    summary (``blocks``: the task's blocks)."""
+    summary (``blocks``: the task's blocks). In the ``voltage`` controller mode each block's summary has
+    the linear model's check over the block's minutes over the limit
+    (:func:`~plant_sim.loop.linear_check.linear_rise_in_violations`, from those minutes of all its
+    records)."""
     from plant_sim.loop.linear_check import linear_rise_in_violations
+    from plant_sim.loop.plant import V_RISE_LIMIT_PU
     from plant_sim.loop.summary import summarise
 
     feeder = _feeder(task.feeder)
     voltage = task.params.get("controller_mode") == "voltage"
     parts: list[list[dict[str, Any]]] = [[] for _ in task.blocks]
+    # the minutes over the limit of each block: net injections (m, n) [kW] and highest rises (m,) [p.u.]
+    over_inj: list[list[np.ndarray]] = [[] for _ in task.blocks]
+    over_rise: list[list[np.ndarray]] = [[] for _ in task.blocks]
     for b, res in _loop_chunks(task, client_factory):
-        part = summarise(res, feeder.has_ewh)
-        if voltage:  # how close the plan's linear model came in the minutes over the limit
-            p_inj = res.plant.pv_kw - res.p_load_kw - res.plant.ewh_p_kw
-            part["linear_rise_in_violations"] = linear_rise_in_violations(
-                p_inj, res.plant.v_rise_max_pu, feeder
-            )
-        parts[b].append(part)
+        parts[b].append(summarise(res, feeder.has_ewh))
+        if voltage:
+            over = res.plant.v_rise_max_pu > V_RISE_LIMIT_PU
+            p_inj = res.plant.pv_kw[over] - res.p_load_kw[over] - res.plant.ewh_p_kw[over]
+            over_inj[b].append(p_inj)
+            over_rise[b].append(res.plant.v_rise_max_pu[over])
+        del res
     blocks = [combine_summaries(chunks) for chunks in parts]
+    if voltage:  # how close the plan's linear model came in the minutes over the limit
+        for b, block in enumerate(blocks):
+            block["linear_rise_in_violations"] = linear_rise_in_violations(
+                np.concatenate(over_inj[b]), np.concatenate(over_rise[b]), feeder, V_RISE_LIMIT_PU
+            )
     return combine_summaries(blocks)
 
 
-#: The no-DR schedules this process has run, newest last: ``(schedule task, client factory) -> result``.
+#: The no-DR schedules this process has run, newest last: ``(schedule task, client factory) -> result``
+#: (read-only arrays), guarded by :data:`_SCHEDULES_LOCK` (a Dask worker may run tasks in threads).
 _SCHEDULES: OrderedDict[tuple[Task, ClientFactory], tuple[np.ndarray, np.ndarray, float]] = OrderedDict()
 _SCHEDULES_KEPT = 4
+_SCHEDULES_LOCK = threading.Lock()
 
 
 def no_dr_schedule(
@@ -254,16 +270,22 @@ def no_dr_schedule(
     -------
     (minute_index, ewh_p_kw, switches_per_ewh_per_day)
         Row indices of the year's minutes covered, shape (T,); EWH power per bus there, shape (T, n)
-        [kW]; the schedule's switching count [-].
+        [kW]; the schedule's switching count [-]. The arrays are read-only (shared by the memo).
     """
     from plant_sim.loop.no_dr_schedule import no_dr_schedule as run_schedule
 
     key = (task_no_pv, client_factory)
-    if key in _SCHEDULES:
-        _SCHEDULES.move_to_end(key)
-        return _SCHEDULES[key]
+    with _SCHEDULES_LOCK:
+        if key in _SCHEDULES:
+            _SCHEDULES.move_to_end(key)
+            return _SCHEDULES[key]
     year = _task_year(task_no_pv) if year is None else year
     feeder = _feeder(task_no_pv.feeder)
+    if year.p_load_kw.shape[1] != feeder.n_load_bus:
+        raise ValueError(
+            f"the year given for the no-DR schedule has {year.p_load_kw.shape[1]} buses, its feeder "
+            f"{feeder.n_load_bus}"
+        )
     p = task_no_pv.params
     with client_factory() as client:
         sched = run_schedule(
@@ -276,10 +298,13 @@ def no_dr_schedule(
             p_min_kw=float(p.get("p_min_kw", -150.0)),
             p_max_kw=float(p.get("p_max_kw", 220.0)),
         )
+    for a in (sched.minute_index, sched.ewh_p_kw):
+        a.setflags(write=False)
     out = (sched.minute_index, sched.ewh_p_kw, sched.switches_per_ewh_per_day)
-    _SCHEDULES[key] = out
-    while len(_SCHEDULES) > _SCHEDULES_KEPT:
-        _SCHEDULES.popitem(last=False)
+    with _SCHEDULES_LOCK:
+        _SCHEDULES[key] = out
+        while len(_SCHEDULES) > _SCHEDULES_KEPT:
+            _SCHEDULES.popitem(last=False)
     return out
 
 

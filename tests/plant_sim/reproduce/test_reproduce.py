@@ -873,3 +873,25 @@ def test_a_run_keeps_its_year_folder_for_its_workers_only_while_it_runs(tmp_path
     assert YEAR_CACHE_ENV not in os.environ
     if kept:
         assert not Path(seen[0]).exists()
+
+
+def test_a_voltage_mode_tasks_linear_check_is_the_same_whatever_its_records(monkeypatch):
+    """The linear model's check of a voltage-mode block is taken once from the minutes over the limit of
+    all its records: one-day records give the same numbers (p99 included) as one record of the block."""
+    from api.inprocess import direct_client
+    from plant_sim.loop import closed_loop
+    from plant_sim.reproduce.runner import run_loop
+    from plant_sim.reproduce.scenarios import make_task
+
+    task = make_task(
+        "loop", ((170, 2),), mode="perfect", guard=False, penetration=1.2, p_min_kw=-150.0,
+        controller_mode="voltage",
+    )  # fmt: skip
+    whole = run_loop(task, direct_client)
+    monkeypatch.setattr(closed_loop, "CHUNK_DAYS", 1)
+    daily = run_loop(task, direct_client)
+    check = whole["linear_rise_in_violations"]
+    assert check["minutes"] > 10  # the guard is off: the plan alone leaves minutes over 3 %
+    assert daily["linear_rise_in_violations"] == check
+    assert daily["violation_minutes"] == whole["violation_minutes"] == check["minutes"]
+    assert daily["blocks"] == whole["blocks"] == 1
