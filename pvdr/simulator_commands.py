@@ -42,6 +42,22 @@ PricesOption = Annotated[Path | None, typer.Option("--prices", help="Own hourly 
 HotWaterOption = Annotated[
     Path | None, typer.Option("--hot-water", help="Own daily hot-water draw profile (CSV/Parquet).")
 ]
+HotWaterSeasonOption = Annotated[
+    str,
+    typer.Option(
+        "--hot-water-season",
+        help="Daily hot-water energy over the year: flat (every day the mean) or seasonal (the same "
+        "volume heated from the seasonal mains temperature, same annual mean; docs/ewh.md).",
+    ),
+]
+
+
+def _check_season(season: str) -> str:
+    from plant_sim.devices.ewh import HOT_WATER_SEASONS
+
+    if season not in HOT_WATER_SEASONS:
+        raise _fail(f"--hot-water-season: must be one of {', '.join(HOT_WATER_SEASONS)}, got {season!r}")
+    return season
 
 
 def _own_files(load: Path | None, pv: Path | None, prices: Path | None, hot_water: Path | None = None):
@@ -255,6 +271,7 @@ def simulate(
     pv: PvOption = None,
     prices: PricesOption = None,
     hot_water: HotWaterOption = None,
+    hot_water_season: HotWaterSeasonOption = "flat",
     pv_minute_model: Annotated[
         str,
         typer.Option(help="PV at one minute and per bus: wvm, point_sensor or interpolated (docs/data.md)."),
@@ -317,6 +334,7 @@ def simulate(
             pv=pv,
             prices=prices,
             hot_water=hot_water,
+            hot_water_season=_check_season(hot_water_season),
         )
     )
 
@@ -353,6 +371,7 @@ class SimulateOptions:
     pv: Path | None = None
     prices: Path | None = None
     hot_water: Path | None = None
+    hot_water_season: str = "flat"
 
 
 def _head_limits(text: str | None) -> tuple[float, ...]:
@@ -401,6 +420,7 @@ def run_simulation(o: SimulateOptions) -> None:
 
     from api.client import ControllerClient
     from api.errors import ControllerClientError
+    from plant_sim.devices.ewh import EwhParams
     from plant_sim.grid.feeder_io import load_reference_feeder, read_network
     from plant_sim.inputs.feeder_year import year_on_feeder
     from plant_sim.loop.closed_loop import ClosedLoop, Scenario
@@ -455,6 +475,7 @@ def run_simulation(o: SimulateOptions) -> None:
             p_min_head_kw=_head_limits(o.p_min_head_kw),
             plan_pv=o.plan_pv,
             guard_limit=o.guard_limit,
+            ewh=EwhParams(hot_water_season=o.hot_water_season),
         )
     except (PlantSimError, ValueError, OSError) as exc:
         raise _fail(str(exc)) from None
@@ -749,6 +770,7 @@ def hosting_capacity_cmd(
         float | None,
         typer.Option(help="Each tank in hours of its heater's average demand [h] (default: 24)."),
     ] = None,
+    hot_water_season: HotWaterSeasonOption = "flat",
     ewh_share: Annotated[
         float | None,
         typer.Option(
@@ -774,6 +796,7 @@ def hosting_capacity_cmd(
 
     if quick and smoke:
         raise _fail("--quick and --smoke exclude each other")
+    _check_season(hot_water_season)
     if (feeder_file is None) == (simbench is None):
         raise _fail("--feeder or --simbench: give exactly one of them")
     variant = "smoke" if smoke else "quick" if quick else "full"
@@ -818,7 +841,9 @@ def hosting_capacity_cmd(
             feeder_file=str(path),
             user_files=files,
             table1_only=True,
-            closed_loop=_closed_loop_fields(ewh_groups, pv_groups, c_sw, ewh_kw, ewh_storage_h),
+            closed_loop=_closed_loop_fields(
+                ewh_groups, pv_groups, c_sw, ewh_kw, ewh_storage_h, hot_water_season
+            ),
         )
     except (PlantSimError, ValueError) as exc:
         raise _fail(str(exc)) from None
@@ -850,6 +875,7 @@ def _closed_loop_fields(
     c_sw: float,
     ewh_kw: float | None,
     ewh_storage_h: float | None,
+    hot_water_season: str = "flat",
 ) -> tuple[tuple[str, Any], ...]:
     """The closed-loop options of ``hosting-capacity`` as :attr:`Settings.closed_loop` pairs (defaults left
     out); ``typer.Exit`` naming the option if one is out of range."""
@@ -862,7 +888,7 @@ def _closed_loop_fields(
         "--ewh-kw": (ewh_kw, "ewh_p_rated_kw", lambda v: math.isfinite(v) and v > 0),
         "--ewh-storage-h": (ewh_storage_h, "ewh_storage_h", lambda v: math.isfinite(v) and v > 0),
     }
-    out = []
+    out: list[tuple[str, Any]] = []
     for option, (value, field, ok) in given.items():
         if value is None:
             continue
@@ -870,6 +896,8 @@ def _closed_loop_fields(
             bound = ">= 1" if "groups" in option else ">= 0" if option == "--c-sw" else "> 0"
             raise _fail(f"{option}: must be {bound}, got {value}")
         out.append((field, value))
+    if hot_water_season != "flat":
+        out.append(("ewh_hot_water_season", hot_water_season))
     return tuple(out)
 
 

@@ -35,7 +35,10 @@ import numpy as np
 
 from plant_sim.timebase import MINUTES_PER_DAY
 
-#: Minutes in a (standard-time) day.
+#: Hot-water demand over the year: ``flat`` (every day the same energy) or ``seasonal`` (the energy to heat
+#: the same volume from the seasonal mains temperature,
+#: :func:`plant_sim.inputs.hot_water.seasonal_demand_factors`).
+HOT_WATER_SEASONS = ("flat", "seasonal")
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,9 @@ class EwhParams:
     soc_init_low_frac, soc_init_high_frac : range of the uniformly random initial SoC as fractions of the
         capacity [-]. Defaults 0.2 and 0.8.
     soc_min_kwh : SoC below which the safety thermostat switches the element on [kWh]. Default 0.
+    hot_water_season : how the daily demand varies over the year, one of :data:`HOT_WATER_SEASONS`:
+        ``flat`` (default: every day ``demand_kwh_per_household_day``) or ``seasonal`` (that mean,
+        scaled day by day by :func:`plant_sim.inputs.hot_water.seasonal_demand_factors`).
     """
 
     p_rated_kw: float = 4.5
@@ -60,9 +66,14 @@ class EwhParams:
     soc_init_low_frac: float = 0.2
     soc_init_high_frac: float = 0.8
     soc_min_kwh: float = 0.0
+    hot_water_season: str = "flat"
 
     def __post_init__(self) -> None:
         problems = []
+        if self.hot_water_season not in HOT_WATER_SEASONS:
+            problems.append(
+                f"hot_water_season must be one of {list(HOT_WATER_SEASONS)}, got {self.hot_water_season!r}"
+            )
         for name in ("p_rated_kw", "demand_kwh_per_household_day", "storage_h", "soc_min_kwh"):
             value = getattr(self, name)
             if not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
@@ -497,7 +508,13 @@ EWH_SIZE_FIELDS = {
 }
 
 
+#: Every study field of the heaters: their size (:data:`EWH_SIZE_FIELDS`) and the hot-water season.
+EWH_FIELDS = {**EWH_SIZE_FIELDS, "ewh_hot_water_season": "hot_water_season"}
+
+
 def ewh_params_from_fields(fields: Mapping[str, Any]) -> EwhParams:
-    """The :class:`EwhParams` that the :data:`EWH_SIZE_FIELDS` among ``fields`` set (the rest default)."""
+    """The :class:`EwhParams` that the :data:`EWH_FIELDS` among ``fields`` set (the rest default)."""
     kw: dict[str, Any] = {f: float(fields[k]) for k, f in EWH_SIZE_FIELDS.items() if k in fields}
+    if "ewh_hot_water_season" in fields:
+        kw["hot_water_season"] = str(fields["ewh_hot_water_season"])
     return EwhParams(**kw)

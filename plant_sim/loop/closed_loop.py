@@ -53,6 +53,7 @@ from plant_sim.forecast.forecast import (
 from plant_sim.grid.feeder import Feeder
 from plant_sim.grid.network_model import bus_feeder, rise_sensitivity_pu_per_kw
 from plant_sim.grid.powerflow import PowerFlowEngine
+from plant_sim.inputs.hot_water import seasonal_demand_factors
 from plant_sim.inputs.pv_minute import spike_margin_kw_per_kwp
 from plant_sim.inputs.reference_data import ReferenceYear
 from plant_sim.loop.guard import GUARD_LIMITS, GuardParams
@@ -323,8 +324,12 @@ class ClosedLoop:
         )
         self.engine = PowerFlowEngine(feeder)
         self.soc0 = initial_soc_kwh(cap, sc.seed, sc.ewh.soc_init_low_frac, sc.ewh.soc_init_high_frac)
+        # the mean day's draws; each day's are these times its season factor (1 with a flat demand)
         self.draw_day_kwh = draw_kwh_1min(year.hot_water_profile, self.demand_kwh_day)  # (1440, n)
         self.draw_step_kwh = draw_kwh_per_step(year.hot_water_profile, self.demand_kwh_day, STEP_MIN)
+        self.draw_factor: np.ndarray | None = (
+            seasonal_demand_factors(year.day_start) if sc.ewh.hot_water_season == "seasonal" else None
+        )
         self._plan_cache: tuple | None = None
         # the spike margin registered with the feeder (0: the controller plans on the step means)
         self.peak_from_minutes = sc.plan_pv == "peak" and sc.mode in ("perfect", "no_dr")
@@ -414,10 +419,9 @@ class ClosedLoop:
             peak = np.minimum(peak, np.maximum(group_kwp[None, :], fc))  # the service's bound
         load_fc = load_forecast(year.p_load_kw[sl].sum(axis=1), step, sc.seed, d, sc.forecast)
         start = local_datetime(year.day_start[d], year.utc_offset_min) + dt.timedelta(hours=hour)
+        day_draw = self._draws(self.draw_step_kwh, d)
         draws = [
-            DrawForecast(
-                group_id=f"ewh-{g + 1}", draw_kwh=[float(x) for x in self.draw_step_kwh[step:, m].sum(1)]
-            )
+            DrawForecast(group_id=f"ewh-{g + 1}", draw_kwh=[float(x) for x in day_draw[step:, m].sum(1)])
             for g, m in enumerate(self.ewh_groups)
         ]
         return ControlRequestCreate(
@@ -440,6 +444,11 @@ class ClosedLoop:
             deadline_s=sc.deadline_s,
             objective="no_dr" if sc.mode == "no_dr" else "dr",
         )
+
+    def _draws(self, mean_day_kwh: np.ndarray, d: int) -> np.ndarray:
+        """Day ``d``'s hot-water draws: the mean day's (minutes or steps by heaters) [kWh] times the day's
+        season factor."""
+        return mean_day_kwh if self.draw_factor is None else mean_day_kwh * self.draw_factor[d]
 
     def _plan_steps(self, plan: PlanPublic) -> tuple[np.ndarray, np.ndarray]:
         """The plan's (K, G) heater group states and (K, S) PV limits [kW] per step (``inf``: no limit)."""
@@ -563,7 +572,7 @@ class ClosedLoop:
                     year.q_load_kvar[src],
                     cast(np.ndarray, year.pv_bus_p_kw_per_kwp)[src],
                     cast(np.ndarray, year.pv_bus_q_kvar_per_kwp)[src],
-                    self.draw_day_kwh[first_min:end_min],
+                    self._draws(self.draw_day_kwh, d)[first_min:end_min],
                     on_g,
                     limit,
                     guard_held_min=held,

@@ -71,7 +71,14 @@ MIP_MAX_NODES = 300
 
 
 #: Scenario fields a study may set for all its closed-loop tasks (:attr:`Settings.closed_loop`).
-CLOSED_LOOP_FIELDS = ("n_ewh_groups", "n_pv_groups", "c_sw_eur", "ewh_p_rated_kw", "ewh_storage_h")
+CLOSED_LOOP_FIELDS = (
+    "n_ewh_groups",
+    "n_pv_groups",
+    "c_sw_eur",
+    "ewh_p_rated_kw",
+    "ewh_storage_h",
+    "ewh_hot_water_season",
+)
 
 
 @dataclass(frozen=True)
@@ -117,8 +124,9 @@ class Settings:
         (:class:`plant_sim.inputs.feeder_year.UserFiles`, formats in ``docs/data.md``), which must span a
         year; ``None``: the embedded year.
     closed_loop : scenario fields every closed-loop task of the study takes, as ``(name, value)`` pairs
-        among :data:`CLOSED_LOOP_FIELDS` (groups, the switching penalty, the heaters' size); ``()``: the
-        defaults (individual control, no penalty, the reference heaters).
+        among :data:`CLOSED_LOOP_FIELDS` (groups, the switching penalty, the heaters' size, the hot-water
+        season); ``()``: the defaults (individual control, no penalty, the reference heaters, flat
+        demand).
     table1_only : run only Table I (DACHCZ, load correlation, the DR searches per controller mode, their
         runs at 70 % and above the DR capacity): ``pvdr hosting-capacity``'s study. The losses, grouping,
         switching penalty and Table II are left out.

@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from api.client import ControllerApi
-from plant_sim.devices.ewh import EWH_SIZE_FIELDS
+from plant_sim.devices.ewh import EWH_FIELDS
 from plant_sim.reproduce.scenarios import Task
 
 #: Opens a controller (an :data:`api.client.ClientFactory`); keyword arguments, when given, are settings
@@ -123,7 +123,7 @@ def _ewh_params(params: dict[str, Any]):
 
 def _scenario_kwargs(params: dict[str, Any]) -> dict[str, Any]:
     """Task scenario fields -> :class:`~plant_sim.loop.closed_loop.Scenario` keyword arguments."""
-    drop = (*EWH_SIZE_FIELDS, "p_min_quantile", *_SERVICE_FIELDS)
+    drop = (*EWH_FIELDS, "p_min_quantile", *_SERVICE_FIELDS)
     out = {k: v for k, v in params.items() if k not in drop}
     out["ewh"] = _ewh_params(params)
     return out
@@ -316,7 +316,7 @@ SCHEDULE_PV_MINUTE_MODEL = "interpolated"
 def _schedule_task(task: Task) -> Task:
     """The no-DR schedule task of a load-correlation or backflow-limit task (PV and limits ignored)."""
     params = task.params
-    base: dict[str, Any] = {k: params[k] for k in ("seed", *EWH_SIZE_FIELDS) if k in params}
+    base: dict[str, Any] = {k: params[k] for k in ("seed", *EWH_FIELDS) if k in params}
     base.update(mode="no_dr", guard=False)
     return Task(
         "loop",

@@ -51,6 +51,7 @@ SCENARIO_FIELDS = (
     "ewh_demand_kwh_per_household_day",
     "ewh_p_rated_kw",
     "ewh_storage_h",
+    "ewh_hot_water_season",
     "p_min_quantile",
     "deadline_s",
     "solver_mip_max_nodes",

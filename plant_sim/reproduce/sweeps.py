@@ -87,6 +87,7 @@ _BACKFLOW_FIELDS = (
     "ewh_demand_kwh_per_household_day",
     "ewh_p_rated_kw",
     "ewh_storage_h",
+    "ewh_hot_water_season",
     "feeder",
     "data",
 )

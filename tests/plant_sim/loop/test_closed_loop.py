@@ -302,3 +302,31 @@ def test_a_switching_into_a_continued_record_counts():
     assert switches_per_ewh_per_day(cmd, has, 1) == 0.0
     # heater 0 was off in the minute before (one switching on), heater 1 unchanged
     assert switches_per_ewh_per_day(cmd, has, 1, before=np.array([False, False])) == 0.5
+
+
+def test_a_seasonal_hot_water_year_draws_each_days_share(year, feeder):
+    """With the seasonal demand the plant's heaters deliver the day's factor times the mean demand (the
+    energy balance of every tank: heating minus SoC gain), the controller is told the same draws, and no
+    hot water goes unmet; the flat demand delivers the mean."""
+    from plant_sim.devices.ewh import EwhParams
+    from plant_sim.inputs.hot_water import seasonal_demand_factors
+
+    winter_day = 40  # mid-February: the factor is near its top
+    delivered = {}
+    for season in ("flat", "seasonal"):
+        sc = _scenario("perfect", start_day=winter_day, ewh=EwhParams(hot_water_season=season))
+        with in_process_client() as c:
+            loop = ClosedLoop(year, feeder, sc, c)
+            res = loop.run()
+            if season == "seasonal":
+                told = loop._request(winter_day, 0, loop.soc0, 0.0).ewh_draw_forecasts
+        heat_kwh = res.plant.ewh_p_kw.sum() / 60.0
+        gain_kwh = (res.plant.soc_kwh[-1] - res.plant.soc_kwh[0]).sum()
+        assert res.plant.unmet_hot_water_kwh.sum() == 0.0
+        delivered[season] = heat_kwh - gain_kwh
+    factor = float(seasonal_demand_factors(year.day_start)[winter_day])
+    mean_kwh = float(loop.demand_kwh_day.sum())
+    assert factor > 1.05
+    assert delivered["flat"] == pytest.approx(mean_kwh, rel=1e-9)
+    assert delivered["seasonal"] == pytest.approx(factor * mean_kwh, rel=1e-9)
+    assert sum(sum(g.draw_kwh) for g in told) == pytest.approx(factor * mean_kwh, rel=1e-9)
