@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
 from pathlib import Path
 from typing import cast
@@ -202,29 +203,37 @@ def _load_cached(
     rng_load, rng_pv = (np.random.default_rng(s) for s in ss.spawn(2))
     n_bus = len(bus_households) if bus_households is not None else int(household_bus.max()) + 1
     p_load = np.zeros((hh_kept.shape[0] * 15, n_bus))
-    if hh_kept.shape[1]:
-        with_hh = np.unique(household_bus)  # buses without households keep a zero column
-        rank = np.searchsorted(with_hh, household_bus)
-        p_load[:, with_hh] = disaggregate_group_sums(
-            hh_kept, rank, par["load_sigma_log"], int(par["load_window_min"]), rng_load
+
+    def load_part() -> None:
+        if hh_kept.shape[1]:
+            with_hh = np.unique(household_bus)  # buses without households keep a zero column
+            rank = np.searchsorted(with_hh, household_bus)
+            p_load[:, with_hh] = disaggregate_group_sums(
+                hh_kept, rank, par["load_sigma_log"], int(par["load_window_min"]), rng_load
+            )
+
+    # the load's and the PV's minutes come from their own random streams, so they are built side by side
+    # (numpy releases the GIL in the large array operations that make up most of both)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        load_future = pool.submit(load_part)
+        cs_kept = cs15[np.repeat(keep, 96)] * pv_factor
+        kept_days = day_start[keep]
+        pv_params = pv_minute.PvMinuteParams.default()
+        site_positions = (
+            [np.asarray(b, dtype=np.float64) for b in sites] if sites is not None else _reference_sites()
         )
-    cs_kept = cs15[np.repeat(keep, 96)] * pv_factor
-    kept_days = day_start[keep]
-    pv_params = pv_minute.PvMinuteParams.default()
-    site_positions = (
-        [np.asarray(b, dtype=np.float64) for b in sites] if sites is not None else _reference_sites()
-    )
-    # a mapped feeder's buses without households carry no PV: their columns repeat the mean series
-    with_pv = np.unique(household_bus) if mapped else np.arange(n_bus)
-    pv_some = pv_minute.pv_minutes(
-        pv_minute_model,
-        pv_kept,
-        cs_kept,
-        [site_positions[b] for b in with_pv],
-        pv_minute.read_cloud_speed(kept_days),
-        pv_params,
-        rng_pv,
-    )
+        # a mapped feeder's buses without households carry no PV: their columns repeat the mean series
+        with_pv = np.unique(household_bus) if mapped else np.arange(n_bus)
+        pv_some = pv_minute.pv_minutes(
+            pv_minute_model,
+            pv_kept,
+            cs_kept,
+            [site_positions[b] for b in with_pv],
+            pv_minute.read_cloud_speed(kept_days),
+            pv_params,
+            rng_pv,
+        )
+        load_future.result()
     pv = pv_some.mean(axis=1)
     if with_pv.size == n_bus:
         pv_bus = pv_some
