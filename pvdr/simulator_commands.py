@@ -272,6 +272,13 @@ def simulate(
     prices: PricesOption = None,
     hot_water: HotWaterOption = None,
     hot_water_season: HotWaterSeasonOption = "flat",
+    draw_forecast: Annotated[
+        str,
+        typer.Option(
+            help="What the controller is told of each day's hot-water draws: oracle (the true ones) or "
+            "learned (each heater's metered delivery of the last 7 days; docs/forecast.md)."
+        ),
+    ] = "oracle",
     pv_minute_model: Annotated[
         str,
         typer.Option(help="PV at one minute and per bus: wvm, point_sensor or interpolated (docs/data.md)."),
@@ -335,6 +342,7 @@ def simulate(
             prices=prices,
             hot_water=hot_water,
             hot_water_season=_check_season(hot_water_season),
+            draw_forecast=draw_forecast,
         )
     )
 
@@ -372,6 +380,7 @@ class SimulateOptions:
     prices: Path | None = None
     hot_water: Path | None = None
     hot_water_season: str = "flat"
+    draw_forecast: str = "oracle"
 
 
 def _head_limits(text: str | None) -> tuple[float, ...]:
@@ -476,6 +485,7 @@ def run_simulation(o: SimulateOptions) -> None:
             plan_pv=o.plan_pv,
             guard_limit=o.guard_limit,
             ewh=EwhParams(hot_water_season=o.hot_water_season),
+            draw_forecast=o.draw_forecast,
         )
     except (PlantSimError, ValueError, OSError) as exc:
         raise _fail(str(exc)) from None

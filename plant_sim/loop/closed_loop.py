@@ -50,6 +50,12 @@ from plant_sim.forecast.forecast import (
     pv_perfect_forecast,
     pv_perfect_peak,
 )
+from plant_sim.forecast.hot_water_demand import (
+    DRAW_FORECASTS,
+    WINDOW_DAYS,
+    delivered_kwh,
+    learned_daily_kwh,
+)
 from plant_sim.grid.feeder import Feeder
 from plant_sim.grid.network_model import bus_feeder, rise_sensitivity_pu_per_kw
 from plant_sim.grid.powerflow import PowerFlowEngine
@@ -122,6 +128,11 @@ class Scenario:
         :data:`~plant_sim.loop.guard.GUARD_LIMITS`; ``None`` (default) follows ``controller_mode``
         (``transformer`` -> ``transformer``, ``feeder_heads`` -> ``feeder_heads``, ``voltage`` ->
         ``voltage``). After construction it holds the resolved name.
+    draw_forecast : what the controller is told of each day's hot-water draws, one of
+        :data:`~plant_sim.forecast.hot_water_demand.DRAW_FORECASTS`: ``oracle`` (the true draws) or
+        ``learned`` (each heater's delivered energy of the last days, as a DSO meters it, times the daily
+        profile; :func:`~plant_sim.forecast.hot_water_demand.learned_daily_kwh`). The plant always draws
+        the true ones.
     """
 
     mode: str = "mpc"
@@ -146,6 +157,7 @@ class Scenario:
     plan_pv: str = "mean"
     pv_spike_margin_kw_per_kwp: float | None = None
     guard_limit: str | None = None
+    draw_forecast: str = "oracle"
     forecast: ForecastParams = field(default_factory=ForecastParams)
     ewh: EwhParams = field(default_factory=EwhParams)
     guard_params: GuardParams = field(default_factory=GuardParams)
@@ -167,6 +179,10 @@ class Scenario:
         if self.controller_mode not in CONTROLLER_MODES:
             problems.append(
                 f"controller_mode must be one of {list(CONTROLLER_MODES)}, got {self.controller_mode!r}"
+            )
+        if self.draw_forecast not in DRAW_FORECASTS:
+            problems.append(
+                f"draw_forecast must be one of {list(DRAW_FORECASTS)}, got {self.draw_forecast!r}"
             )
         if self.plan_pv not in PLAN_PV:
             problems.append(f"plan_pv must be one of {list(PLAN_PV)}, got {self.plan_pv!r}")
@@ -261,6 +277,7 @@ class _LoopState:
     p_tr_last_kw: float = 0.0
     cmd_last: np.ndarray | None = None
     applied_last: np.ndarray | None = None
+    delivered_history: list[np.ndarray] = field(default_factory=list)
 
 
 def _guard_limit_config(feeder: Feeder, sc: Scenario) -> dict:
@@ -398,7 +415,14 @@ class ClosedLoop:
     def _asks(self, hour: int) -> bool:
         return self.sc.mode == "mpc" or hour == 0
 
-    def _request(self, d: int, hour: int, soc: np.ndarray, p_tr_last_kw: float) -> ControlRequestCreate:
+    def _request(
+        self,
+        d: int,
+        hour: int,
+        soc: np.ndarray,
+        p_tr_last_kw: float,
+        delivered_history: list[np.ndarray] | None = None,
+    ) -> ControlRequestCreate:
         sc, year = self.sc, self.year
         sl = slice(d * MINUTES_PER_DAY, (d + 1) * MINUTES_PER_DAY)
         step = hour * STEPS_PER_HOUR
@@ -419,7 +443,7 @@ class ClosedLoop:
             peak = np.minimum(peak, np.maximum(group_kwp[None, :], fc))  # the service's bound
         load_fc = load_forecast(year.p_load_kw[sl].sum(axis=1), step, sc.seed, d, sc.forecast)
         start = local_datetime(year.day_start[d], year.utc_offset_min) + dt.timedelta(hours=hour)
-        day_draw = self._draws(self.draw_step_kwh, d)
+        day_draw = self._told_draws(d, delivered_history or [])
         draws = [
             DrawForecast(group_id=f"ewh-{g + 1}", draw_kwh=[float(x) for x in day_draw[step:, m].sum(1)])
             for g, m in enumerate(self.ewh_groups)
@@ -449,6 +473,19 @@ class ClosedLoop:
         """Day ``d``'s hot-water draws: the mean day's (minutes or steps by heaters) [kWh] times the day's
         season factor."""
         return mean_day_kwh if self.draw_factor is None else mean_day_kwh * self.draw_factor[d]
+
+    def _told_draws(self, d: int, delivered_history: list[np.ndarray]) -> np.ndarray:
+        """(144, n) draws per step and heater the controller is told for day ``d`` [kWh]: the true ones
+        (``oracle``), or the daily profile scaled to the learned day's demand of each heater."""
+        if self.sc.draw_forecast == "oracle":
+            return self._draws(self.draw_step_kwh, d)
+        n = self.feeder.n_load_bus
+        history = np.array(delivered_history).reshape(-1, n) if delivered_history else np.zeros((0, n))
+        day_kwh = learned_daily_kwh(history, self.demand_kwh_day)
+        scale = np.divide(
+            day_kwh, self.demand_kwh_day, out=np.zeros_like(day_kwh), where=self.demand_kwh_day > 0
+        )
+        return self.draw_step_kwh * scale[None, :]
 
     def _plan_steps(self, plan: PlanPublic) -> tuple[np.ndarray, np.ndarray]:
         """The plan's (K, G) heater group states and (K, S) PV limits [kW] per step (``inf``: no limit)."""
@@ -535,11 +572,12 @@ class ClosedLoop:
             prices = year.price_eur_per_mwh[d * 24 : (d + 1) * 24]
             self.client.put_prices(sc.feeder_id, day_date, [float(x) for x in prices])
             http_s += time.perf_counter() - t0
+            soc_day_start, heat_day_kwh = soc.copy(), np.zeros(n)
             hour = 0
             while hour < 24:
                 if self._asks(hour):
                     asked += 1
-                    req = self._request(d, hour, soc, state.p_tr_last_kw)
+                    req = self._request(d, hour, soc, state.p_tr_last_kw, state.delivered_history)
                     t0 = time.perf_counter()
                     try:
                         resp = self.client.control(sc.feeder_id, req)
@@ -580,6 +618,7 @@ class ClosedLoop:
                 pf_s += time.perf_counter() - t0
                 soc = blk.plant.soc_kwh[-1].copy()
                 held = blk.guard_held_min
+                heat_day_kwh += blk.plant.ewh_p_kw.sum(axis=0) / MINUTES_PER_HOUR
                 blocks.append(blk.plant)
                 cmd_rec[rows] = (on_g.astype(np.int8) @ g_mat.astype(np.int8)) > 0
                 # the transformer power measured over the last hour
@@ -587,6 +626,9 @@ class ClosedLoop:
                 hour = end
                 if progress is not None:
                     progress((done_days + di) * 24 + hour, state.total_hours)
+            # what a DSO meters of the day: each heater's delivered hot water (heating minus tank gain)
+            state.delivered_history.append(delivered_kwh(heat_day_kwh, soc_day_start, soc))
+            del state.delivered_history[:-WINDOW_DAYS]
         state.soc, state.held = soc, held
         state.cmd_last = cmd_rec[-1].copy()
         state.applied_last = cmd_rec[-1] | blocks[-1].ewh_guard_on[-1]

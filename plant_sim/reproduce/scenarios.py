@@ -57,6 +57,7 @@ SCENARIO_FIELDS = (
     "solver_mip_max_nodes",
     "controller_mode",
     "p_min_head_kw",
+    "draw_forecast",
 )
 
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]

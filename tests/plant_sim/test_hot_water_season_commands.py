@@ -29,3 +29,9 @@ def test_the_season_goes_into_every_closed_loop_task_of_a_study():
     assert Settings(closed_loop=fields).closed_loop == fields  # a field the study accepts
     assert ewh_params_from_fields(dict(fields)).hot_water_season == "seasonal"
     assert _closed_loop_fields(None, None, 0.0, None, None, "flat") == ()  # the default is left out
+
+
+def test_an_unknown_draw_forecast_is_refused_naming_it():
+    res = CliRunner().invoke(app, ["simulate", "--draw-forecast", "psychic", "--days", "1"])
+    assert res.exit_code == 2
+    assert "draw_forecast" in res.output and "oracle" in res.output and "Traceback" not in res.output

@@ -20,7 +20,9 @@ def test_mains_temperature_follows_the_correlation_by_hand():
     assert mains_temperature_c(np.array([top_day]), climate)[0] == pytest.approx((expected_f - 32) * 5 / 9)
     low_day = 15 + 29
     expected_low_f = 50 + 6 - 0.46 * 36 / 2
-    assert mains_temperature_c(np.array([low_day]), climate)[0] == pytest.approx((expected_low_f - 32) * 5 / 9)
+    assert mains_temperature_c(np.array([low_day]), climate)[0] == pytest.approx(
+        (expected_low_f - 32) * 5 / 9
+    )
 
 
 def test_mains_never_freezes():
