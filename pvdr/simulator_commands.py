@@ -279,6 +279,13 @@ def simulate(
             "learned (each heater's metered delivery of the last 7 days; docs/forecast.md)."
         ),
     ] = "oracle",
+    comfort_floor: Annotated[
+        float,
+        typer.Option(
+            help="Thermostat comfort floor as a share of each tank: below it a heater switches itself on "
+            "whatever the command (counted as forced_on_minutes) [-]."
+        ),
+    ] = 0.0,
     pv_minute_model: Annotated[
         str,
         typer.Option(help="PV at one minute and per bus: wvm, point_sensor or interpolated (docs/data.md)."),
@@ -343,6 +350,7 @@ def simulate(
             hot_water=hot_water,
             hot_water_season=_check_season(hot_water_season),
             draw_forecast=draw_forecast,
+            comfort_floor=comfort_floor,
         )
     )
 
@@ -381,6 +389,7 @@ class SimulateOptions:
     hot_water: Path | None = None
     hot_water_season: str = "flat"
     draw_forecast: str = "oracle"
+    comfort_floor: float = 0.0
 
 
 def _head_limits(text: str | None) -> tuple[float, ...]:
@@ -484,7 +493,7 @@ def run_simulation(o: SimulateOptions) -> None:
             p_min_head_kw=_head_limits(o.p_min_head_kw),
             plan_pv=o.plan_pv,
             guard_limit=o.guard_limit,
-            ewh=EwhParams(hot_water_season=o.hot_water_season),
+            ewh=EwhParams(hot_water_season=o.hot_water_season, comfort_floor_frac=o.comfort_floor),
             draw_forecast=o.draw_forecast,
         )
     except (PlantSimError, ValueError, OSError) as exc:

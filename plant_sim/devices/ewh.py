@@ -57,6 +57,9 @@ class EwhParams:
     hot_water_season : how the daily demand varies over the year, one of :data:`HOT_WATER_SEASONS`:
         ``flat`` (default: every day ``demand_kwh_per_household_day``) or ``seasonal`` (that mean,
         scaled day by day by :func:`plant_sim.inputs.hot_water.seasonal_demand_factors`).
+    comfort_floor_frac : the closed loop's thermostat comfort floor as a share of each tank [-]: below it
+        a heater switches itself on whatever the command (counted as ``forced_on_minutes``). Default 0
+        (only an empty tank does).
     """
 
     p_rated_kw: float = 4.5
@@ -67,9 +70,12 @@ class EwhParams:
     soc_init_high_frac: float = 0.8
     soc_min_kwh: float = 0.0
     hot_water_season: str = "flat"
+    comfort_floor_frac: float = 0.0
 
     def __post_init__(self) -> None:
         problems = []
+        if not (isinstance(self.comfort_floor_frac, int | float) and 0.0 <= self.comfort_floor_frac < 1.0):
+            problems.append(f"comfort_floor_frac must be in [0, 1), got {self.comfort_floor_frac!r}")
         if self.hot_water_season not in HOT_WATER_SEASONS:
             problems.append(
                 f"hot_water_season must be one of {list(HOT_WATER_SEASONS)}, got {self.hot_water_season!r}"

@@ -337,6 +337,7 @@ class ClosedLoop:
             guard=sc.guard,
             guard_params=sc.guard_params,
             bus_distance_km=feeder.path_length_km(),
+            ewh_soc_min_kwh=cap * sc.ewh.comfort_floor_frac if sc.ewh.comfort_floor_frac > 0 else None,
             **_guard_limit_config(feeder, sc),
         )
         self.engine = PowerFlowEngine(feeder)

@@ -80,6 +80,9 @@ class PlantConfig:
         :func:`plant_sim.grid.network_model.bus_feeder`).
     v_sens_pu_per_kw : LinDistFlow rise at each load bus per kW injected at each load bus, shape (n, n)
         [p.u./kW] (``voltage``; :func:`plant_sim.grid.network_model.rise_sensitivity_pu_per_kw`).
+    ewh_soc_min_kwh : the thermostat's comfort floor of each bus heater, shape (n,) [kWh]: below it the
+        heater switches itself on whatever the command (``ewh_forced_on``); ``None``: 0 (only an empty
+        tank does).
     """
 
     kwp_per_bus: np.ndarray
@@ -94,6 +97,7 @@ class PlantConfig:
     v_rise_limit_pu: float = V_RISE_LIMIT_PU
     guard_limit: str = "transformer"
     p_min_head_kw: tuple[float, ...] = ()
+    ewh_soc_min_kwh: np.ndarray | None = None
     bus_feeder: np.ndarray | None = None
     v_sens_pu_per_kw: np.ndarray | None = None
 
@@ -244,6 +248,12 @@ class BlockResult:
     guard_held_min: np.ndarray
 
 
+def soc_floor_kwh(config: PlantConfig) -> np.ndarray:
+    """(n,) the heaters' comfort floor [kWh] (:attr:`PlantConfig.ewh_soc_min_kwh`, zeros by default)."""
+    n = len(config.ewh_capacity_kwh)
+    return np.zeros(n) if config.ewh_soc_min_kwh is None else np.asarray(config.ewh_soc_min_kwh, dtype=float)
+
+
 def _member_limits(config: PlantConfig, limit_kw: np.ndarray, m: int) -> np.ndarray:
     """PV group limits [kW] (m, S) -> member limits (m, n) by rated-power share (``inf`` = no limit)."""
     kwp = np.asarray(config.kwp_per_bus, dtype=float)
@@ -282,7 +292,12 @@ def _resimulate(
     cap = np.asarray(config.ewh_capacity_kwh, dtype=float)
     p_rated = np.asarray(config.ewh_p_rated_kw, dtype=float)
     sub = ewh_step(
-        heat.soc_kwh[t, cols], cmd[t:, cols], draw[t:, cols], capacity_kwh=cap[cols], p_rated_kw=p_rated[cols]
+        heat.soc_kwh[t, cols],
+        cmd[t:, cols],
+        draw[t:, cols],
+        capacity_kwh=cap[cols],
+        p_rated_kw=p_rated[cols],
+        soc_min_kwh=soc_floor_kwh(config)[cols],
     )
     heat.p_kw[t:, cols] = sub.p_kw
     heat.soc_kwh[t:, cols] = sub.soc_kwh
@@ -381,7 +396,7 @@ def _row_heaters(
     )
     present = p_rated > 0
     e_rated = p_rated / 60.0
-    soc_min = np.zeros(n)
+    soc_min = soc_floor_kwh(config)
     sens_t = rows.sens.T
     p_heat_pf = heat.p_kw.copy()  # heater power of the minutes' current power-flow solution
     held_hist = np.zeros((m + 1, n), dtype=np.int64)  # hold state at the start of every minute
@@ -511,7 +526,9 @@ def run_block(
     gp = config.guard_params
     cmd = (np.asarray(ewh_group_on, dtype=bool).reshape(m, -1).astype(np.int8) @ g_mat.astype(np.int8)) > 0
     draw = np.asarray(draw_kwh, dtype=float)
-    heat = ewh_step(soc_kwh, cmd, draw, capacity_kwh=cap, p_rated_kw=p_rated)
+    heat = ewh_step(
+        soc_kwh, cmd, draw, capacity_kwh=cap, p_rated_kw=p_rated, soc_min_kwh=soc_floor_kwh(config)
+    )
     p_heat, soc = heat.p_kw, heat.soc_kwh
     ewh_on, forced, unmet = heat.on, heat.forced_on, heat.unmet_kwh
     guard_on = np.zeros((m, n), dtype=bool)
@@ -597,7 +614,7 @@ def run_block(
             )
             present = p_rated > 0
             e_rated = p_rated / 60.0
-            soc_min = np.zeros(n)
+            soc_min = soc_floor_kwh(config)
             held_hist = np.zeros((m + 1, n), dtype=np.int64)  # hold state at the start of every minute
             held_hist[0] = held_min
 
@@ -670,6 +687,7 @@ def run_block(
                                 draw[t:, cols],
                                 capacity_kwh=cap[cols],
                                 p_rated_kw=p_rated[cols],
+                                soc_min_kwh=soc_min[cols],
                             )
                             p_heat[t:, cols] = sub.p_kw
                             soc[t:, cols] = sub.soc_kwh

@@ -330,3 +330,33 @@ def test_a_seasonal_hot_water_year_draws_each_days_share(year, feeder):
     assert delivered["flat"] == pytest.approx(mean_kwh, rel=1e-9)
     assert delivered["seasonal"] == pytest.approx(factor * mean_kwh, rel=1e-9)
     assert sum(sum(g.draw_kwh) for g in told) == pytest.approx(factor * mean_kwh, rel=1e-9)
+
+
+def test_a_comfort_floor_overrides_the_plan_and_is_counted(year, feeder):
+    """With a comfort floor at half the tank the heaters switch themselves on where the plan would let a
+    tank fall below it: those minutes are counted, the tanks stay at the floor and no hot water goes
+    unmet; without a floor the same run has fewer such minutes."""
+    from plant_sim.devices.ewh import EwhParams
+
+    runs = {}
+    for frac in (0.0, 0.5):
+        sc = _scenario("perfect", ewh=EwhParams(comfort_floor_frac=frac))
+        res = _run(year, feeder, sc)
+        runs[frac] = (res, summarise(res, feeder.has_ewh))
+    res, summary = runs[0.5]
+    has = res.soc_max_kwh > 0
+    share = res.plant.soc_kwh[1:, has] / res.soc_max_kwh[has]
+    share_free = runs[0.0][0].plant.soc_kwh[1:, has] / res.soc_max_kwh[has]
+    assert share_free.min() < 0.4  # without a floor the plan takes tanks well below half
+    assert summary["forced_on_minutes"] > runs[0.0][1]["forced_on_minutes"]
+    # a tank that starts below the floor (the initial SoC is 20-80 %) is heated up to it within the first
+    # hour; from then on it is held there, up to the draws of a few minutes above rated power
+    assert share[180:].min() > 0.45
+    assert summary["unmet_hot_water_kwh"] == 0.0
+
+
+def test_a_comfort_floor_out_of_range_is_refused():
+    from plant_sim.devices.ewh import EwhParams
+
+    with pytest.raises(ValueError, match="comfort_floor_frac"):
+        EwhParams(comfort_floor_frac=1.0)
