@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, cast
 
@@ -47,7 +46,7 @@ from plant_sim.errors import DataIssue, DataValidationError
 from plant_sim.inputs.gaps import apply_gap_rule
 from plant_sim.inputs.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY, normalise_profile
 from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL, USER_CLOUD_SPEED_M_PER_S
-from plant_sim.inputs.year import ReferenceYear, embedded_hot_water_profile, q_from_cos_phi
+from plant_sim.inputs.year import ReferenceYear, embedded_hot_water_profile, q_from_cos_phi, side_by_side
 from plant_sim.timebase import MINUTES_PER_DAY
 
 TIME_COLUMN = "timestamp"
@@ -477,11 +476,9 @@ def read_user_year(
 
     cloud = USER_CLOUD_SPEED_M_PER_S if cloud_speed_m_per_s is None else float(cloud_speed_m_per_s)
     sites = _checked_sites(site_positions_m, pv_minute_model, n_bus, load_path)
-    # the load's and the PV's minutes come from their own random streams, so they are built side by side
-    # (numpy releases the GIL in the large array operations that make up most of both)
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        load_future = pool.submit(load_part)
-        pv_bus = _pv_bus_minutes(
+    (p, q), pv_bus = side_by_side(
+        load_part,
+        lambda: _pv_bus_minutes(
             pv_coarse,
             res_pv_min,
             n_bus,
@@ -491,8 +488,8 @@ def read_user_year(
             cloud_speed_m_per_s=cloud,
             rng_pv=rng_pv,
             pv_path=pv_path,
-        )
-        p, q = load_future.result()
+        ),
+    )
     pv = pv_bus.mean(axis=1)
     pv_measured = np.repeat(pv_coarse, res_pv_min)
     if "pv_q_kvar_per_kwp" in filled:

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
 from pathlib import Path
 from typing import cast
@@ -27,7 +26,7 @@ from plant_sim.inputs.disaggregation import disaggregate_group_sums
 from plant_sim.inputs.gaps import apply_gap_rule
 from plant_sim.inputs.hot_water import HOT_WATER_KWH_PER_HOUSEHOLD_DAY
 from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL
-from plant_sim.inputs.year import DATA_DIR, REFERENCE_FILE, ReferenceYear, q_from_cos_phi
+from plant_sim.inputs.year import DATA_DIR, REFERENCE_FILE, ReferenceYear, q_from_cos_phi, side_by_side
 from plant_sim.timebase import MINUTES_PER_DAY
 
 #: stored value of a missing load sample (profiles are stored as uint16 watts)
@@ -212,19 +211,17 @@ def _load_cached(
                 hh_kept, rank, par["load_sigma_log"], int(par["load_window_min"]), rng_load
             )
 
-    # the load's and the PV's minutes come from their own random streams, so they are built side by side
-    # (numpy releases the GIL in the large array operations that make up most of both)
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        load_future = pool.submit(load_part)
-        cs_kept = cs15[np.repeat(keep, 96)] * pv_factor
-        kept_days = day_start[keep]
-        pv_params = pv_minute.PvMinuteParams.default()
-        site_positions = (
-            [np.asarray(b, dtype=np.float64) for b in sites] if sites is not None else _reference_sites()
-        )
-        # a mapped feeder's buses without households carry no PV: their columns repeat the mean series
-        with_pv = np.unique(household_bus) if mapped else np.arange(n_bus)
-        pv_some = pv_minute.pv_minutes(
+    cs_kept = cs15[np.repeat(keep, 96)] * pv_factor
+    kept_days = day_start[keep]
+    pv_params = pv_minute.PvMinuteParams.default()
+    site_positions = (
+        [np.asarray(b, dtype=np.float64) for b in sites] if sites is not None else _reference_sites()
+    )
+    # a mapped feeder's buses without households carry no PV: their columns repeat the mean series
+    with_pv = np.unique(household_bus) if mapped else np.arange(n_bus)
+    _, pv_some = side_by_side(
+        load_part,
+        lambda: pv_minute.pv_minutes(
             pv_minute_model,
             pv_kept,
             cs_kept,
@@ -232,8 +229,8 @@ def _load_cached(
             pv_minute.read_cloud_speed(kept_days),
             pv_params,
             rng_pv,
-        )
-        load_future.result()
+        ),
+    )
     pv = pv_some.mean(axis=1)
     if with_pv.size == n_bus:
         pv_bus = pv_some

@@ -7,8 +7,11 @@ from a user's files; both import this module, neither imports the other's intern
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -230,3 +233,20 @@ def embedded_prices(data_dir: Path | None = None) -> tuple[np.ndarray, np.ndarra
         price = z["price_eur_per_mwh"].astype(np.float64)
     day0 = np.datetime64(meta["first_day"], "m")
     return day0 + np.arange(int(meta["n_days"])) * np.timedelta64(1, "D"), price
+
+
+_B = TypeVar("_B")
+_F = TypeVar("_F")
+
+
+def side_by_side(background: Callable[[], _B], foreground: Callable[[], _F]) -> tuple[_B, _F]:
+    """``background()`` in a worker thread while ``foreground()`` runs in this one; both results.
+
+    The year builders make the load's and the PV's minutes this way: each has its own random stream, so
+    the results are those of one after the other, and numpy releases the GIL in the large array operations
+    that make up most of both. An exception of either is raised, the foreground's first.
+    """
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        future = pool.submit(background)
+        fg = foreground()
+        return future.result(), fg

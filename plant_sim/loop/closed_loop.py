@@ -471,8 +471,8 @@ class ClosedLoop:
         )
 
     def _draws(self, mean_day_kwh: np.ndarray, d: int) -> np.ndarray:
-        """Day ``d``'s hot-water draws: the mean day's (minutes or steps by heaters) [kWh] times the day's
-        season factor."""
+        """Day ``d``'s hot-water draws: the mean day's (its minutes or steps, or some of them, by heaters)
+        [kWh] times the day's season factor."""
         return mean_day_kwh if self.draw_factor is None else mean_day_kwh * self.draw_factor[d]
 
     def _told_draws(self, d: int, delivered_history: list[np.ndarray]) -> np.ndarray:
@@ -480,8 +480,7 @@ class ClosedLoop:
         (``oracle``), or the daily profile scaled to the learned day's demand of each heater."""
         if self.sc.draw_forecast == "oracle":
             return self._draws(self.draw_step_kwh, d)
-        n = self.feeder.n_load_bus
-        history = np.array(delivered_history).reshape(-1, n) if delivered_history else np.zeros((0, n))
+        history = np.reshape(np.asarray(delivered_history, dtype=float), (-1, self.feeder.n_load_bus))
         day_kwh = learned_daily_kwh(history, self.demand_kwh_day)
         scale = np.divide(
             day_kwh, self.demand_kwh_day, out=np.zeros_like(day_kwh), where=self.demand_kwh_day > 0
@@ -611,7 +610,7 @@ class ClosedLoop:
                     year.q_load_kvar[src],
                     cast(np.ndarray, year.pv_bus_p_kw_per_kwp)[src],
                     cast(np.ndarray, year.pv_bus_q_kvar_per_kwp)[src],
-                    self._draws(self.draw_day_kwh, d)[first_min:end_min],
+                    self._draws(self.draw_day_kwh[first_min:end_min], d),
                     on_g,
                     limit,
                     guard_held_min=held,

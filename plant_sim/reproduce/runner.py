@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from api.client import ControllerApi
-from plant_sim.devices.ewh import EWH_FIELDS
+from plant_sim.devices.ewh import EWH_FIELDS, ewh_params_from_fields
 from plant_sim.reproduce.scenarios import Task
 
 #: Opens a controller (an :data:`api.client.ClientFactory`); keyword arguments, when given, are settings
@@ -115,17 +115,11 @@ def _task_year(task: Task):
     return _year(task.data_seed, task.pv_minute_model, task.feeder, task.data)
 
 
-def _ewh_params(params: dict[str, Any]):
-    from plant_sim.devices.ewh import ewh_params_from_fields
-
-    return ewh_params_from_fields(params)
-
-
 def _scenario_kwargs(params: dict[str, Any]) -> dict[str, Any]:
     """Task scenario fields -> :class:`~plant_sim.loop.closed_loop.Scenario` keyword arguments."""
     drop = (*EWH_FIELDS, "p_min_quantile", *_SERVICE_FIELDS)
     out = {k: v for k, v in params.items() if k not in drop}
-    out["ewh"] = _ewh_params(params)
+    out["ewh"] = ewh_params_from_fields(params)
     return out
 
 
@@ -293,7 +287,7 @@ def no_dr_schedule(
             feeder,
             client,
             blocks=task_no_pv.blocks,
-            ewh=_ewh_params(p),
+            ewh=ewh_params_from_fields(p),
             seed=int(p.get("seed", 0)),
             p_min_kw=float(p.get("p_min_kw", -150.0)),
             p_max_kw=float(p.get("p_max_kw", 220.0)),
@@ -330,7 +324,8 @@ def _schedule_task(task: Task) -> Task:
 
 
 def _consumption_kwh_per_household(year, params: dict[str, Any]) -> float:
-    return year.passive_kwh_per_household_year + 365.0 * _ewh_params(params).demand_kwh_per_household_day
+    demand = ewh_params_from_fields(params).demand_kwh_per_household_day
+    return year.passive_kwh_per_household_year + 365.0 * demand
 
 
 def run_load_correlation(
