@@ -47,6 +47,7 @@ from api.schemas import (
     PricesPut,
     PvForecast,
     PvGroupConfig,
+    UncertaintyRequest,
 )
 
 #: The request and answer types and the errors a plant needs besides :class:`ControllerApi`: the
@@ -75,6 +76,7 @@ __all__ = [
     "PvGroupConfig",
     "ServerError",
     "TransportError",
+    "UncertaintyRequest",
 ]
 
 M = TypeVar("M", bound=BaseModel)

@@ -659,6 +659,47 @@ class PvForecast(ApiModel):
             "x-rule": "p_kw[k] <= p_peak_kw[k] <= max(p_rated_kw of the group, p_kw[k])",
         },
     )
+    p_scenarios_kw: list[HorizonKw] | None = Field(
+        default=None,
+        min_length=1,
+        max_length=50,
+        description="Optional scenarios of the available PV per 10-minute step [kW] (e.g. drawn from the "
+        "forecast's error model), each as many values as p_kw; every PV forecast of a request gives the "
+        "same number or none. Used by uncertainty modes scenario and chance.",
+    )
+    p_upper_kw: HorizonKw | None = Field(
+        default=None,
+        description="Optional upper bound of the available PV per 10-minute step [kW], as many values as "
+        "p_kw, at least p_kw's value. Used by uncertainty mode robust.",
+    )
+
+
+class UncertaintyRequest(ApiModel):
+    """How the controller plans with the PV forecasts' spread (the point forecast alone by default)."""
+
+    mode: Literal["deterministic", "scenario", "chance", "robust"] = Field(
+        default="deterministic",
+        description="deterministic: the point forecast p_kw alone. scenario: the lowest expected cost over "
+        "the PV scenarios (every PV forecast's p_scenarios_kw). chance: eq. (1) and the grid limits planned "
+        "against the scenarios' `level` quantile per step (never below p_kw). robust: planned against every "
+        "PV forecast's p_upper_kw. A mode without the series it needs is 422.",
+    )
+    level: float = Field(
+        default=0.9, ge=0.5, le=1.0, description="Quantile level of mode chance [-], in [0.5, 1]."
+    )
+    recourse: Literal["shed", "full"] = Field(
+        default="shed",
+        description="Mode scenario: shed (one heater plan for the horizon, chosen among candidate plans "
+        "by its expected cost with the PV shed per scenario) or full (the two-stage MILP: heaters and shed "
+        "per scenario after the first shared_steps steps; exact, much slower).",
+    )
+    shared_steps: int = Field(
+        default=6,
+        ge=1,
+        le=STEPS_PER_DAY,
+        description="Mode scenario, recourse full: steps shared by every "
+        "scenario (6: the hour the answer commands).",
+    )
 
 
 class DrawForecast(ApiModel):
@@ -731,6 +772,11 @@ class ControlRequestCreate(ApiModel):
         default="dr",
         description="dr: eq. (1)-(7); no_dr: baseline heating at the cheapest prices, ignoring PV and the "
         "transformer limits (no shedding).",
+    )
+    uncertainty: UncertaintyRequest | None = Field(
+        default=None,
+        description="Optional: plan with the PV forecasts' spread (scenarios, a quantile or the upper "
+        "bound). Absent: deterministic, on p_kw alone.",
     )
 
 

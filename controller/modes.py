@@ -132,6 +132,7 @@ class ModePolicy:
             ewh_groups=ewh,
             pv_groups=pv,
             ignore_grid=day_problem.ignore_grid or self.mode == Mode.NO_DR,
+            uncertainty=None if day_problem.uncertainty is None else day_problem.uncertainty.cut(k),
         )
 
     def options_at(

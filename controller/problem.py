@@ -13,6 +13,7 @@ from enum import StrEnum
 import numpy as np
 
 from controller.errors import ProblemValidationError, ValidationIssue
+from controller.uncertainty import Uncertainty, validate_uncertainty
 
 #: Controller step [min]: the paper's 10 minutes, 144 steps a day.
 DT_MIN_DEFAULT = 10.0
@@ -132,6 +133,8 @@ class ControlProblem:
     ignore_grid : ``no_dr`` baseline: transformer limits, grid rows and PV ignored (no shedding variables).
     grid_rows : further linear grid limits (feeder heads, node voltages), see :class:`GridLimitRow`;
         empty gives eq. (1)-(7) with the transformer limits only.
+    uncertainty : the PV forecast's spread and how to plan with it (:mod:`controller.uncertainty`);
+        ``None``: the point forecast alone (deterministic).
     """
 
     start_step: int
@@ -146,6 +149,7 @@ class ControlProblem:
     dt_min: float = DT_MIN_DEFAULT
     ignore_grid: bool = False
     grid_rows: tuple[GridLimitRow, ...] = ()
+    uncertainty: Uncertainty | None = None
 
     @property
     def n_steps(self) -> int:
@@ -255,6 +259,8 @@ def validate_problem(p: ControlProblem) -> list[ValidationIssue]:
         if pv.p_peak_kw is not None:
             _check_peak(issues, f"pv_groups[{s}]", pv, n)
     _check_grid_rows(issues, p, n)
+    if p.uncertainty is not None:
+        issues.extend(validate_uncertainty(p.uncertainty, len(p.pv_groups), n))
     return issues
 
 

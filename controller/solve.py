@@ -7,6 +7,7 @@ statuses of the returned :class:`~controller.result.SolveResult`, never exceptio
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -14,7 +15,9 @@ import numpy as np
 from controller.errors import ProblemValidationError, SolverError, ValidationIssue
 from controller.formulation import prepare
 from controller.problem import ControlProblem, SolverOptions, assert_valid_problem
+from controller.quantile_plan import with_planning_curve
 from controller.result import SolveResult
+from controller.uncertainty import UncertaintyMode
 
 #: Solver routes: ``fast`` (default, exact decomposition + tightened MILP), ``highs`` (plain bulk MILP),
 #: ``pyomo`` (reference model, HiGHS through Pyomo's appsi interface).
@@ -58,6 +61,11 @@ def validate_options(options: SolverOptions, problem: ControlProblem) -> list[Va
 def solve(problem: ControlProblem, options: SolverOptions | None = None) -> SolveResult:
     """Solve one shrinking-horizon problem of eq. (1)-(7).
 
+    With ``problem.uncertainty`` (:mod:`controller.uncertainty`): ``chance`` and ``robust`` are solved as
+    the deterministic problem of :func:`controller.quantile_plan.with_planning_curve` by the chosen route,
+    ``scenario`` by :func:`controller.scenario_route.solve_scenarios` (the stacked MILP to HiGHS, whatever
+    the route).
+
     Parameters
     ----------
     problem : the problem; validated first.
@@ -81,6 +89,18 @@ def solve(problem: ControlProblem, options: SolverOptions | None = None) -> Solv
     issues = validate_options(options, problem)
     if issues:
         raise ProblemValidationError(issues)
+    u = problem.uncertainty
+    if u is not None and (problem.ignore_grid or u.mode == UncertaintyMode.DETERMINISTIC):
+        problem = dataclasses.replace(problem, uncertainty=None)  # nothing of PV to plan against
+    elif u is not None and u.mode == UncertaintyMode.SCENARIO:
+        from controller.scenario_route import solve_scenarios
+
+        try:
+            return solve_scenarios(problem, options)
+        except (ValueError, RuntimeError, TypeError) as exc:
+            raise SolverError(f"scenario route failed: {exc}") from exc
+    elif u is not None:
+        problem = with_planning_curve(problem)
     pp = prepare(problem)
     try:
         if options.route == "fast":

@@ -286,6 +286,17 @@ def simulate(
             "whatever the command (counted as forced_on_minutes) [-]."
         ),
     ] = 0.0,
+    uncertainty: Annotated[
+        str,
+        typer.Option(
+            help="How the controller plans with the PV forecast's spread (modes mpc and day_ahead): "
+            "deterministic, scenario, chance or robust (docs/controller.md)."
+        ),
+    ] = "deterministic",
+    scenarios: Annotated[
+        int, typer.Option(help="PV scenarios sent with each forecast (uncertainty scenario and chance).")
+    ] = 8,
+    chance_level: Annotated[float, typer.Option(help="Quantile level of uncertainty chance [-].")] = 0.9,
     pv_minute_model: Annotated[
         str,
         typer.Option(help="PV at one minute and per bus: wvm, point_sensor or interpolated (docs/data.md)."),
@@ -351,6 +362,9 @@ def simulate(
             hot_water_season=_check_season(hot_water_season),
             draw_forecast=draw_forecast,
             comfort_floor=comfort_floor,
+            uncertainty=uncertainty,
+            n_scenarios=scenarios,
+            chance_level=chance_level,
         )
     )
 
@@ -390,6 +404,9 @@ class SimulateOptions:
     hot_water_season: str = "flat"
     draw_forecast: str = "oracle"
     comfort_floor: float = 0.0
+    uncertainty: str = "deterministic"
+    n_scenarios: int = 8
+    chance_level: float = 0.9
 
 
 def _head_limits(text: str | None) -> tuple[float, ...]:
@@ -495,6 +512,9 @@ def run_simulation(o: SimulateOptions) -> None:
             guard_limit=o.guard_limit,
             ewh=EwhParams(hot_water_season=o.hot_water_season, comfort_floor_frac=o.comfort_floor),
             draw_forecast=o.draw_forecast,
+            uncertainty=o.uncertainty,
+            n_scenarios=o.n_scenarios,
+            chance_level=o.chance_level,
         )
     except (PlantSimError, ValueError, OSError) as exc:
         raise _fail(str(exc)) from None

@@ -8,7 +8,7 @@ Pure functions: the caller reads the feeder, the day's prices and the last store
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar
 
@@ -21,6 +21,7 @@ from api.decision import PreviousPlan
 from api.problems import InvalidInput, pointer
 from api.settings import SolverRoute
 from controller.problem import ControlProblem, EwhGroup, PvControl, PvGroup, SolverOptions, validate_problem
+from controller.uncertainty import Uncertainty, UncertaintyMode
 
 #: A stored answer (a :class:`api.schemas.ControlResponse` as parsed JSON).
 StoredAnswer = dict[str, Any]
@@ -63,12 +64,16 @@ class RequestSeries:
     pv_kw : PV forecast per PV group, (N,) [kW].
     draw_kwh : draw forecast per EWH group given in the request, (N,) [kWh] (others use the profile).
     pv_peak_kw : PV peak per step of the PV groups whose forecast gives one, (N,) [kW].
+    pv_scenarios_kw, pv_upper_kw : PV scenarios (K lists of N) and upper bound (N,) of the PV groups
+        whose forecast gives them [kW].
     """
 
     soc_kwh: dict[str, float]
     pv_kw: dict[str, list[float]]
     draw_kwh: dict[str, list[float]]
     pv_peak_kw: dict[str, list[float]] = field(default_factory=dict)
+    pv_scenarios_kw: dict[str, list[list[float]]] = field(default_factory=dict)
+    pv_upper_kw: dict[str, list[float]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -181,6 +186,7 @@ def check_request(
     missing = [gid for gid in pv_ids if gid not in pv]
     if missing:
         issues.append((pointer(["pv_forecasts"]), f"missing PV forecasts of groups {missing}"))
+    scenarios, upper = _uncertainty_series(body, pv_ids, check_len, issues)
     heads = {h.head_bus for h in cfg.feeder_heads}
     seen_heads: set[int] = set()
     for i, m in enumerate(body.p_feeder_heads_measured_kw or []):
@@ -197,7 +203,59 @@ def check_request(
         check_len(["ewh_draw_forecasts", i, "draw_kwh"], d.draw_kwh)
     if issues:
         raise InvalidInput(f"{len(issues)} field(s) do not fit feeder {feeder_id!r}", issues)
-    return RequestSeries(soc_kwh=soc, pv_kw=pv, draw_kwh=draws, pv_peak_kw=peaks)
+    return RequestSeries(
+        soc_kwh=soc, pv_kw=pv, draw_kwh=draws, pv_peak_kw=peaks, pv_scenarios_kw=scenarios, pv_upper_kw=upper
+    )
+
+
+def _uncertainty_series(
+    body: s.ControlRequestCreate,
+    pv_ids: list[str],
+    check_len: Callable[[list[str | int], list[float]], None],
+    issues: list[tuple[str, str]],
+) -> tuple[dict[str, list[list[float]]], dict[str, list[float]]]:
+    """The PV scenarios and upper bounds of the request per PV group; issues for lengths, a differing
+    number of scenarios, an upper bound below the forecast and a mode without the series it needs."""
+    scenarios: dict[str, list[list[float]]] = {}
+    upper: dict[str, list[float]] = {}
+    counts: set[int] = set()
+    for i, fc in enumerate(body.pv_forecasts):
+        if fc.group_id not in pv_ids:
+            continue
+        if fc.p_scenarios_kw is not None:
+            scenarios[fc.group_id] = fc.p_scenarios_kw
+            counts.add(len(fc.p_scenarios_kw))
+            for j, sc in enumerate(fc.p_scenarios_kw):
+                check_len(["pv_forecasts", i, "p_scenarios_kw", j], sc)
+        if fc.p_upper_kw is not None:
+            upper[fc.group_id] = fc.p_upper_kw
+            check_len(["pv_forecasts", i, "p_upper_kw"], fc.p_upper_kw)
+            if len(fc.p_upper_kw) == len(fc.p_kw):
+                below = np.flatnonzero(np.asarray(fc.p_upper_kw) < np.asarray(fc.p_kw) - _PEAK_TOL_KW)
+                if below.size:
+                    k = int(below[0])
+                    issues.append(
+                        (
+                            pointer(["pv_forecasts", i, "p_upper_kw", k]),
+                            f"{fc.p_upper_kw[k]:g} kW is below the forecast p_kw {fc.p_kw[k]:g} kW",
+                        )
+                    )
+    if len(counts) > 1:
+        issues.append(
+            (
+                pointer(["pv_forecasts"]),
+                f"the PV forecasts give different numbers of scenarios {sorted(counts)}",
+            )
+        )
+    mode = body.uncertainty.mode if body.uncertainty is not None else "deterministic"
+    where = pointer(["uncertainty", "mode"])
+    if mode in ("scenario", "chance") and sorted(scenarios) != sorted(pv_ids):
+        lacking = [g for g in pv_ids if g not in scenarios]
+        issues.append((where, f"mode {mode} needs p_scenarios_kw of every PV forecast, missing {lacking}"))
+    if mode == "robust" and sorted(upper) != sorted(pv_ids):
+        lacking = [g for g in pv_ids if g not in upper]
+        issues.append((where, f"mode robust needs p_upper_kw of every PV forecast, missing {lacking}"))
+    return scenarios, upper
 
 
 def _peak_issues(
@@ -349,6 +407,32 @@ def control_problem(
         c_sw_eur=cfg.c_sw_eur,
         ignore_grid=body.objective == "no_dr",
         grid_rows=grid_rows(cfg, np.asarray(body.p_load_forecast_kw, dtype=float)),
+        uncertainty=_uncertainty(body, cfg, series),
+    )
+
+
+def _uncertainty(
+    body: s.ControlRequestCreate, cfg: s.FeederConfig, series: RequestSeries
+) -> Uncertainty | None:
+    """The controller's :class:`~controller.uncertainty.Uncertainty` of a checked request (``None``:
+    deterministic)."""
+    u = body.uncertainty
+    ids = [g.group_id for g in cfg.pv_groups]
+    if u is None or u.mode == "deterministic" or not ids:
+        return None
+    scen = None
+    if ids and all(g in series.pv_scenarios_kw for g in ids):
+        scen = np.asarray([series.pv_scenarios_kw[g] for g in ids], dtype=float).transpose(1, 0, 2)
+    upper = None
+    if ids and all(g in series.pv_upper_kw for g in ids):
+        upper = np.asarray([series.pv_upper_kw[g] for g in ids], dtype=float)
+    return Uncertainty(
+        mode=UncertaintyMode(u.mode),
+        scenarios_kw=scen,
+        upper_kw=upper,
+        level=float(u.level),
+        shared_steps=int(u.shared_steps),
+        recourse=u.recourse,
     )
 
 

@@ -41,6 +41,7 @@ from api.client import (
     PvGroupConfig,
     ServerError,
     TransportError,
+    UncertaintyRequest,
 )
 from plant_sim.devices.ewh import EwhParams, draw_kwh_1min, draw_kwh_per_step, initial_soc_kwh
 from plant_sim.forecast.forecast import (
@@ -56,6 +57,7 @@ from plant_sim.forecast.hot_water_demand import (
     delivered_kwh,
     learned_daily_kwh,
 )
+from plant_sim.forecast.scenarios import N_SCENARIOS_DEFAULT, pv_scenarios, pv_upper_bound
 from plant_sim.grid.feeder import Feeder
 from plant_sim.grid.network_model import bus_feeder, rise_sensitivity_pu_per_kw
 from plant_sim.grid.powerflow import PowerFlowEngine
@@ -85,6 +87,8 @@ from plant_sim.timebase import (
 MODES = ("perfect", "day_ahead", "mpc", "no_dr")
 #: What PV eq. (1) and the grid rows are planned against (``Scenario.plan_pv``).
 PLAN_PV = ("mean", "peak", "margin")
+#: How the controller plans with the PV forecast's spread (``Scenario.uncertainty``).
+UNCERTAINTY_MODES = ("deterministic", "scenario", "chance", "robust")
 ControllerModeName = Literal["transformer", "feeder_heads", "voltage"]
 
 
@@ -133,6 +137,11 @@ class Scenario:
         ``learned`` (each heater's delivered energy of the last days, as a DSO meters it, times the daily
         profile; :func:`~plant_sim.forecast.hot_water_demand.learned_daily_kwh`). The plant always draws
         the true ones.
+    uncertainty : how the controller plans with the PV forecast's spread, one of :data:`UNCERTAINTY_MODES`
+        (``controller.uncertainty``): ``deterministic`` (the point forecast), ``scenario``, ``chance`` or
+        ``robust``. In modes ``mpc`` and ``day_ahead`` each request then carries ``n_scenarios`` PV
+        scenarios and the upper bound of the error model around the forecast
+        (:mod:`plant_sim.forecast.scenarios`); ``chance_level`` is the quantile level of ``chance``.
     """
 
     mode: str = "mpc"
@@ -158,6 +167,9 @@ class Scenario:
     pv_spike_margin_kw_per_kwp: float | None = None
     guard_limit: str | None = None
     draw_forecast: str = "oracle"
+    uncertainty: str = "deterministic"
+    n_scenarios: int = N_SCENARIOS_DEFAULT
+    chance_level: float = 0.9
     forecast: ForecastParams = field(default_factory=ForecastParams)
     ewh: EwhParams = field(default_factory=EwhParams)
     guard_params: GuardParams = field(default_factory=GuardParams)
@@ -184,6 +196,16 @@ class Scenario:
             problems.append(
                 f"draw_forecast must be one of {list(DRAW_FORECASTS)}, got {self.draw_forecast!r}"
             )
+        if self.uncertainty not in UNCERTAINTY_MODES:
+            problems.append(f"uncertainty must be one of {list(UNCERTAINTY_MODES)}, got {self.uncertainty!r}")
+        if (
+            isinstance(self.n_scenarios, bool)
+            or not isinstance(self.n_scenarios, int)
+            or not 1 <= self.n_scenarios <= 50
+        ):
+            problems.append(f"n_scenarios must be an integer in [1, 50], got {self.n_scenarios!r}")
+        if not (np.isfinite(self.chance_level) and 0.5 <= self.chance_level <= 1.0):
+            problems.append(f"chance_level must be in [0.5, 1], got {self.chance_level!r}")
         if self.plan_pv not in PLAN_PV:
             problems.append(f"plan_pv must be one of {list(PLAN_PV)}, got {self.plan_pv!r}")
         margin = self.pv_spike_margin_kw_per_kwp
@@ -442,6 +464,11 @@ class ClosedLoop:
         if self.peak_from_minutes:  # the actual largest minute of each step (>= the step mean sent)
             peak = np.asarray(pv_perfect_peak(actual, step, sc.forecast)).reshape(fc.shape)
             peak = np.minimum(peak, np.maximum(group_kwp[None, :], fc))  # the service's bound
+        spread = sc.uncertainty != "deterministic" and sc.mode in ("mpc", "day_ahead")
+        scen = upper = None
+        if spread:  # what the forecaster knows of its errors, from the forecast alone
+            scen = pv_scenarios(fc, step, sc.seed, d, sc.n_scenarios, sc.forecast, p_cap_kw=group_kwp)
+            upper = pv_upper_bound(fc, step, sc.forecast, p_cap_kw=group_kwp)
         load_fc = load_forecast(year.p_load_kw[sl].sum(axis=1), step, sc.seed, d, sc.forecast)
         start = local_datetime(year.day_start[d], year.utc_offset_min) + dt.timedelta(hours=hour)
         day_draw = self._told_draws(d, delivered_history or [])
@@ -461,6 +488,8 @@ class ClosedLoop:
                     group_id=f"pv-{s + 1}",
                     p_kw=[float(x) for x in fc[:, s]],
                     p_peak_kw=None if peak is None else [float(x) for x in peak[:, s]],
+                    p_scenarios_kw=None if scen is None else [[float(x) for x in sj[:, s]] for sj in scen],
+                    p_upper_kw=None if upper is None else [float(x) for x in upper[:, s]],
                 )
                 for s in range(fc.shape[1])
             ],
@@ -468,6 +497,7 @@ class ClosedLoop:
             ewh_draw_forecasts=draws,
             deadline_s=sc.deadline_s,
             objective="no_dr" if sc.mode == "no_dr" else "dr",
+            uncertainty=UncertaintyRequest(mode=sc.uncertainty, level=sc.chance_level) if spread else None,
         )
 
     def _draws(self, mean_day_kwh: np.ndarray, d: int) -> np.ndarray:

@@ -1,0 +1,239 @@
+"""The ``scenario`` mode: eq. (1)-(7) once per PV scenario, expected cost, first steps shared.
+
+The model is the plain bulk MILP of :mod:`controller.milp_model` built once per scenario ``j`` (the
+problem with the scenario's PV as its forecast), stacked block-diagonally with each copy's cost weighted
+``1/K``, plus the non-anticipativity rows: for every step ``k < shared_steps``, every EWH group's on/off
+``B[g, k]``, every ramp PV group's shed ``P_shed[s, k]`` and every on/off PV group's ``z[s, k]`` equal
+those of scenario 0. What is applied before the next re-solve is therefore one decision, taken knowing
+only the distribution; the later steps adapt to each scenario. The solve is exact for this formulation
+(HiGHS on the whole stacked model, the same gap as the other routes).
+
+The returned :class:`~controller.result.SolveResult` carries the expected objective parts over the
+scenarios and, as its schedule, the plan of the scenario whose PV is nearest the point forecast, evaluated
+on the point forecast (its first ``shared_steps`` steps are every scenario's).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from controller.formulation import Prepared, build_result, evaluate, prepare
+from controller.highs_adapter import LinearProgram, new_solver
+from controller.milp_model import MilpModel, build, plan_of
+from controller.problem import ControlProblem, SolverOptions
+from controller.quantile_plan import with_planning_curve
+from controller.result import SolveResult, SolveStatus
+from controller.uncertainty import UncertaintyMode
+
+#: Quantile levels of the scenarios whose planned-against curves give ``scenario`` mode's candidate plans
+#: (beside the point forecast) [-].
+CANDIDATE_LEVELS = (0.5, 0.75, 0.9, 1.0)
+
+
+def scenario_problems(problem: ControlProblem) -> list[ControlProblem]:
+    """One deterministic problem per scenario of ``problem.uncertainty`` (the scenario's PV as forecast,
+    a minute spike of the point forecast kept on top of it)."""
+    u = problem.uncertainty
+    assert u is not None and u.scenarios_kw is not None
+    scen = np.asarray(u.scenarios_kw, dtype=float)
+    n = problem.n_steps
+    out = []
+    for j in range(scen.shape[0]):
+        groups = []
+        for s, v in enumerate(problem.pv_groups):
+            pv_j = scen[j, s]
+            peak = None
+            if v.p_peak_kw is not None:
+                spike = np.asarray(v.p_peak_kw, dtype=float).reshape(n) - np.asarray(v.p_forecast_kw).reshape(
+                    n
+                )
+                peak = np.maximum(np.minimum(pv_j + spike, np.maximum(float(v.p_rated_kw), pv_j)), pv_j)
+            groups.append(dataclasses.replace(v, p_forecast_kw=pv_j.copy(), p_peak_kw=peak))
+        out.append(dataclasses.replace(problem, pv_groups=tuple(groups), uncertainty=None))
+    return out
+
+
+def _shared_columns(model: MilpModel, shared: int) -> np.ndarray:
+    """Columns of one copy whose value every scenario shares: B, ramp shed and z of the first steps."""
+    lay, pp = model.layout, model.pp
+    n = pp.n
+    k = np.arange(min(shared, n))
+    cols = [lay.b + g * n + k for g in range(pp.g)]
+    nb = lay.steps_min.size
+    pos = np.flatnonzero(np.isin(lay.steps_min, k))  # shedding columns of the first steps
+    for j in range(lay.n_ramp_cols):
+        cols.append(lay.shed + j * nb + pos)
+    for j in range(lay.onoff_idx.size):
+        cols.append(lay.z + j * nb + pos)
+    return np.concatenate(cols).astype(np.int64) if cols else np.zeros(0, dtype=np.int64)
+
+
+def stack(models: list[MilpModel], shared: int) -> tuple[LinearProgram, np.ndarray]:
+    """The stacked model of the scenario copies and each copy's first column, ((K+1,) offsets)."""
+    k = len(models)
+    offsets = np.cumsum([0, *(m.lp.n_col for m in models)])
+    cost = np.concatenate([m.lp.cost / k for m in models])
+    a_blocks = sp.block_diag([m.lp.a for m in models], format="csc")
+    cols0 = _shared_columns(models[0], shared)
+    na = []
+    for j in range(1, k):
+        cols_j = _shared_columns(models[j], shared)
+        m = cols0.size
+        rows = np.concatenate([np.arange(m), np.arange(m)])
+        cols = np.concatenate([cols0 + offsets[0], cols_j + offsets[j]])
+        vals = np.concatenate([np.ones(m), -np.ones(m)])
+        na.append(sp.csc_matrix((vals, (rows, cols)), shape=(m, int(offsets[-1]))))
+    a = sp.vstack([a_blocks, *na], format="csc") if na else a_blocks
+    n_na = sum(x.shape[0] for x in na)
+    lp = LinearProgram(
+        cost=cost,
+        col_lower=np.concatenate([m.lp.col_lower for m in models]),
+        col_upper=np.concatenate([m.lp.col_upper for m in models]),
+        a=a,
+        row_lower=np.concatenate([*(m.lp.row_lower for m in models), np.zeros(n_na)]),
+        row_upper=np.concatenate([*(m.lp.row_upper for m in models), np.zeros(n_na)]),
+        integer=np.concatenate([np.asarray(m.lp.integer, dtype=bool) for m in models]),
+    )
+    return lp, offsets
+
+
+def _cost_parts(pp: Prepared, on: np.ndarray, shed_kw: np.ndarray) -> tuple[float, float, float, float]:
+    """Spot, shed, switching cost and slack penalty of a plan on ``pp`` [EUR]."""
+    ev = evaluate(pp, on, shed_kw)
+    return tuple(float(ev[k]) for k in ("spot", "shed", "sw", "penalty"))  # type: ignore[return-value,arg-type]
+
+
+def _recourse_shed_kw(pp: Prepared, on: np.ndarray) -> np.ndarray:
+    """(S, N) the cheapest PV shed of plan ``on`` on ``pp`` without grid rows and on/off groups [kW]:
+    at each step the backflow below ``p_min_kw`` shed from the ramp groups pro rata to their PV (every
+    kW shed costs the same), what they cannot cover left to the slack."""
+    e = pp.p_ewh_kw @ np.asarray(on, dtype=float)
+    p_tr = pp.p_load_kw - pp.p_pv_kw + e
+    total = pp.pv_kw.sum(axis=0)
+    need = np.minimum(np.maximum(pp.p_min_kw - p_tr, 0.0), total)
+    frac = np.divide(need, total, out=np.zeros_like(need), where=total > 0)
+    return pp.pv_kw * frac[None, :]
+
+
+def _fixed_plan_cost(pp: Prepared, on: np.ndarray, options: SolverOptions) -> float:
+    """Objective plus penalties of plan ``on`` on ``pp`` with the PV shed chosen optimally [EUR]."""
+    if pp.rows.n_rows == 0 and not pp.pv_on_off.any():
+        return float(sum(_cost_parts(pp, on, _recourse_shed_kw(pp, on))))
+    model = build(pp, rounded=False)
+    lay = model.layout
+    b = np.asarray(np.rint(on), dtype=float).ravel()
+    lo, hi = model.lp.col_lower.copy(), model.lp.col_upper.copy()
+    lo[lay.b : lay.b + b.size] = b
+    hi[lay.b : lay.b + b.size] = b
+    solver = new_solver(time_limit=float(max(options.time_limit_s, 1e-3)), mip_rel_gap=1e-6, threads=1)
+    solver.pass_model(dataclasses.replace(model.lp, col_lower=lo, col_upper=hi))
+    out = solver.run()
+    return float(out.objective) if out.x is not None else math.inf
+
+
+def expected_cost_eur(problems_pp: list[Prepared], on: np.ndarray, options: SolverOptions) -> float:
+    """Mean over the scenarios of plan ``on``'s objective plus penalties, PV shed per scenario [EUR]."""
+    return float(np.mean([_fixed_plan_cost(pp, on, options) for pp in problems_pp]))
+
+
+def candidate_problems(problem: ControlProblem) -> list[ControlProblem]:
+    """The deterministic problems whose plans ``scenario`` mode chooses among: the point forecast and the
+    limits planned against the scenarios' :data:`CANDIDATE_LEVELS` quantiles."""
+    u = problem.uncertainty
+    assert u is not None
+    point = dataclasses.replace(problem, uncertainty=None)
+    out = [point]
+    for level in CANDIDATE_LEVELS:
+        chance = dataclasses.replace(u, mode=UncertaintyMode.CHANCE, level=level)
+        out.append(with_planning_curve(dataclasses.replace(problem, uncertainty=chance)))
+    return out
+
+
+def solve_scenarios(problem: ControlProblem, options: SolverOptions) -> SolveResult:
+    """Solve a valid ``scenario``-mode problem: by candidate plans (``recourse="shed"``, default) or as
+    the stacked two-stage MILP (``recourse="full"``); see the module docstring."""
+    u = problem.uncertainty
+    assert u is not None
+    if u.recourse == "full":
+        return solve_two_stage(problem, options)
+    t0 = time.perf_counter()
+    from controller.solve import solve  # the deterministic routes
+
+    scen_pp = [prepare(p) for p in scenario_problems(problem)]
+    best: tuple[float, SolveResult] | None = None
+    for cand in candidate_problems(problem):
+        res = solve(cand, options)
+        if res.schedule is None:
+            continue
+        cost = expected_cost_eur(scen_pp, res.schedule.ewh_on, options)
+        if best is None or cost < best[0]:
+            best = (cost, res)
+    seconds = time.perf_counter() - t0
+    if best is None:
+        pp_point = prepare(dataclasses.replace(problem, uncertainty=None))
+        return build_result(
+            pp_point, None, None, SolveStatus.NO_SOLUTION, "no candidate plan", math.inf, seconds, "scenario"
+        )
+    cost, res = best
+    return dataclasses.replace(
+        res, route=f"scenario/{res.route}", solve_seconds=seconds, objective_bound_eur=math.nan
+    )
+
+
+def solve_two_stage(problem: ControlProblem, options: SolverOptions) -> SolveResult:
+    """The stacked two-stage MILP of every scenario, first ``shared_steps`` shared, solved by HiGHS."""
+    t0 = time.perf_counter()
+    u = problem.uncertainty
+    assert u is not None
+    problems = scenario_problems(problem)
+    pps = [prepare(p) for p in problems]
+    models = [build(pp, rounded=True) for pp in pps]
+    lp, offsets = stack(models, int(u.shared_steps))
+    solver = new_solver(
+        time_limit=float(max(options.time_limit_s, 1e-3)),
+        mip_rel_gap=float(options.mip_rel_gap),
+        threads=int(options.threads),
+    )
+    if options.mip_max_nodes is not None:
+        solver.set_option("mip_max_nodes", int(options.mip_max_nodes))
+    solver.pass_model(lp)
+    out = solver.run()
+    seconds = time.perf_counter() - t0
+    pp_point = prepare(dataclasses.replace(problem, uncertainty=None))
+    if out.x is None:
+        return build_result(
+            pp_point, None, None, out.status, out.termination, out.mip_gap, seconds, "scenario"
+        )
+    plans = [plan_of(m, out.x[offsets[j] : offsets[j + 1]]) for j, m in enumerate(models)]
+    parts = np.array([_cost_parts(pp, *pl) for pp, pl in zip(pps, plans, strict=True)]).mean(axis=0)
+    point = pp_point.pv_kw.sum(axis=0)
+    nearest = int(np.argmin([np.abs(pp.pv_kw.sum(axis=0) - point).sum() for pp in pps]))
+    res = build_result(
+        pp_point, *plans[nearest], out.status, out.termination, out.mip_gap, seconds, "scenario"
+    )
+    spot, shed, sw, pen = (float(x) for x in parts)
+    return dataclasses.replace(
+        res,
+        objective_eur=spot + shed + sw,
+        spot_cost_eur=spot,
+        shed_cost_eur=shed,
+        switching_cost_eur=sw,
+        slack_penalty_eur=pen,
+        objective_bound_eur=out.bound,
+    )
+
+
+__all__ = [
+    "CANDIDATE_LEVELS",
+    "candidate_problems",
+    "expected_cost_eur",
+    "scenario_problems",
+    "solve_scenarios",
+    "solve_two_stage",
+    "stack",
+]
