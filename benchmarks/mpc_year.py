@@ -25,6 +25,11 @@ half of ``--p-min`` each), ``p_max`` 220 kW each; ``voltage`` one voltage-rise r
 
     python benchmarks/mpc_year.py --json [--days N] [--controller-mode transformer|feeder_heads|voltage]
         [--penetration 0.7] [--c-sw 0.1] [--p-min -150]
+        [--uncertainty deterministic|scenario|chance|robust] [--scenarios 8] [--chance-level 0.9]
+
+``--uncertainty`` plans with the forecast's spread (``controller.uncertainty``): at each hourly issue the
+PV scenarios and the upper bound of the error model around the forecast (here the actual) are drawn
+(``plant_sim.forecast.scenarios``, seed 0); the plain-HiGHS sample solves the same problem.
 
 ``--days N`` runs N days spread evenly over the year (default: all days).
 """
@@ -137,6 +142,25 @@ def day_problem(
 CONTROLLER_MODES = ("transformer", "feeder_heads", "voltage")
 
 
+def with_spread(p: ControlProblem, issue_step: int, day: int, args: argparse.Namespace) -> ControlProblem:
+    """The day problem with the PV scenarios and upper bound of the forecast issued at ``issue_step``
+    (full-day arrays; the steps before the issue hold the forecast and are cut away by the policy)."""
+    if args.uncertainty == "deterministic":
+        return p
+    from controller.uncertainty import Uncertainty, UncertaintyMode
+    from plant_sim.forecast.scenarios import pv_scenarios, pv_upper_bound
+
+    fc = np.array([g.p_forecast_kw for g in p.pv_groups]).T  # (144, S)
+    kwp = np.array([g.p_rated_kw for g in p.pv_groups])
+    k = issue_step
+    scen = np.repeat(fc.T[None], args.scenarios, axis=0)  # (K, S, 144)
+    scen[:, :, k:] = pv_scenarios(fc[k:], k, 0, day, args.scenarios, p_cap_kw=kwp).transpose(0, 2, 1)
+    upper = fc.T.copy()
+    upper[:, k:] = pv_upper_bound(fc[k:], k, p_cap_kw=kwp).T
+    u = Uncertainty(UncertaintyMode(args.uncertainty), scen, upper, level=args.chance_level)
+    return dataclasses.replace(p, uncertainty=u)
+
+
 def feeder_config(data: dict[str, object], args: argparse.Namespace) -> sch.FeederConfig:
     """The reference feeder as the plant registers it in ``args.controller_mode`` (module docstring)."""
     from plant_sim.grid.feeder_io import load_reference_feeder
@@ -220,6 +244,15 @@ def main() -> None:
     ap.add_argument("--v-rise-limit", type=float, default=0.03, help="voltage-rise limit [p.u.]")
     ap.add_argument("--v-margin", type=float, default=1e-4, help="planning margin below the limit [p.u.]")
     ap.add_argument("--profile-out", default=None, help="write cProfile stats of the solves to this file")
+    ap.add_argument(
+        "--uncertainty",
+        choices=("deterministic", "scenario", "chance", "robust"),
+        default="deterministic",
+        help="plan with the spread of the forecast: PV scenarios and the upper bound of the error model "
+        "around the (actual) forecast, drawn at each hourly issue (plant_sim.forecast.scenarios, seed 0)",
+    )
+    ap.add_argument("--scenarios", type=int, default=8, help="PV scenarios per issue")
+    ap.add_argument("--chance-level", type=float, default=0.9)
     args = ap.parse_args()
 
     data = load_year()
@@ -310,8 +343,8 @@ def main() -> None:
         day_p = problem_of(int(d))
         current_day[0] = int(d)
 
-        def day_at(_k: int, day_p: ControlProblem = day_p) -> ControlProblem:
-            return day_p
+        def day_at(k: int, day_p: ControlProblem = day_p, d: int = int(d)) -> ControlProblem:
+            return with_spread(day_p, k, d, args)
 
         run = run_day(policy, day_at, opts, timed_solve)
         soc = run.soc_kwh[:, -1].clip(0.0, None)
@@ -388,6 +421,9 @@ def main() -> None:
             "p_min_head_kw": args.p_min_head,
             "v_rise_limit_pu": args.v_rise_limit,
             "v_margin_pu": args.v_margin,
+            "uncertainty": args.uncertainty,
+            "scenarios": args.scenarios,
+            "chance_level": args.chance_level,
         },
     }
     if args.json:

@@ -1,16 +1,28 @@
-"""The ``scenario`` mode: eq. (1)-(7) once per PV scenario, expected cost, first steps shared.
+"""The ``scenario`` mode: the lowest expected cost over the PV scenarios.
 
-The model is the plain bulk MILP of :mod:`controller.milp_model` built once per scenario ``j`` (the
-problem with the scenario's PV as its forecast), stacked block-diagonally with each copy's cost weighted
-``1/K``, plus the non-anticipativity rows: for every step ``k < shared_steps``, every EWH group's on/off
-``B[g, k]``, every ramp PV group's shed ``P_shed[s, k]`` and every on/off PV group's ``z[s, k]`` equal
-those of scenario 0. What is applied before the next re-solve is therefore one decision, taken knowing
-only the distribution; the later steps adapt to each scenario. The solve is exact for this formulation
-(HiGHS on the whole stacked model, the same gap as the other routes).
+Two formulations (``Uncertainty.recourse``):
 
-The returned :class:`~controller.result.SolveResult` carries the expected objective parts over the
-scenarios and, as its schedule, the plan of the scenario whose PV is nearest the point forecast, evaluated
-on the point forecast (its first ``shared_steps`` steps are every scenario's).
+* ``"shed"`` (default): one heater plan for the whole horizon, the PV shed per scenario (the cheapest
+  shed of each scenario given the plan: at each step the backflow below ``p_min_kw`` taken from the ramp
+  groups, exact without grid rows and on/off groups; with them a HiGHS run with the heaters fixed). The
+  plan is chosen among candidates by its expected cost over the scenarios: the deterministic plans of
+  the point forecast and of the limits planned against the scenarios' :data:`CANDIDATE_LEVELS`
+  quantiles (:mod:`controller.quantile_plan`), each solved by the chosen route. The point forecast's
+  plan is a candidate, so the chosen plan never costs more in expectation than the deterministic MPC's;
+  that it is the best over *every* plan is not proven (a test checks it against enumeration on a small
+  problem). Cost: one solve per distinct candidate (one at night), a few milliseconds per evaluation.
+* ``"full"``: the two-stage stochastic MILP. The plain bulk MILP of :mod:`controller.milp_model` is built
+  once per scenario ``j`` (the problem with the scenario's PV as its forecast) and stacked
+  block-diagonally with each copy's cost weighted ``1/K``, plus the non-anticipativity rows: for every
+  step ``k < shared_steps``, every EWH group's ``B[g, k]``, every ramp PV group's shed and every on/off
+  PV group's ``z[s, k]`` equal those of scenario 0; the later steps adapt to each scenario. Exact for
+  this formulation (HiGHS on the whole model, the gap of the options), but HiGHS needs far longer than an
+  hourly answer allows on a feeder of 20 heaters (docs/controller.md).
+
+The ``full`` result carries the expected objective parts over the scenarios and, as its schedule, the
+plan of the scenario whose PV is nearest the point forecast, evaluated on the point forecast (its first
+``shared_steps`` steps are every scenario's). The ``shed`` result is the chosen candidate's solve
+(its schedule and objective as planned), its route ``scenario/<route>``.
 """
 
 from __future__ import annotations
@@ -143,15 +155,28 @@ def expected_cost_eur(problems_pp: list[Prepared], on: np.ndarray, options: Solv
 
 def candidate_problems(problem: ControlProblem) -> list[ControlProblem]:
     """The deterministic problems whose plans ``scenario`` mode chooses among: the point forecast and the
-    limits planned against the scenarios' :data:`CANDIDATE_LEVELS` quantiles."""
+    limits planned against the scenarios' :data:`CANDIDATE_LEVELS` quantiles (each only where it plans
+    against other PV than the candidates before it, e.g. not at night)."""
     u = problem.uncertainty
     assert u is not None
     point = dataclasses.replace(problem, uncertainty=None)
     out = [point]
+    seen = [_peaks(point)]
     for level in CANDIDATE_LEVELS:
         chance = dataclasses.replace(u, mode=UncertaintyMode.CHANCE, level=level)
-        out.append(with_planning_curve(dataclasses.replace(problem, uncertainty=chance)))
+        cand = with_planning_curve(dataclasses.replace(problem, uncertainty=chance))
+        peaks = _peaks(cand)
+        if not any(np.array_equal(peaks, other) for other in seen):  # a curve that changes the problem
+            out.append(cand)
+            seen.append(peaks)
     return out
+
+
+def _peaks(p: ControlProblem) -> np.ndarray:
+    """(S, N) what each PV group's limits are planned against [kW] (its peak, else its mean)."""
+    return np.array(
+        [v.p_forecast_kw if v.p_peak_kw is None else v.p_peak_kw for v in p.pv_groups], dtype=float
+    ).reshape(len(p.pv_groups), p.n_steps)
 
 
 def solve_scenarios(problem: ControlProblem, options: SolverOptions) -> SolveResult:

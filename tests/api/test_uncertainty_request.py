@@ -1,0 +1,84 @@
+"""A control request's PV spread (``p_scenarios_kw``, ``p_upper_kw``) and its ``uncertainty`` block."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from api import schemas as s
+from controller.solve import solve
+from controller.uncertainty import UncertaintyMode
+from tests.api.conftest import control_body
+from tests.api.helpers import built
+
+URL = "/v1/feeders/f1/control-requests"
+
+
+def _issues(r) -> dict[str, str]:
+    assert r.status_code == 422, r.text
+    return {e["pointer"]: e["detail"] for e in r.json()["errors"]}
+
+
+def with_spread(hour: int, mode: str, k: int = 3, level: float = 0.9) -> dict:
+    body = control_body(hour)
+    for fc in body["pv_forecasts"]:
+        mean = np.asarray(fc["p_kw"])
+        fc["p_scenarios_kw"] = [[float(x) for x in mean * f] for f in np.linspace(0.8, 1.2, k)]
+        fc["p_upper_kw"] = [float(x) for x in mean * 1.3]
+    body["uncertainty"] = {"mode": mode, "level": level}
+    return body
+
+
+@pytest.mark.parametrize("mode", ["scenario", "chance", "robust"])
+def test_the_spread_reaches_the_problem(mode: str) -> None:
+    body = s.ControlRequestCreate.model_validate(with_spread(8, mode, k=4, level=0.75))
+    p = built(body).problem
+    u = p.uncertainty
+    assert u is not None and u.mode == UncertaintyMode(mode) and u.level == 0.75
+    n_pv = len(p.pv_groups)
+    assert u.scenarios_kw.shape == (4, n_pv, p.n_steps)
+    np.testing.assert_array_equal(u.scenarios_kw[2, 1], body.pv_forecasts[1].p_scenarios_kw[2])
+    np.testing.assert_array_equal(u.upper_kw[0], body.pv_forecasts[0].p_upper_kw)
+    res = solve(p)  # the built problem solves in its mode
+    assert res.schedule is not None
+
+
+def test_without_the_block_the_problem_is_deterministic() -> None:
+    body = with_spread(8, "scenario")
+    del body["uncertainty"]
+    assert built(s.ControlRequestCreate.model_validate(body)).problem.uncertainty is None
+
+
+def test_a_mode_without_its_series_is_422_naming_it(feeder) -> None:
+    body = with_spread(8, "scenario")
+    del body["pv_forecasts"][1]["p_scenarios_kw"]
+    assert (
+        "p_scenarios_kw"
+        in _issues(feeder.client.post(URL, json=body, headers=feeder.h()))["#/uncertainty/mode"]
+    )
+    body = with_spread(8, "robust")
+    del body["pv_forecasts"][0]["p_upper_kw"]
+    assert (
+        "p_upper_kw" in _issues(feeder.client.post(URL, json=body, headers=feeder.h()))["#/uncertainty/mode"]
+    )
+
+
+def test_bad_series_are_422_with_the_field(feeder) -> None:
+    body = with_spread(8, "chance")
+    body["pv_forecasts"][0]["p_scenarios_kw"][1] = body["pv_forecasts"][0]["p_scenarios_kw"][1][:-1]
+    body["pv_forecasts"][1]["p_scenarios_kw"] = body["pv_forecasts"][1]["p_scenarios_kw"][:2]
+    noon = 12 * 6 - 48
+    body["pv_forecasts"][0]["p_upper_kw"][noon] = body["pv_forecasts"][0]["p_kw"][noon] - 1.0
+    issues = _issues(feeder.client.post(URL, json=body, headers=feeder.h()))
+    assert "midnight" in issues["#/pv_forecasts/0/p_scenarios_kw/1"]
+    assert "different numbers of scenarios" in issues["#/pv_forecasts"]
+    assert "below the forecast" in issues[f"#/pv_forecasts/0/p_upper_kw/{noon}"]
+    body = with_spread(8, "chance", level=0.3)
+    assert "#/uncertainty/level" in _issues(feeder.client.post(URL, json=body, headers=feeder.h()))
+    body = with_spread(8, "sometimes")
+    assert "#/uncertainty/mode" in _issues(feeder.client.post(URL, json=body, headers=feeder.h()))
+
+
+def test_a_request_with_spread_is_answered(feeder) -> None:
+    r = feeder.client.post(URL, json=with_spread(8, "scenario"), headers=feeder.h())
+    assert r.status_code in (200, 201), r.text
