@@ -273,12 +273,14 @@ def simulate(
     hot_water: HotWaterOption = None,
     hot_water_season: HotWaterSeasonOption = "flat",
     draw_forecast: Annotated[
-        str,
+        str | None,
         typer.Option(
             help="What the controller is told of each day's hot-water draws: oracle (the true ones) or "
-            "learned (each heater's metered delivery of the last 7 days; docs/forecast.md)."
+            "learned (each heater's metered delivery of the last 7 days; docs/forecast.md). Default: "
+            "learned in modes mpc and day_ahead, oracle in perfect and no_dr.",
+            show_default=False,
         ),
-    ] = "oracle",
+    ] = None,
     comfort_floor: Annotated[
         float,
         typer.Option(
@@ -402,7 +404,7 @@ class SimulateOptions:
     prices: Path | None = None
     hot_water: Path | None = None
     hot_water_season: str = "flat"
-    draw_forecast: str = "oracle"
+    draw_forecast: str | None = None
     comfort_floor: float = 0.0
     uncertainty: str = "deterministic"
     n_scenarios: int = 8
@@ -689,6 +691,15 @@ def reproduce_cmd(
             show_default=False,
         ),
     ] = None,
+    forecast_uncertainty: Annotated[
+        bool,
+        typer.Option(
+            "--forecast-uncertainty/--no-forecast-uncertainty",
+            help="Also compare the uncertainty-aware MPC modes (scenario, chance, robust) with day-ahead and "
+            "deterministic MPC, known and learned hot-water demand, 5 seeds, at 70 % and at the DR hosting "
+            "capacity (Table II per mode; about 30 min more with --quick, docs/reproduction.md).",
+        ),
+    ] = False,
     load: LoadOption = None,
     pv: PvOption = None,
     prices: PricesOption = None,
@@ -724,6 +735,7 @@ def reproduce_cmd(
                 else tuple(m.strip() for m in controller_modes.split(",") if m.strip())
             ),
             best_mode_studies=best_mode_studies,
+            forecast_uncertainty=forecast_uncertainty,
         )
     except ValueError as exc:
         raise _fail(str(exc)) from None

@@ -136,7 +136,8 @@ class Scenario:
         :data:`~plant_sim.forecast.hot_water_demand.DRAW_FORECASTS`: ``oracle`` (the true draws) or
         ``learned`` (each heater's delivered energy of the last days, as a DSO meters it, times the daily
         profile; :func:`~plant_sim.forecast.hot_water_demand.learned_daily_kwh`). The plant always draws
-        the true ones.
+        the true ones. ``None`` (default): ``learned`` in modes ``mpc`` and ``day_ahead`` (what a DSO has),
+        ``oracle`` in ``perfect`` and ``no_dr`` (the references); after construction it holds the name.
     uncertainty : how the controller plans with the PV forecast's spread, one of :data:`UNCERTAINTY_MODES`
         (``controller.uncertainty``): ``deterministic`` (the point forecast), ``scenario``, ``chance`` or
         ``robust``. In modes ``mpc`` and ``day_ahead`` each request then carries ``n_scenarios`` PV
@@ -166,7 +167,7 @@ class Scenario:
     plan_pv: str = "mean"
     pv_spike_margin_kw_per_kwp: float | None = None
     guard_limit: str | None = None
-    draw_forecast: str = "oracle"
+    draw_forecast: str | None = None
     uncertainty: str = "deterministic"
     n_scenarios: int = N_SCENARIOS_DEFAULT
     chance_level: float = 0.9
@@ -191,6 +192,10 @@ class Scenario:
         if self.controller_mode not in CONTROLLER_MODES:
             problems.append(
                 f"controller_mode must be one of {list(CONTROLLER_MODES)}, got {self.controller_mode!r}"
+            )
+        if self.draw_forecast is None:  # what a DSO has in the forecast modes; the truth for the references
+            object.__setattr__(
+                self, "draw_forecast", "learned" if self.mode in ("mpc", "day_ahead") else "oracle"
             )
         if self.draw_forecast not in DRAW_FORECASTS:
             problems.append(
@@ -497,7 +502,9 @@ class ClosedLoop:
             ewh_draw_forecasts=draws,
             deadline_s=sc.deadline_s,
             objective="no_dr" if sc.mode == "no_dr" else "dr",
-            uncertainty=UncertaintyRequest(mode=sc.uncertainty, level=sc.chance_level) if spread else None,
+            uncertainty=UncertaintyRequest.model_validate({"mode": sc.uncertainty, "level": sc.chance_level})
+            if spread
+            else None,
         )
 
     def _draws(self, mean_day_kwh: np.ndarray, d: int) -> np.ndarray:

@@ -30,6 +30,13 @@ FIGURES = {
     "pv_forecast_h08.png": "PV forecast issued at 08:00 against the actual (sunniest day, 70 % penetration)",
 }
 
+#: Figures drawn only when their study ran (``pvdr reproduce --forecast-uncertainty``).
+OPTIONAL_FIGURES = {
+    "forecast_uncertainty.png": "Increase in energy shed against increase in total cost over perfect "
+    "forecast per controller mode (seed mean and standard deviation), with known and learned hot-water "
+    "demand, at 70 % and at the DR hosting capacity",
+}
+
 
 def _save(fig: Figure, path: Path) -> Path:
     fig.savefig(path, format="png", dpi=110)
@@ -190,6 +197,44 @@ def plot_hot_water(profile_frac_1min: np.ndarray, kwh_per_household_day: float, 
     return _save(fig, path)
 
 
+#: Labels and markers of the forecast-uncertainty modes.
+UNCERTAINTY_LABELS = {
+    "day_ahead": ("day-ahead", "s"),
+    "mpc": ("MPC (deterministic)", "o"),
+    "scenario_mpc": ("scenario MPC", "^"),
+    "chance_mpc": ("chance-constrained MPC", "D"),
+    "robust_mpc": ("robust MPC", "v"),
+}
+
+
+def plot_forecast_uncertainty(results: dict, path: Path) -> Path:
+    """Shed increase against cost increase over perfect, one marker per mode, penetration and demand."""
+    fu = results["forecast_uncertainty"]
+    pens = fu["penetration_pct"]
+    fig = Figure(figsize=(6.4 * len(pens), 4.8))
+    axes = fig.subplots(1, len(pens), squeeze=False)[0]
+    for ax, (key, pct) in zip(axes, pens.items(), strict=True):
+        for mode, (label, marker) in UNCERTAINTY_LABELS.items():
+            for demand, fill in (("known", "full"), ("learned", "none")):
+                e = fu[mode][key][demand]
+                x, y = e["total_cost_increase_pct"], e["energy_shed_increase_pct"]
+                if x["mean"] is None or y["mean"] is None:
+                    continue
+                ax.errorbar(
+                    x["mean"], y["mean"], xerr=x["std"], yerr=y["std"], marker=marker, fillstyle=fill,
+                    linestyle="none", capsize=3, label=f"{label}, {demand} demand",
+                )  # fmt: skip
+        ax.axhline(0.0, color="0.6", lw=0.8)
+        ax.axvline(0.0, color="0.6", lw=0.8)
+        ax.set_xlabel("total cost increase over perfect [%]")
+        ax.set_ylabel("energy shed increase over perfect [%]")
+        ax.set_title(f"{'70 %' if key == '70' else 'DR hosting capacity'} ({pct:.1f} %)")
+        ax.grid(True, alpha=0.3)
+    axes[-1].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def draw_figures(results: dict, out: Path) -> list[Path]:
     """Every figure of :data:`FIGURES` into ``out``."""
     from plant_sim.grid.feeder_io import load_reference_feeder
@@ -243,6 +288,8 @@ def draw_figures(results: dict, out: Path) -> list[Path]:
         title=f"PV forecast issued at 08:00, {str(year.day_start[d])[:10]} (feeder total, 70 %)",
     )
     paths.append(out / "pv_forecast_h08.png")
+    if "penetration_pct" in results.get("forecast_uncertainty", {}):
+        paths.append(plot_forecast_uncertainty(results, out / "forecast_uncertainty.png"))
     return paths
 
 

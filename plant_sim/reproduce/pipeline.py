@@ -127,6 +127,11 @@ class Settings:
         among :data:`CLOSED_LOOP_FIELDS` (groups, the switching penalty, the heaters' size, the hot-water
         season); ``()``: the defaults (individual control, no penalty, the reference heaters, flat
         demand).
+    forecast_uncertainty : also run the forecast-uncertainty comparison: Table II per uncertainty mode
+        (day-ahead, deterministic MPC, scenario, chance and robust MPC) with known and learned hot-water
+        demand, over the variant's ``uncertainty_seeds``, at 70 % and at the DR hosting capacity, on its
+        ``uncertainty_blocks`` (results.json ``forecast_uncertainty``). Off by default: it takes the
+        reproduction past its time budget (docs/reproduction.md).
     table1_only : run only Table I (DACHCZ, load correlation, the DR searches per controller mode, their
         runs at 70 % and above the DR capacity): ``pvdr hosting-capacity``'s study. The losses, grouping,
         switching penalty and Table II are left out.
@@ -149,6 +154,7 @@ class Settings:
     feeder_file: str | None = None
     user_files: UserFiles | None = None
     table1_only: bool = False
+    forecast_uncertainty: bool = False
     closed_loop: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
@@ -650,6 +656,7 @@ def reproduce(
     households_with_ewh = int(np.sum(feeder.households[feeder.has_ewh]))
     hi = v.search_hi_pct / 100.0
     limit = st.curtailment_limit_pct
+    uncertainty_blocks = v.uncertainty_blocks or v.forecast_blocks
 
     runs: dict[str, _ConfigRun] = {}
     for cfg in configurations(st, v, households_with_ewh):
@@ -741,6 +748,10 @@ def reproduce(
             tasks = sweeps.forecast_tasks(v.forecast_blocks, c.base, p_dr, v.forecast_seeds_at_dr)
             say(f"Table II at the DR hosting capacity ({100 * p_dr:.2f} %): {len(tasks)} tasks")
             queue.add(tasks, PRIORITY_AFTER_SEARCH, collect("fc_dr"))
+            if st.forecast_uncertainty:
+                tasks = sweeps.uncertainty_tasks(uncertainty_blocks, c.base, p_dr, v.uncertainty_seeds)
+                say(f"forecast uncertainty at the DR hosting capacity: {len(tasks)} tasks")
+                queue.add(tasks, PRIORITY_AFTER_SEARCH, collect("fu_dr"))
 
     def mode_points_done(c: _ConfigRun, points: list[float]) -> Callable[[list[dict[str, Any]]], None]:
         def done(outs: list[dict[str, Any]]) -> None:
@@ -818,6 +829,12 @@ def reproduce(
         tasks = [t for part in independent.values() for t in part]
         say(f"{len(tasks)} independent runs queued ({c.cfg.name}, p_min = {c.base['p_min_kw']:g} kW)")
         queue.add(tasks, PRIORITY_SWEEP, collect("independent"))
+        if st.forecast_uncertainty:
+            tasks = sweeps.uncertainty_tasks(
+                uncertainty_blocks, c.base, STUDY_PENETRATION, v.uncertainty_seeds
+            )
+            say(f"forecast uncertainty at 70 %: {len(tasks)} tasks")
+            queue.add(tasks, PRIORITY_SWEEP, collect("fu70"))
 
     mode_runs = [c for c in runs.values() if c.cfg.headline or c.cfg.controller_mode != "transformer"]
     say(f"{len(runs)} configuration(s): " + "; ".join(runs))
@@ -946,6 +963,17 @@ def reproduce(
     no_dr = sw_r[-1]
 
     per_pen = [fc70] + ([fc_dr] if fc_dr is not None else [])
+    uncertainty: dict[str, Any] = {"status": "not run (pvdr reproduce --forecast-uncertainty)"}
+    if st.forecast_uncertainty:
+        by_pen = {"70": sweeps.uncertainty_rows(v.uncertainty_seeds, got["fu70"])}
+        pens = {"70": 100.0 * STUDY_PENETRATION}
+        if got.get("fu_dr"):
+            by_pen["hosting_capacity"] = sweeps.uncertainty_rows(v.uncertainty_seeds, got["fu_dr"])
+            pens["hosting_capacity"] = 100.0 * p_dr
+        uncertainty = sweeps.forecast_uncertainty_entry(by_pen, pens) | {
+            "days_simulated": int(sum(n_ for _, n_ in uncertainty_blocks)),
+            "blocks": [list(b) for b in uncertainty_blocks],
+        }
 
     paper_mode = {name: e for name, e in entries.items() if runs[name].cfg.controller_mode == "transformer"}
     by_model = {
@@ -978,11 +1006,13 @@ def reproduce(
         "switching_penalty": sweeps.switching_rows(v.c_sw_eur, sw_r),
         "mpc_vs_perfect": table2_entry("mpc", per_pen),
         "day_ahead_vs_perfect": table2_entry("day_ahead", per_pen),
+        "forecast_uncertainty": uncertainty,
         "settings": settings_common
         | {
             "pv_minute_models": list(by_model),
             "sensitivity": st.sensitivity,
             "best_mode_studies": best_mode_studies(st, v),
+            "forecast_uncertainty": st.forecast_uncertainty,
             "days_simulated": int(sum(n_ for _, n_ in blocks)),
             "forecast_days_simulated": int(sum(n_ for _, n_ in v.forecast_blocks)),
             "study_penetration_pct": 100.0 * STUDY_PENETRATION,

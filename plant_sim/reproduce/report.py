@@ -15,7 +15,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from plant_sim.reproduce.figures import FIGURES, HC_NAMES
+from plant_sim.reproduce.figures import FIGURES, HC_NAMES, OPTIONAL_FIGURES, UNCERTAINTY_LABELS
 
 
 def _fmt(x: Any, spec: str = ".2f", none: str = "n/a") -> str:
@@ -659,6 +659,47 @@ def best_mode_study_lines(r: dict) -> list[str]:
     return [*lines, ""]
 
 
+def uncertainty_section(r: dict, paper: dict) -> list[str]:
+    """Table II per uncertainty mode and hot-water demand (``forecast_uncertainty``), or one line saying
+    it was not run."""
+    fu = r.get("forecast_uncertainty", {})
+    head = ["### Table II per uncertainty mode", ""]
+    if "penetration_pct" not in fu:
+        return [*head, "Not run (`pvdr reproduce --forecast-uncertainty` adds it).", ""]
+    seeds = fu["mpc"]["70"]["known"]["seeds"]
+    lines = [
+        *head,
+        f"{fu['days_simulated']} days (blocks {fu['blocks']}), {len(seeds)} forecast-error seeds {seeds}; "
+        "mean (standard deviation) over the seeds of the increase over the perfect-forecast run of the same "
+        "seed and demand. Known demand: the controller is told the true draws; learned: each heater's "
+        "metered delivery of the last 7 days. Comfort overrides: heater-minutes switched on by the "
+        "thermostat's comfort floor.",
+        "",
+        "| penetration | mode | demand | shed increase [%] | cost increase [%] | comfort overrides [min] | "
+        "switches per EWH per day | unmet hot water [kWh] | solve per request [s] |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for key, pct in fu["penetration_pct"].items():
+        for mode, (label, _) in UNCERTAINTY_LABELS.items():
+            for demand in ("known", "learned"):
+                e = fu[mode][key][demand]
+                sh, co = e["energy_shed_increase_pct"], e["total_cost_increase_pct"]
+                lines.append(
+                    f"| {pct:.2f} % | {label} | {demand} | {_fmt(sh['mean'])} ({_fmt(sh['std'])}) | "
+                    f"{_fmt(co['mean'])} ({_fmt(co['std'])}) | {e['comfort_override_minutes']:.0f} | "
+                    f"{e['switches_per_ewh_per_day']:.2f} | {e['unmet_hot_water_kwh']:.2f} | "
+                    f"{e['solve_seconds_per_request']:.3f} |"
+                )
+    p = paper["mpc_vs_perfect"]
+    lines += [
+        "",
+        f"Paper (MPC, 70 %): shed +{p['energy_shed_increase_pct']:.2f} %, "
+        f"cost +{p['total_cost_increase_pct']:.2f} %.",
+        "",
+    ]
+    return lines
+
+
 def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     """``report.md`` in ``out`` from ``results`` (figures already drawn)."""
     r, paper = results, results["paper"]
@@ -855,6 +896,7 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         "Where the perfect-forecast run sheds (almost) nothing, a relative increase of energy shed is "
         "undefined (n/a); the absolute increase in kWh is given.",
         "",
+        *uncertainty_section(r, paper),
         "## Other findings of the paper on our data",
         "",
     ]
@@ -888,7 +930,8 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         ]
     lines += ["", "## Figures", ""]
     for p in figures:
-        lines += [f"![{FIGURES.get(p.name, p.name)}]({p.name})", "", f"*{FIGURES.get(p.name, p.name)}*", ""]
+        caption = FIGURES.get(p.name, OPTIONAL_FIGURES.get(p.name, p.name))
+        lines += [f"![{caption}]({p.name})", "", f"*{caption}*", ""]
     run = r["run"]
     p_mins = "; ".join(f"{m}: {_p_min_text(p)}" for m, p in r["p_min_kw"].items())
     lines += [

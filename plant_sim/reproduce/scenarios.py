@@ -58,6 +58,9 @@ SCENARIO_FIELDS = (
     "controller_mode",
     "p_min_head_kw",
     "draw_forecast",
+    "uncertainty",
+    "n_scenarios",
+    "chance_level",
 )
 
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
@@ -259,6 +262,9 @@ class Variant:
     c_sw_eur : switching penalties [EUR per action].
     forecast_seeds : seeds of the forecast errors (and initial SoC) of Table II at 70 % [-].
     forecast_seeds_at_dr : the same for Table II at the DR hosting capacity [-].
+    uncertainty_blocks : the days of the forecast-uncertainty comparison (Table II per uncertainty mode and
+        hot-water demand; ``pvdr reproduce --forecast-uncertainty``); ``()``: ``forecast_blocks``.
+    uncertainty_seeds : its forecast-error seeds [-].
     """
 
     name: str
@@ -283,11 +289,13 @@ class Variant:
     c_sw_eur: tuple[float, ...] = (0.0, 0.03, 0.1, 0.3, 1.0, 3.0)
     forecast_seeds: tuple[int, ...] = (0, 1, 2)
     forecast_seeds_at_dr: tuple[int, ...] = (0,)
+    uncertainty_blocks: tuple[tuple[int, int], ...] = ()
+    uncertainty_seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
     notes: tuple[str, ...] = field(default_factory=tuple)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
-        for key in ("blocks", "search_blocks", "forecast_blocks", "backflow_blocks"):
+        for key in ("blocks", "search_blocks", "forecast_blocks", "backflow_blocks", "uncertainty_blocks"):
             d[key] = [list(b) for b in getattr(self, key)]
         return d
 
@@ -375,7 +383,11 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
             whole,
             whole,
             controller_modes=("transformer",),
-            notes=("the whole kept year as one block",),
+            uncertainty_blocks=mid_season_blocks(day_start, 7)[1:3],
+            notes=(
+                "the whole kept year as one block; the forecast-uncertainty comparison on the weeks from the "
+                "15th of April and July",
+            ),
         )
     if name == "quick":
         weeks = mid_season_blocks(day_start, 7)
@@ -393,12 +405,13 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
             n_groups=(1, 2, 5, 20),
             c_sw_eur=(0.0, 0.01, 0.03, 0.1, 0.3, 1.0),
             forecast_seeds=(0, 1),
+            uncertainty_blocks=tuple(b for b in weeks if b[0] == day_near(day_start, 7, 15)),
             notes=(
                 "sweeps and losses on one week per season (from the 15th of January, April, July, October); "
                 "hosting-capacity searches on each season's sunniest day and its two neighbours (so the DR "
                 "shed share of the available PV is that of sunny days, higher than the year's); p_min "
                 "derived from those weeks and days; Table II on the April and July weeks; fewer sweep "
-                "points; 2 forecast seeds",
+                "points; 2 forecast seeds; the forecast-uncertainty comparison on the July week",
             ),
         )
     if name == "smoke":
@@ -420,6 +433,7 @@ def make_variant(name: str, day_start: np.ndarray, pv_p_kw_per_kwp: np.ndarray) 
             c_sw_eur=(0.0, 0.1, 1.0),
             forecast_seeds=(0, 1),
             best_mode_studies=True,
+            uncertainty_seeds=(0, 1),
             notes=("CI smoke test: two June days (p_min derived from them too), coarse searches",),
         )
     raise ValueError(f"variant must be full, quick or smoke, got {name!r}")

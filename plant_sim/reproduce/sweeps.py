@@ -370,3 +370,89 @@ def forecast_rows(penetration: float, seeds: Sequence[int], results: Sequence[Re
             "per_seed": per_seed,
         }
     return out
+
+
+# ------------------------------------------------------------------- Table II per uncertainty mode
+#: The modes of the forecast-uncertainty comparison: results.json name -> (closed-loop mode, uncertainty).
+UNCERTAINTY_RUNS = {
+    "day_ahead": ("day_ahead", "deterministic"),
+    "mpc": ("mpc", "deterministic"),
+    "scenario_mpc": ("mpc", "scenario"),
+    "chance_mpc": ("mpc", "chance"),
+    "robust_mpc": ("mpc", "robust"),
+}
+#: Hot-water demand the controller is told: results.json name -> ``Scenario.draw_forecast``.
+DEMANDS = {"known": "oracle", "learned": "learned"}
+
+
+def uncertainty_tasks(
+    blocks: Blocks, base: dict[str, Any], penetration: float, seeds: Sequence[int]
+) -> list[Task]:
+    """For every seed and demand: perfect, then each of :data:`UNCERTAINTY_RUNS`, at ``penetration``."""
+    tasks = []
+    for s in seeds:
+        for draws in DEMANDS.values():
+            tasks.append(
+                loop(blocks, base, mode="perfect", penetration=penetration, seed=s, draw_forecast=draws)
+            )
+            for mode, unc in UNCERTAINTY_RUNS.values():
+                tasks.append(
+                    loop(
+                        blocks,
+                        base,
+                        mode=mode,
+                        penetration=penetration,
+                        seed=s,
+                        draw_forecast=draws,
+                        uncertainty=unc,
+                    )
+                )
+    return tasks
+
+
+def uncertainty_rows(seeds: Sequence[int], results: Sequence[Result]) -> dict[str, dict[str, Any]]:
+    """Per mode of :data:`UNCERTAINTY_RUNS` and demand: the seed mean and spread of the increase of energy
+    shed and total cost over perfect [%], the comfort overrides (forced-on minutes) and switches per EWH
+    per day (results in the order of :func:`uncertainty_tasks`)."""
+    per = 1 + len(UNCERTAINTY_RUNS)
+    out: dict[str, dict[str, Any]] = {name: {} for name in UNCERTAINTY_RUNS}
+    for d, demand in enumerate(DEMANDS):
+        for m, name in enumerate(UNCERTAINTY_RUNS):
+            rows = []
+            for i in range(len(seeds)):
+                at = (i * len(DEMANDS) + d) * per
+                ref, r = results[at], results[at + 1 + m]
+                rows.append((ref, r))
+            shed = _spread([increase_pct(r["energy_shed_kwh"], ref["energy_shed_kwh"]) for ref, r in rows])
+            cost = _spread([increase_pct(r["total_cost_eur"], ref["total_cost_eur"]) for ref, r in rows])
+            out[name][demand] = {
+                "energy_shed_increase_pct": shed,
+                "total_cost_increase_pct": cost,
+                "comfort_override_minutes": float(np.mean([float(r["forced_on_minutes"]) for _, r in rows])),
+                "switches_per_ewh_per_day": float(
+                    np.mean([float(r["switches_per_ewh_per_day"]) for _, r in rows])
+                ),
+                "unmet_hot_water_kwh": float(max(float(r["unmet_hot_water_kwh"]) for _, r in rows)),
+                "energy_shed_kwh": float(np.mean([float(r["energy_shed_kwh"]) for _, r in rows])),
+                "energy_shed_perfect_kwh": float(np.mean([float(ref["energy_shed_kwh"]) for ref, _ in rows])),
+                "solve_seconds_per_request": float(
+                    np.mean(
+                        [float(r["solve_seconds"]) / max(float(r["control_hours"]), 1.0) for _, r in rows]
+                    )
+                ),
+                "seeds": [int(x) for x in seeds],
+            }
+    return out
+
+
+def forecast_uncertainty_entry(
+    by_penetration: dict[str, dict[str, dict[str, Any]]], penetrations_pct: dict[str, float]
+) -> dict[str, Any]:
+    """results.json ``forecast_uncertainty``: one entry per mode, each per penetration key (``"70"``,
+    ``"hosting_capacity"``) and demand (``known``, ``learned``); ``penetration_pct`` names the values."""
+    out: dict[str, Any] = {name: {} for name in UNCERTAINTY_RUNS}
+    for key, rows in by_penetration.items():
+        for name in UNCERTAINTY_RUNS:
+            out[name][key] = rows[name]
+    out["penetration_pct"] = dict(penetrations_pct)
+    return out
