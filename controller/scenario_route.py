@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -179,20 +180,23 @@ def _peaks(p: ControlProblem) -> np.ndarray:
     ).reshape(len(p.pv_groups), p.n_steps)
 
 
-def solve_scenarios(problem: ControlProblem, options: SolverOptions) -> SolveResult:
-    """Solve a valid ``scenario``-mode problem: by candidate plans (``recourse="shed"``, default) or as
-    the stacked two-stage MILP (``recourse="full"``); see the module docstring."""
+def solve_scenarios(
+    problem: ControlProblem,
+    options: SolverOptions,
+    solve_one: Callable[[ControlProblem, SolverOptions], SolveResult],
+) -> SolveResult:
+    """Solve a valid ``scenario``-mode problem: by candidate plans (``recourse="shed"``, default; each
+    candidate solved by ``solve_one``, a deterministic route) or as the stacked two-stage MILP
+    (``recourse="full"``); see the module docstring."""
     u = problem.uncertainty
     assert u is not None
     if u.recourse == "full":
         return solve_two_stage(problem, options)
     t0 = time.perf_counter()
-    from controller.solve import solve  # the deterministic routes
-
     scen_pp = [prepare(p) for p in scenario_problems(problem)]
     best: tuple[float, SolveResult] | None = None
     for cand in candidate_problems(problem):
-        res = solve(cand, options)
+        res = solve_one(cand, options)
         if res.schedule is None:
             continue
         cost = expected_cost_eur(scen_pp, res.schedule.ewh_on, options)

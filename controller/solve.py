@@ -96,11 +96,17 @@ def solve(problem: ControlProblem, options: SolverOptions | None = None) -> Solv
         from controller.scenario_route import solve_scenarios
 
         try:
-            return solve_scenarios(problem, options)
+            return solve_scenarios(problem, options, solve_deterministic)
         except (ValueError, RuntimeError, TypeError) as exc:
             raise SolverError(f"scenario route failed: {exc}") from exc
     elif u is not None:
         problem = with_planning_curve(problem)
+    return solve_deterministic(problem, options)
+
+
+def solve_deterministic(problem: ControlProblem, options: SolverOptions) -> SolveResult:
+    """Solve a valid problem without uncertainty by ``options.route`` (what :func:`solve` does after its
+    checks and the uncertainty modes' transformation)."""
     pp = prepare(problem)
     try:
         if options.route == "fast":
