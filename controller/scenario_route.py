@@ -194,23 +194,29 @@ def solve_scenarios(
         return solve_two_stage(problem, options)
     t0 = time.perf_counter()
     scen_pp = [prepare(p) for p in scenario_problems(problem)]
-    best: tuple[float, SolveResult] | None = None
-    for cand in candidate_problems(problem):
+    best: tuple[float, SolveResult, int] | None = None
+    cands = candidate_problems(problem)
+    for i, cand in enumerate(cands):
         res = solve_one(cand, options)
         if res.schedule is None:
             continue
         cost = expected_cost_eur(scen_pp, res.schedule.ewh_on, options)
         if best is None or cost < best[0]:
-            best = (cost, res)
+            best = (cost, res, i)
     seconds = time.perf_counter() - t0
     if best is None:
         pp_point = prepare(dataclasses.replace(problem, uncertainty=None))
         return build_result(
             pp_point, None, None, SolveStatus.NO_SOLUTION, "no candidate plan", math.inf, seconds, "scenario"
         )
-    cost, res = best
+    cost, res, i = best
     return dataclasses.replace(
-        res, route=f"scenario/{res.route}", solve_seconds=seconds, objective_bound_eur=math.nan
+        res,
+        route=f"scenario/{res.route}",
+        termination=f"{res.termination}; candidate {i} of {len(cands)} (0: the point forecast), "
+        f"expected cost {cost:.4f} EUR",
+        solve_seconds=seconds,
+        objective_bound_eur=math.nan,
     )
 
 
