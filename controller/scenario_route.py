@@ -21,8 +21,10 @@ Two formulations (``Uncertainty.recourse``):
 
 The ``full`` result carries the expected objective parts over the scenarios and, as its schedule, the
 plan of the scenario whose PV is nearest the point forecast, evaluated on the point forecast (its first
-``shared_steps`` steps are every scenario's). The ``shed`` result is the chosen candidate's solve
-(its schedule and objective as planned), its route ``scenario/<route>``.
+``shared_steps`` steps are every scenario's). The ``shed`` result is the chosen candidate's heater plan with
+the shed the point forecast needs for it, evaluated on the point forecast (so the answer's PV setpoints are
+the point forecast minus that shed), its route ``scenario/<route>``, its termination naming the candidate
+and its expected cost.
 """
 
 from __future__ import annotations
@@ -133,10 +135,17 @@ def _recourse_shed_kw(pp: Prepared, on: np.ndarray) -> np.ndarray:
     return pp.pv_kw * frac[None, :]
 
 
-def _fixed_plan_cost(pp: Prepared, on: np.ndarray, options: SolverOptions) -> float:
-    """Objective plus penalties of plan ``on`` on ``pp`` with the PV shed chosen optimally [EUR]."""
+def recourse_shed_kw(pp: Prepared, on: np.ndarray, options: SolverOptions) -> np.ndarray:
+    """(S, N) the cheapest PV shed of heater plan ``on`` on ``pp`` [kW]: in closed form without grid rows
+    and on/off groups, else by HiGHS with the heaters fixed (zeros if that run finds nothing)."""
     if pp.rows.n_rows == 0 and not pp.pv_on_off.any():
-        return float(sum(_cost_parts(pp, on, _recourse_shed_kw(pp, on))))
+        return _recourse_shed_kw(pp, on)
+    model, out = _fixed_plan_run(pp, on, options)
+    return plan_of(model, out.x)[1] if out.x is not None else np.zeros((pp.s, pp.n))
+
+
+def _fixed_plan_run(pp: Prepared, on: np.ndarray, options: SolverOptions):
+    """The bulk model of ``pp`` with the heaters fixed at ``on``, and its HiGHS outcome."""
     model = build(pp, rounded=False)
     lay = model.layout
     b = np.asarray(np.rint(on), dtype=float).ravel()
@@ -145,7 +154,14 @@ def _fixed_plan_cost(pp: Prepared, on: np.ndarray, options: SolverOptions) -> fl
     hi[lay.b : lay.b + b.size] = b
     solver = new_solver(time_limit=float(max(options.time_limit_s, 1e-3)), mip_rel_gap=1e-6, threads=1)
     solver.pass_model(dataclasses.replace(model.lp, col_lower=lo, col_upper=hi))
-    out = solver.run()
+    return model, solver.run()
+
+
+def _fixed_plan_cost(pp: Prepared, on: np.ndarray, options: SolverOptions) -> float:
+    """Objective plus penalties of plan ``on`` on ``pp`` with the PV shed chosen optimally [EUR]."""
+    if pp.rows.n_rows == 0 and not pp.pv_on_off.any():
+        return float(sum(_cost_parts(pp, on, _recourse_shed_kw(pp, on))))
+    _, out = _fixed_plan_run(pp, on, options)
     return float(out.objective) if out.x is not None else math.inf
 
 
@@ -210,8 +226,16 @@ def solve_scenarios(
             pp_point, None, None, SolveStatus.NO_SOLUTION, "no candidate plan", math.inf, seconds, "scenario"
         )
     cost, res, i = best
+    # the chosen heaters with the shed the point forecast needs: the answer's PV setpoints are the point
+    # forecast minus it, the plan of the point forecast's problem
+    pp_point = prepare(candidate_problems(problem)[0])
+    on = np.asarray(res.schedule.ewh_on, dtype=float)  # type: ignore[union-attr]
+    point = build_result(
+        pp_point, on, recourse_shed_kw(pp_point, on, options), res.status, res.termination, res.mip_gap,
+        seconds, res.route,
+    )  # fmt: skip
     return dataclasses.replace(
-        res,
+        point,
         route=f"scenario/{res.route}",
         termination=f"{res.termination}; candidate {i} of {len(cands)} (0: the point forecast), "
         f"expected cost {cost:.4f} EUR",

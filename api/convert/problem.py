@@ -21,6 +21,7 @@ from api.decision import PreviousPlan
 from api.problems import InvalidInput, pointer
 from api.settings import SolverRoute
 from controller.problem import ControlProblem, EwhGroup, PvControl, PvGroup, SolverOptions, validate_problem
+from controller.quantile_plan import with_planning_curve
 from controller.uncertainty import Uncertainty, UncertaintyMode
 
 #: A stored answer (a :class:`api.schemas.ControlResponse` as parsed JSON).
@@ -386,7 +387,7 @@ def control_problem(
                 members=tuple(g.members),
             )
         )
-    return ControlProblem(
+    problem = ControlProblem(
         start_step=start_step,
         price_eur_per_mwh=price_eur_per_mwh,
         p_load_kw=np.asarray(body.p_load_forecast_kw, dtype=float),
@@ -409,6 +410,9 @@ def control_problem(
         grid_rows=grid_rows(cfg, np.asarray(body.p_load_forecast_kw, dtype=float)),
         uncertainty=_uncertainty(body, cfg, series),
     )
+    # chance / robust: solve and answer the problem planned against the curve, so the PV setpoints are
+    # the curve minus the shed planned against it (as for a request's own p_peak_kw)
+    return with_planning_curve(problem) if not validate_problem(problem) else problem
 
 
 def _uncertainty(

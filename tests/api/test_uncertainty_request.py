@@ -29,18 +29,47 @@ def with_spread(hour: int, mode: str, k: int = 3, level: float = 0.9) -> dict:
     return body
 
 
-@pytest.mark.parametrize("mode", ["scenario", "chance", "robust"])
-def test_the_spread_reaches_the_problem(mode: str) -> None:
-    body = s.ControlRequestCreate.model_validate(with_spread(8, mode, k=4, level=0.75))
+def test_the_scenarios_reach_the_problem() -> None:
+    body = s.ControlRequestCreate.model_validate(with_spread(8, "scenario", k=4))
     p = built(body).problem
     u = p.uncertainty
-    assert u is not None and u.mode == UncertaintyMode(mode) and u.level == 0.75
+    assert u is not None and u.mode == UncertaintyMode.SCENARIO
     n_pv = len(p.pv_groups)
     assert u.scenarios_kw.shape == (4, n_pv, p.n_steps)
     np.testing.assert_array_equal(u.scenarios_kw[2, 1], body.pv_forecasts[1].p_scenarios_kw[2])
     np.testing.assert_array_equal(u.upper_kw[0], body.pv_forecasts[0].p_upper_kw)
-    res = solve(p)  # the built problem solves in its mode
-    assert res.schedule is not None
+    assert solve(p).schedule is not None  # the built problem solves in its mode
+
+
+@pytest.mark.parametrize(("mode", "level", "factor"), [("chance", 0.75, 1.1), ("robust", 0.9, 1.3)])
+def test_chance_and_robust_are_answered_planned_against_their_curve(mode: str, level: float, factor: float):
+    """The service solves and answers the problem planned against the curve (the scenarios' quantile,
+    the bound), so a ramp setpoint is the curve minus the shed planned against it."""
+    from api.convert.response import control_response, diagnostics
+    from api.decision import decide
+    from tests.api.helpers import CREATED
+    from tests.api.helpers import feeder as stored_feeder
+
+    body = s.ControlRequestCreate.model_validate(with_spread(12, mode, k=3, level=level))
+    b = built(body)
+    p = b.problem
+    assert p.uncertainty is None
+    for j, fc in enumerate(body.pv_forecasts):
+        want = np.minimum(np.asarray(fc.p_kw) * factor, 60.0)  # 3 scenarios 0.8 / 1.0 / 1.2 x p_kw
+        np.testing.assert_allclose(p.pv_groups[j].p_peak_kw, np.maximum(want, fc.p_kw), rtol=1e-12)
+    decision = decide(p, None, None)
+    resp = control_response(
+        feeder_id="f1", interval_start=body.interval_start, cfg=stored_feeder(), problem=p,
+        schedule=decision.schedule, diag=diagnostics(p, decision, None, 5.0, [], ["ewh-a", "ewh-b"]),
+        control_request_id="rid", created_at=CREATED,
+    )  # fmt: skip
+    limited = 0
+    for j, plan in enumerate(resp.plan.pv):
+        for k, (sp, sh) in enumerate(zip(plan.setpoint_kw, plan.shed_kw, strict=True)):
+            if sp is not None:
+                limited += 1
+                assert sp + sh == pytest.approx(p.pv_groups[j].p_peak_kw[k], abs=1e-5)
+    assert limited  # the safe rule sheds at noon
 
 
 def test_without_the_block_the_problem_is_deterministic() -> None:

@@ -185,3 +185,20 @@ def test_deterministic_and_no_dr_ignore_the_spread() -> None:
     )
     nodr = dataclasses.replace(p, ignore_grid=True)
     assert total(solve(with_u(nodr, "robust", upper=scen[0]))) == pytest.approx(total(solve(nodr)))
+
+
+def test_the_scenario_answer_sheds_what_the_point_forecast_needs_for_its_heaters() -> None:
+    """Whichever candidate is chosen, the answer's shed is the point forecast's for the chosen heaters:
+    the planned transformer power holds p_min wherever shedding can hold it, and no more is shed."""
+    p = sunny()
+    scen = np.array([[[0.0, x, x, 0.0]] for x in (8.0, 9.0, 10.0, 10.0)])  # the quantile plans win
+    got = solve(with_u(p, "scenario", scen), SolverOptions(mip_rel_gap=GAP))
+    assert "candidate 0 " not in got.termination  # a quantile candidate was chosen
+    sch = got.schedule
+    e = 2.0 * sch.ewh_on.sum(axis=0)
+    p_tr = 0.0 - np.asarray(p.pv_groups[0].p_forecast_kw) + sch.pv_shed_kw.sum(axis=0) + e
+    assert np.allclose(sch.p_transformer_kw, p_tr)
+    assert (p_tr >= p.p_min_kw - 1e-9).all()
+    assert np.allclose(
+        sch.pv_shed_kw.sum(axis=0), np.maximum(p.p_min_kw - (e - p.pv_groups[0].p_forecast_kw), 0.0)
+    )
