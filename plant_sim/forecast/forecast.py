@@ -187,6 +187,14 @@ def _rng(*entropy: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(e) for e in entropy]))
 
 
+def bias_sign_of(u: float, params: ForecastParams) -> float:
+    """The day's bias sign from a uniform draw ``u`` in [0, 1): +1 (over) with probability ``p_over`` when
+    ``bias_sign`` is ``"random"``, else the fixed sign of ``bias_sign`` (+1, -1 or 0)."""
+    if params.bias_sign == "random":
+        return 1.0 if u < params.p_over else -1.0
+    return {"over": 1.0, "under": -1.0, "none": 0.0}[params.bias_sign]
+
+
 def issue_draws(
     seed: int, day_index: int, issue_step: int, params: ForecastParams = DEFAULT_FORECAST_PARAMS
 ) -> IssueDraws:
@@ -214,10 +222,7 @@ def issue_draws(
     issue_rng = _rng(seed, day_index, _STREAM_PV_ISSUE, issue_step)
     w = issue_rng.standard_normal(n)
     noise = issue_rng.standard_normal(n)
-    if params.bias_sign == "random":
-        sign = 1.0 if u_sign < params.p_over else -1.0
-    else:
-        sign = {"over": 1.0, "under": -1.0, "none": 0.0}[params.bias_sign]
+    sign = bias_sign_of(u_sign, params)
     rho = float(params.issue_correlation)
     z = z_day if rho == 1.0 else math.sqrt(rho) * z_day + math.sqrt(1.0 - rho) * w
     return IssueDraws(bias_sign=sign, z=z, noise=noise)

@@ -25,6 +25,7 @@ from plant_sim.forecast.forecast import (
     DEFAULT_FORECAST_PARAMS,
     ForecastParams,
     IssueDraws,
+    bias_sign_of,
     lookahead_ramp,
     pv_error_factor,
 )
@@ -41,11 +42,7 @@ def _factor_draws(seed: int, day_index: int, issue_step: int, j: int, params: Fo
     u_sign = rng.random()
     z = rng.standard_normal(params.steps_per_day)
     noise = rng.standard_normal(params.steps_per_day)
-    if params.bias_sign == "random":
-        sign = 1.0 if u_sign < params.p_over else -1.0
-    else:
-        sign = {"over": 1.0, "under": -1.0, "none": 0.0}[params.bias_sign]
-    return IssueDraws(bias_sign=sign, z=z, noise=noise)
+    return IssueDraws(bias_sign=bias_sign_of(u_sign, params), z=z, noise=noise)
 
 
 def _capped(x: np.ndarray, p_cap_kw: float | np.ndarray | None) -> np.ndarray:
