@@ -13,9 +13,30 @@ import time
 import numpy as np
 
 from controller.formulation import Prepared, build_result
-from controller.highs_adapter import new_solver
+from controller.highs_adapter import LinearProgram, Solver, new_solver
 from controller.milp_model import MilpModel, build, plan_of, start_vector
 from controller.result import SolveResult
+
+
+def prepared_solver(
+    lp: LinearProgram,
+    time_limit_s: float,
+    mip_rel_gap: float,
+    threads: int,
+    mip_max_nodes: int | None = None,
+    highs_options: dict[str, float | int | bool | str] | None = None,
+) -> Solver:
+    """A HiGHS instance holding ``lp`` with the route's limits: wall clock [s] (at least 1 ms), relative
+    gap [-], threads, work limit [nodes] (``None``: none) and further options (name -> value)."""
+    solver = new_solver(
+        time_limit=float(max(time_limit_s, 1e-3)), mip_rel_gap=float(mip_rel_gap), threads=int(threads)
+    )
+    if mip_max_nodes is not None:
+        solver.set_option("mip_max_nodes", int(mip_max_nodes))
+    for name, value in (highs_options or {}).items():
+        solver.set_option(name, value)
+    solver.pass_model(lp)
+    return solver
 
 
 def solve_model(
@@ -49,14 +70,7 @@ def solve_model(
     highs_options : further HiGHS options of this run (name -> value), e.g. a branching rule.
     """
     t0 = time.perf_counter() if t0 is None else t0
-    solver = new_solver(
-        time_limit=float(max(time_limit_s, 1e-3)), mip_rel_gap=float(mip_rel_gap), threads=int(threads)
-    )
-    if mip_max_nodes is not None:
-        solver.set_option("mip_max_nodes", int(mip_max_nodes))
-    for name, value in (highs_options or {}).items():
-        solver.set_option(name, value)
-    solver.pass_model(model.lp)
+    solver = prepared_solver(model.lp, time_limit_s, mip_rel_gap, threads, mip_max_nodes, highs_options)
     if start_on is not None and not model.flow and use_start:
         solver.set_start(start_vector(model, start_on))
     out = solver.run()
@@ -86,4 +100,4 @@ def solve_highs(
     )
 
 
-__all__ = ["solve_highs", "solve_model"]
+__all__ = ["prepared_solver", "solve_highs", "solve_model"]

@@ -19,7 +19,7 @@ import dataclasses
 
 import numpy as np
 
-from controller.problem import ControlProblem
+from controller.problem import ControlProblem, PvGroup
 from controller.uncertainty import UncertaintyMode, planning_curve_kw
 
 
@@ -34,11 +34,20 @@ def with_planning_curve(problem: ControlProblem) -> ControlProblem:
     groups = []
     for s, v in enumerate(problem.pv_groups):
         mean = np.asarray(v.p_forecast_kw, dtype=float).reshape(n)
-        spike = 0.0 if v.p_peak_kw is None else np.asarray(v.p_peak_kw, dtype=float).reshape(n) - mean
-        cap = np.maximum(float(v.p_rated_kw), mean)
-        peak = np.minimum(np.maximum(curve[s], mean) + spike, cap)
-        groups.append(dataclasses.replace(v, p_peak_kw=np.maximum(peak, mean)))
+        groups.append(dataclasses.replace(v, p_peak_kw=peak_over_kw(v, mean, curve[s])))
     return dataclasses.replace(problem, pv_groups=tuple(groups), uncertainty=None)
 
 
-__all__ = ["with_planning_curve"]
+def peak_over_kw(v: PvGroup, mean_kw: np.ndarray, curve_kw: np.ndarray) -> np.ndarray:
+    """(N,) the peak of PV group ``v`` planned against ``curve_kw`` with ``mean_kw`` as its mean [kW]:
+    ``max(curve, mean)`` plus the group's own minute spike (``p_peak_kw - p_forecast_kw``, 0 without a
+    peak), within ``mean .. max(p_rated_kw, mean)``."""
+    n = mean_kw.shape[0]
+    spike = 0.0
+    if v.p_peak_kw is not None:
+        spike = np.asarray(v.p_peak_kw, dtype=float).reshape(n) - np.asarray(v.p_forecast_kw).reshape(n)
+    cap = np.maximum(float(v.p_rated_kw), mean_kw)
+    return np.maximum(np.minimum(np.maximum(curve_kw, mean_kw) + spike, cap), mean_kw)
+
+
+__all__ = ["peak_over_kw", "with_planning_curve"]

@@ -38,10 +38,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from controller.formulation import Prepared, build_result, evaluate, prepare
-from controller.highs_adapter import LinearProgram, new_solver
+from controller.highs_adapter import LinearProgram
+from controller.highs_route import prepared_solver
 from controller.milp_model import MilpModel, build, plan_of
 from controller.problem import ControlProblem, SolverOptions
-from controller.quantile_plan import with_planning_curve
+from controller.quantile_plan import peak_over_kw, with_planning_curve
 from controller.result import SolveResult, SolveStatus
 from controller.uncertainty import UncertaintyMode
 
@@ -61,13 +62,8 @@ def scenario_problems(problem: ControlProblem) -> list[ControlProblem]:
     for j in range(scen.shape[0]):
         groups = []
         for s, v in enumerate(problem.pv_groups):
-            pv_j = scen[j, s]
-            peak = None
-            if v.p_peak_kw is not None:
-                spike = np.asarray(v.p_peak_kw, dtype=float).reshape(n) - np.asarray(v.p_forecast_kw).reshape(
-                    n
-                )
-                peak = np.maximum(np.minimum(pv_j + spike, np.maximum(float(v.p_rated_kw), pv_j)), pv_j)
+            pv_j = scen[j, s].reshape(n)
+            peak = None if v.p_peak_kw is None else peak_over_kw(v, pv_j, pv_j)
             groups.append(dataclasses.replace(v, p_forecast_kw=pv_j.copy(), p_peak_kw=peak))
         out.append(dataclasses.replace(problem, pv_groups=tuple(groups), uncertainty=None))
     return out
@@ -152,9 +148,8 @@ def _fixed_plan_run(pp: Prepared, on: np.ndarray, options: SolverOptions):
     lo, hi = model.lp.col_lower.copy(), model.lp.col_upper.copy()
     lo[lay.b : lay.b + b.size] = b
     hi[lay.b : lay.b + b.size] = b
-    solver = new_solver(time_limit=float(max(options.time_limit_s, 1e-3)), mip_rel_gap=1e-6, threads=1)
-    solver.pass_model(dataclasses.replace(model.lp, col_lower=lo, col_upper=hi))
-    return model, solver.run()
+    fixed = dataclasses.replace(model.lp, col_lower=lo, col_upper=hi)
+    return model, prepared_solver(fixed, options.time_limit_s, 1e-6, 1).run()
 
 
 def _fixed_plan_cost(pp: Prepared, on: np.ndarray, options: SolverOptions) -> float:
@@ -220,15 +215,14 @@ def solve_scenarios(
         if best is None or cost < best[0]:
             best = (cost, res, i)
     seconds = time.perf_counter() - t0
+    pp_point = prepare(cands[0])  # the point forecast's problem
     if best is None:
-        pp_point = prepare(dataclasses.replace(problem, uncertainty=None))
         return build_result(
             pp_point, None, None, SolveStatus.NO_SOLUTION, "no candidate plan", math.inf, seconds, "scenario"
         )
     cost, res, i = best
     # the chosen heaters with the shed the point forecast needs: the answer's PV setpoints are the point
     # forecast minus it, the plan of the point forecast's problem
-    pp_point = prepare(candidate_problems(problem)[0])
     on = np.asarray(res.schedule.ewh_on, dtype=float)  # type: ignore[union-attr]
     point = build_result(
         pp_point, on, recourse_shed_kw(pp_point, on, options), res.status, res.termination, res.mip_gap,
@@ -253,15 +247,9 @@ def solve_two_stage(problem: ControlProblem, options: SolverOptions) -> SolveRes
     pps = [prepare(p) for p in problems]
     models = [build(pp, rounded=True) for pp in pps]
     lp, offsets = stack(models, int(u.shared_steps))
-    solver = new_solver(
-        time_limit=float(max(options.time_limit_s, 1e-3)),
-        mip_rel_gap=float(options.mip_rel_gap),
-        threads=int(options.threads),
-    )
-    if options.mip_max_nodes is not None:
-        solver.set_option("mip_max_nodes", int(options.mip_max_nodes))
-    solver.pass_model(lp)
-    out = solver.run()
+    out = prepared_solver(
+        lp, options.time_limit_s, options.mip_rel_gap, options.threads, options.mip_max_nodes
+    ).run()
     seconds = time.perf_counter() - t0
     pp_point = prepare(dataclasses.replace(problem, uncertainty=None))
     if out.x is None:

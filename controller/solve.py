@@ -63,8 +63,8 @@ def solve(problem: ControlProblem, options: SolverOptions | None = None) -> Solv
 
     With ``problem.uncertainty`` (:mod:`controller.uncertainty`): ``chance`` and ``robust`` are solved as
     the deterministic problem of :func:`controller.quantile_plan.with_planning_curve` by the chosen route,
-    ``scenario`` by :func:`controller.scenario_route.solve_scenarios` (the stacked MILP to HiGHS, whatever
-    the route).
+    ``scenario`` by :func:`controller.scenario_route.solve_scenarios` (its candidate plans by the chosen
+    route; with ``recourse="full"`` the stacked two-stage MILP to HiGHS, whatever the route).
 
     Parameters
     ----------

@@ -10,8 +10,10 @@ upper bound (the error model's worst over-production). Three modes use them:
   ``level`` under the error model; the energy terms keep the point forecast. Built on the peak mechanism
   of :mod:`controller.pv_peak`: the quantile's excess over the mean is a spike.
 * ``robust``: the same against the upper bound, the worst case within the error model's bounds.
-* ``scenario``: one copy of eq. (1)-(7) per scenario, the expected cost minimised; the decisions of the
-  first ``shared_steps`` steps (the steps applied before the next re-solve) are the same in every copy
+* ``scenario``: the lowest expected cost over the scenarios (:mod:`controller.scenario_route`): by
+  default one heater plan for the horizon, chosen among candidate plans, with the PV shed per scenario
+  (``recourse="shed"``); with ``recourse="full"`` one copy of eq. (1)-(7) per scenario whose decisions of
+  the first ``shared_steps`` steps (the steps applied before the next re-solve) are the same in every copy
   (non-anticipative), the later ones per scenario.
 
 Pure numpy; :func:`controller.solve.solve` dispatches on ``ControlProblem.uncertainty``.

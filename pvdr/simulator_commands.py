@@ -16,6 +16,7 @@ from typing import Annotated, Any, cast
 import typer
 
 from plant_sim.errors import PlantSimError
+from plant_sim.forecast.scenarios import N_SCENARIOS_DEFAULT
 from plant_sim.grid.feeder import REFERENCE_P_MAX_KW
 from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL
 from plant_sim.studies.backflow_limit import REFERENCE_P_MIN_KW
@@ -297,7 +298,7 @@ def simulate(
     ] = "deterministic",
     scenarios: Annotated[
         int, typer.Option(help="PV scenarios sent with each forecast (uncertainty scenario and chance).")
-    ] = 8,
+    ] = N_SCENARIOS_DEFAULT,
     chance_level: Annotated[float, typer.Option(help="Quantile level of uncertainty chance [-].")] = 0.9,
     pv_minute_model: Annotated[
         str,
@@ -407,7 +408,7 @@ class SimulateOptions:
     draw_forecast: str | None = None
     comfort_floor: float = 0.0
     uncertainty: str = "deterministic"
-    n_scenarios: int = 8
+    n_scenarios: int = N_SCENARIOS_DEFAULT
     chance_level: float = 0.9
 
 

@@ -387,7 +387,7 @@ def control_problem(
                 members=tuple(g.members),
             )
         )
-    problem = ControlProblem(
+    return ControlProblem(
         start_step=start_step,
         price_eur_per_mwh=price_eur_per_mwh,
         p_load_kw=np.asarray(body.p_load_forecast_kw, dtype=float),
@@ -410,9 +410,6 @@ def control_problem(
         grid_rows=grid_rows(cfg, np.asarray(body.p_load_forecast_kw, dtype=float)),
         uncertainty=_uncertainty(body, cfg, series),
     )
-    # chance / robust: solve and answer the problem planned against the curve, so the PV setpoints are
-    # the curve minus the shed planned against it (as for a request's own p_peak_kw)
-    return with_planning_curve(problem) if not validate_problem(problem) else problem
 
 
 def _uncertainty(
@@ -425,10 +422,10 @@ def _uncertainty(
     if u is None or u.mode == "deterministic" or not ids:
         return None
     scen = None
-    if ids and all(g in series.pv_scenarios_kw for g in ids):
+    if all(g in series.pv_scenarios_kw for g in ids):
         scen = np.asarray([series.pv_scenarios_kw[g] for g in ids], dtype=float).transpose(1, 0, 2)
     upper = None
-    if ids and all(g in series.pv_upper_kw for g in ids):
+    if all(g in series.pv_upper_kw for g in ids):
         upper = np.asarray([series.pv_upper_kw[g] for g in ids], dtype=float)
     return Uncertainty(
         mode=UncertaintyMode(u.mode),
@@ -486,6 +483,9 @@ def build_problem(
             "the request does not make a valid control problem",
             [(pointer([]), str(i)) for i in core_issues],
         )
+    # chance / robust: solve and answer the problem planned against the curve, so the PV setpoints are
+    # the curve minus the shed planned against it (as for a request's own p_peak_kw)
+    problem = with_planning_curve(problem)
     prev_plan = previous_plan(last, feeder.config_version, feeder.timezone, local)
     options = SolverOptions(
         route=route,

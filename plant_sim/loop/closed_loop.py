@@ -25,7 +25,7 @@ import datetime as dt
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Literal, cast
+from typing import Literal, cast, get_args
 
 import numpy as np
 
@@ -88,7 +88,7 @@ MODES = ("perfect", "day_ahead", "mpc", "no_dr")
 #: What PV eq. (1) and the grid rows are planned against (``Scenario.plan_pv``).
 PLAN_PV = ("mean", "peak", "margin")
 #: How the controller plans with the PV forecast's spread (``Scenario.uncertainty``).
-UNCERTAINTY_MODES = ("deterministic", "scenario", "chance", "robust")
+UNCERTAINTY_MODES: tuple[str, ...] = get_args(UncertaintyRequest.model_fields["mode"].annotation)
 ControllerModeName = Literal["transformer", "feeder_heads", "voltage"]
 
 
