@@ -778,6 +778,13 @@ class ControlRequestCreate(ApiModel):
         description="Optional: plan with the PV forecasts' spread (scenarios, a quantile or the upper "
         "bound). Absent: deterministic, on p_kw alone.",
     )
+    pv_shed: Literal["planned", "realtime"] = Field(
+        default="planned",
+        description="planned: the PV commands carry the plan's shed (ramp setpoints, on_off groups off). "
+        "realtime: the PV commands curtail nothing and the plan's shed_kw is only its expected recourse; "
+        "the plant's real-time backflow guard sheds what the realised PV needs, heaters first. Only for a "
+        "plant that runs such a guard: the service cannot see whether it does.",
+    )
 
 
 class EwhCommand(ApiModel):

@@ -265,6 +265,7 @@ class Service:
             diag=diag,
             control_request_id=uuid.uuid4().hex,
             created_at=now_utc(),
+            pv_shed=prep.body.pv_shed,
         )
 
     def store_control(

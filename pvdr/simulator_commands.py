@@ -300,6 +300,16 @@ def simulate(
         int, typer.Option(help="PV scenarios sent with each forecast (uncertainty scenario and chance).")
     ] = N_SCENARIOS_DEFAULT,
     chance_level: Annotated[float, typer.Option(help="Quantile level of uncertainty chance [-].")] = 0.9,
+    pv_shed: Annotated[
+        str | None,
+        typer.Option(
+            help="Who sheds the PV: planned (the controller's commands carry its plan's shed) or realtime "
+            "(the commands curtail nothing, the guard sheds what the realised PV needs, heaters first). "
+            "Default: realtime for an uncertainty mode other than deterministic with the guard on, else "
+            "planned (docs/controller.md).",
+            show_default=False,
+        ),
+    ] = None,
     pv_minute_model: Annotated[
         str,
         typer.Option(help="PV at one minute and per bus: wvm, point_sensor or interpolated (docs/data.md)."),
@@ -368,6 +378,7 @@ def simulate(
             uncertainty=uncertainty,
             n_scenarios=scenarios,
             chance_level=chance_level,
+            pv_shed=pv_shed,
         )
     )
 
@@ -410,6 +421,7 @@ class SimulateOptions:
     uncertainty: str = "deterministic"
     n_scenarios: int = N_SCENARIOS_DEFAULT
     chance_level: float = 0.9
+    pv_shed: str | None = None
 
 
 def _head_limits(text: str | None) -> tuple[float, ...]:
@@ -518,6 +530,7 @@ def run_simulation(o: SimulateOptions) -> None:
             uncertainty=o.uncertainty,
             n_scenarios=o.n_scenarios,
             chance_level=o.chance_level,
+            pv_shed=o.pv_shed,
         )
     except (PlantSimError, ValueError, OSError) as exc:
         raise _fail(str(exc)) from None
@@ -546,6 +559,7 @@ def run_simulation(o: SimulateOptions) -> None:
     summary = summarise(result, feeder.has_ewh)
     summary["controller"] = o.controller_url or "in-process"
     summary["plan_pv"] = o.plan_pv
+    summary["pv_shed"] = loop.sc.pv_shed
     summary["pv_spike_margin_kw_per_kwp"] = loop.pv_spike_margin_kw_per_kwp
     if o.out is not None:
         write_results(result, summary, o.out)

@@ -116,6 +116,7 @@ def control_response(
     diag: s.Diagnostics,
     control_request_id: str,
     created_at: dt.datetime,
+    pv_shed: str = "planned",
 ) -> s.ControlResponse:
     """The answer: the first hour's commands and the plan to midnight of ``schedule``.
 
@@ -124,6 +125,8 @@ def control_response(
     interval_start : the request's start of the hour (aware, as the request gave it).
     schedule : the chosen schedule over the problem's N steps.
     created_at : the answer's creation time (aware).
+    pv_shed : ``"planned"``: the PV commands carry the schedule's shed; ``"realtime"``: they curtail
+        nothing (the plant's real-time guard sheds), the plan keeps the schedule's shed as its expectation.
     """
     n = problem.n_steps
     h = min(s.STEPS_PER_HOUR, n)
@@ -144,7 +147,7 @@ def control_response(
         fc = np.asarray(problem.pv_groups[j].p_forecast_kw, dtype=float)
         peak = problem.pv_groups[j].p_peak_kw
         sh = np.clip(shed[j], 0.0, fc)
-        curtailed = sh > SHED_EPS_KW
+        curtailed = (sh > SHED_EPS_KW) & (pv_shed == "planned")
         if pg.control == "ramp":
             # the power limit that holds the plan at the PV it was planned against (the peak where given)
             left = round6_list((fc if peak is None else np.asarray(peak, dtype=float)) - sh)

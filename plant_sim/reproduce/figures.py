@@ -204,6 +204,7 @@ UNCERTAINTY_LABELS = {
     "scenario_mpc": ("scenario MPC", "^"),
     "chance_mpc": ("chance-constrained MPC", "D"),
     "robust_mpc": ("robust MPC", "v"),
+    "mpc_realtime_shed": ("MPC, real-time shed (ablation)", "P"),
 }
 
 
@@ -215,6 +216,8 @@ def plot_forecast_uncertainty(results: dict, path: Path) -> Path:
     axes = fig.subplots(1, len(pens), squeeze=False)[0]
     for ax, (key, pct) in zip(axes, pens.items(), strict=True):
         for mode, (label, marker) in UNCERTAINTY_LABELS.items():
+            if mode not in fu:
+                continue
             for demand, fill in (("known", "full"), ("learned", "none")):
                 e = fu[mode][key][demand]
                 x, y = e["total_cost_increase_pct"], e["energy_shed_increase_pct"]

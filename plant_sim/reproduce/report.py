@@ -681,6 +681,8 @@ def uncertainty_section(r: dict, paper: dict) -> list[str]:
     ]
     for key, pct in fu["penetration_pct"].items():
         for mode, (label, _) in UNCERTAINTY_LABELS.items():
+            if mode not in fu:
+                continue
             for demand in ("known", "learned"):
                 e = fu[mode][key][demand]
                 sh, co = e["energy_shed_increase_pct"], e["total_cost_increase_pct"]
@@ -693,10 +695,35 @@ def uncertainty_section(r: dict, paper: dict) -> list[str]:
     p = paper["mpc_vs_perfect"]
     lines += [
         "",
+        "The uncertainty-aware modes leave the PV shed to the plant's real-time guard (the recourse their "
+        "plans assume); deterministic MPC and day-ahead command the shed of their plan, as the paper's "
+        "controller does. *MPC, real-time shed* is deterministic MPC with the guard's shed: the gain of the "
+        "shed alone.",
+        "",
         f"Paper (MPC, 70 %): shed +{p['energy_shed_increase_pct']:.2f} %, "
         f"cost +{p['total_cost_increase_pct']:.2f} %.",
         "",
     ]
+    for demand, t in fu.get("target_70", {}).items():
+        mpc = (
+            f"MPC {_fmt(t['mpc_energy_shed_increase_pct'], '+.2f')} % / "
+            f"{_fmt(t['mpc_total_cost_increase_pct'], '+.2f')} %"
+        )
+        if t["best_mode"] is None:
+            lines.append(
+                f"- Target at 70 %, {demand} demand: **missed**, no uncertainty-aware mode costs no "
+                f"more than MPC ({mpc})."
+            )
+            continue
+        label = UNCERTAINTY_LABELS[t["best_mode"]][0]
+        lines.append(
+            f"- Target at 70 %, {demand} demand (at most half of MPC's shed increase at no higher cost "
+            f"increase): **{'met' if t['met'] else 'missed'}**, {label} "
+            f"{_fmt(t['best_energy_shed_increase_pct'], '+.2f')} % / "
+            f"{_fmt(t['best_total_cost_increase_pct'], '+.2f')} % against {mpc} (shed / cost increase)."
+        )
+    if fu.get("target_70"):
+        lines.append("")
     return lines
 
 

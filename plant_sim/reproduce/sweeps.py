@@ -373,14 +373,20 @@ def forecast_rows(penetration: float, seeds: Sequence[int], results: Sequence[Re
 
 
 # ------------------------------------------------------------------- Table II per uncertainty mode
-#: The modes of the forecast-uncertainty comparison: results.json name -> (closed-loop mode, uncertainty).
-UNCERTAINTY_RUNS = {
-    "day_ahead": ("day_ahead", "deterministic"),
-    "mpc": ("mpc", "deterministic"),
-    "scenario_mpc": ("mpc", "scenario"),
-    "chance_mpc": ("mpc", "chance"),
-    "robust_mpc": ("mpc", "robust"),
+#: The modes of the forecast-uncertainty comparison: results.json name -> (closed-loop mode, uncertainty,
+#: ``Scenario.pv_shed``; ``None``: its default, ``planned`` for the deterministic modes and ``realtime`` for
+#: the uncertainty-aware ones). ``mpc_realtime_shed`` is deterministic MPC with the real-time shed of the
+#: uncertainty-aware modes: what of their gain the shed alone brings.
+UNCERTAINTY_RUNS: dict[str, tuple[str, str, str | None]] = {
+    "day_ahead": ("day_ahead", "deterministic", None),
+    "mpc": ("mpc", "deterministic", None),
+    "scenario_mpc": ("mpc", "scenario", None),
+    "chance_mpc": ("mpc", "chance", None),
+    "robust_mpc": ("mpc", "robust", None),
+    "mpc_realtime_shed": ("mpc", "deterministic", "realtime"),
 }
+#: The uncertainty-aware modes of :data:`UNCERTAINTY_RUNS`.
+UNCERTAINTY_AWARE = ("scenario_mpc", "chance_mpc", "robust_mpc")
 #: Hot-water demand the controller is told: results.json name -> ``Scenario.draw_forecast``.
 DEMANDS = {"known": "oracle", "learned": "learned"}
 
@@ -395,7 +401,8 @@ def uncertainty_tasks(
             tasks.append(
                 loop(blocks, base, mode="perfect", penetration=penetration, seed=s, draw_forecast=draws)
             )
-            for mode, unc in UNCERTAINTY_RUNS.values():
+            for mode, unc, shed in UNCERTAINTY_RUNS.values():
+                extra = {} if shed is None else {"pv_shed": shed}
                 tasks.append(
                     loop(
                         blocks,
@@ -405,6 +412,7 @@ def uncertainty_tasks(
                         seed=s,
                         draw_forecast=draws,
                         uncertainty=unc,
+                        **extra,
                     )
                 )
     return tasks
@@ -455,4 +463,31 @@ def forecast_uncertainty_entry(
         for name in UNCERTAINTY_RUNS:
             out[name][key] = rows[name]
     out["penetration_pct"] = dict(penetrations_pct)
+    if "70" in by_penetration:
+        out["target_70"] = {demand: uncertainty_target(by_penetration["70"], demand) for demand in DEMANDS}
     return out
+
+
+def uncertainty_target(rows: dict[str, dict[str, Any]], demand: str) -> dict[str, Any]:
+    """The comparison's target at one penetration and demand (``rows`` of :func:`uncertainty_rows`): the
+    uncertainty-aware mode of least mean shed increase among those whose mean cost increase is at most
+    deterministic MPC's, and whether its shed increase is at most half of MPC's [%]; ``best_mode`` is
+    ``None`` when none costs no more than MPC."""
+    shed = {n: rows[n][demand]["energy_shed_increase_pct"]["mean"] for n in ("mpc", *UNCERTAINTY_AWARE)}
+    cost = {n: rows[n][demand]["total_cost_increase_pct"]["mean"] for n in ("mpc", *UNCERTAINTY_AWARE)}
+    mpc_shed, mpc_cost = shed["mpc"], cost["mpc"]
+    fits: dict[str, float] = {}
+    for n in UNCERTAINTY_AWARE:
+        sh, co = shed[n], cost[n]
+        if sh is not None and co is not None and mpc_cost is not None and co <= mpc_cost:
+            fits[n] = sh
+    best = min(fits, key=fits.__getitem__) if fits else None
+    best_shed = None if best is None else fits[best]
+    return {
+        "best_mode": best,
+        "best_energy_shed_increase_pct": best_shed,
+        "best_total_cost_increase_pct": None if best is None else cost[best],
+        "mpc_energy_shed_increase_pct": mpc_shed,
+        "mpc_total_cost_increase_pct": mpc_cost,
+        "met": bool(best_shed is not None and mpc_shed is not None and best_shed <= 0.5 * mpc_shed),
+    }
