@@ -111,3 +111,30 @@ def test_bad_series_are_422_with_the_field(feeder) -> None:
 def test_a_request_with_spread_is_answered(feeder) -> None:
     r = feeder.client.post(URL, json=with_spread(8, "scenario"), headers=feeder.h())
     assert r.status_code in (200, 201), r.text
+
+
+def _sunny(hour: int) -> dict:
+    """A control request of ``hour`` whose PV forecasts are at their groups' rating (shed planned)."""
+    body = control_body(hour)
+    for fc in body["pv_forecasts"]:
+        fc["p_kw"] = [60.0 if 60 <= k + 6 * hour < 96 else x for k, x in enumerate(fc["p_kw"])]
+    return body
+
+
+def test_realtime_shed_commands_no_curtailment_and_keeps_the_plan(feeder) -> None:
+    """``pv_shed: realtime`` answers the same plan, with PV commands that curtail nothing (the plant's
+    real-time guard sheds); the default commands the plan's shed."""
+    planned = feeder.client.post(URL, json=_sunny(10), headers=feeder.h())
+    body = _sunny(10) | {"pv_shed": "realtime"}
+    realtime = feeder.client.post(URL.replace("f1", "f2"), json=body, headers=feeder.h())
+    assert planned.status_code == 201 and realtime.status_code == 201, (planned.text, realtime.text)
+    a, b = planned.json(), realtime.json()
+    assert [g["on"] for g in a["plan"]["ewh"]] == [g["on"] for g in b["plan"]["ewh"]]
+    assert [g["shed_kw"] for g in a["plan"]["pv"]] == [g["shed_kw"] for g in b["plan"]["pv"]]
+    assert max(max(g["shed_kw"]) for g in a["plan"]["pv"]) > 1.0  # the plan sheds
+    assert any(x is not None for g in a["plan"]["pv"] for x in g["setpoint_kw"])
+    for c in b["commands"]["pv"]:
+        assert all(x is None for x in c["setpoint_kw"]) and not any(c["off"])
+    assert all(x is None for g in b["plan"]["pv"] for x in g["setpoint_kw"])
+    bad = feeder.client.post(URL, json=_sunny(11) | {"pv_shed": "later"}, headers=feeder.h())
+    assert "#/pv_shed" in _issues(bad)

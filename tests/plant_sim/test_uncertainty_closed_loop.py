@@ -8,6 +8,8 @@ import pytest
 from plant_sim.forecast.scenarios import pv_scenarios, pv_upper_bound
 
 JUNE_DAY = 170
+#: 2015-07-16, a clear day whose PV the heaters cannot absorb at 70 %.
+SUNNY_JULY_DAY = 196
 
 
 class _Recording:
@@ -28,7 +30,9 @@ class _Recording:
         return getattr(self._client, name)
 
 
-def _run(uncertainty: str, hours_days: int = 1, mode: str = "mpc"):
+def _run(
+    uncertainty: str, hours_days: int = 1, mode: str = "mpc", pv_shed: str | None = None, day: int = JUNE_DAY
+):
     from api.inprocess import in_process_client
     from plant_sim.grid.feeder_io import load_reference_feeder
     from plant_sim.inputs.reference_data import load_reference_year
@@ -37,8 +41,9 @@ def _run(uncertainty: str, hours_days: int = 1, mode: str = "mpc"):
 
     year = load_reference_year()
     sc = Scenario(
-        mode=mode, penetration=0.7, p_min_kw=-86.0, start_day=JUNE_DAY, n_days=hours_days,
-        feeder_id=f"unc-{uncertainty}-{mode}", uncertainty=uncertainty, n_scenarios=4, seed=3,
+        mode=mode, penetration=0.7, p_min_kw=-86.0, start_day=day, n_days=hours_days,
+        feeder_id=f"unc-{uncertainty}-{mode}-{pv_shed}", uncertainty=uncertainty, n_scenarios=4, seed=3,
+        pv_shed=pv_shed,
     )  # fmt: skip
     feeder = load_reference_feeder()
     with in_process_client() as c:
@@ -70,6 +75,26 @@ def test_each_mode_gets_its_spread_and_runs_a_day(uncertainty: str) -> None:
         assert all(route.startswith("scenario/") for route in routes)
     assert summ["unmet_hot_water_kwh"] == 0.0
     assert summ["violation_minutes"] == 0
+    _assert_shed_in_real_time(rec, summ)
+
+
+def _assert_shed_in_real_time(rec: _Recording, summ: dict) -> None:
+    """Every request asks for the real-time shed, no answer curtails, p_min holds (the guard's work)."""
+    assert all(r.pv_shed == "realtime" for r in rec.requests)
+    for resp in rec.responses:
+        for c in resp.commands.pv:
+            assert all(x is None for x in c.setpoint_kw) and not any(c.off)
+    assert summ["energy_shed_planned_kwh"] == 0.0
+    assert summ["min_transformer_power_kw"] >= -86.0 - 0.05
+
+
+def test_deterministic_mpc_sheds_in_real_time_when_asked() -> None:
+    rec, summ, _ = _run("deterministic", pv_shed="realtime", day=SUNNY_JULY_DAY)
+    assert all(r.uncertainty is None for r in rec.requests)
+    _assert_shed_in_real_time(rec, summ)
+    assert max(max(p.shed_kw) for r in rec.responses for p in r.plan.pv) > 1.0  # the plan expects shed
+    assert summ["energy_shed_realtime_kwh"] > 10.0  # which the guard does
+    assert summ["unmet_hot_water_kwh"] == 0.0 and summ["violation_minutes"] == 0
 
 
 def test_deterministic_requests_carry_no_spread_and_perfect_ignores_the_mode() -> None:
@@ -88,6 +113,22 @@ def test_bad_scenario_settings_are_refused() -> None:
         Scenario(n_scenarios=0)
     with pytest.raises(ValueError, match="chance_level"):
         Scenario(chance_level=0.2)
+    with pytest.raises(ValueError, match="pv_shed"):
+        Scenario(pv_shed="later")
+    with pytest.raises(ValueError, match="pv_shed realtime needs the guard"):
+        Scenario(pv_shed="realtime", guard=False)
+
+
+def test_the_uncertainty_aware_modes_shed_in_real_time_by_default() -> None:
+    from plant_sim.loop.closed_loop import Scenario
+
+    for unc in ("scenario", "chance", "robust"):
+        assert Scenario(mode="mpc", uncertainty=unc).pv_shed == "realtime"
+        assert Scenario(mode="day_ahead", uncertainty=unc).pv_shed == "realtime"
+        assert Scenario(mode="mpc", uncertainty=unc, guard=False).pv_shed == "planned"  # nobody to shed
+        assert Scenario(mode="perfect", uncertainty=unc).pv_shed == "planned"  # the reference ignores it
+    assert Scenario(mode="mpc").pv_shed == "planned"  # the paper's
+    assert Scenario(mode="mpc", uncertainty="scenario", pv_shed="planned").pv_shed == "planned"
 
 
 def test_forecast_modes_learn_the_demand_by_default_and_the_references_know_it() -> None:
@@ -98,3 +139,13 @@ def test_forecast_modes_learn_the_demand_by_default_and_the_references_know_it()
     assert Scenario(mode="perfect").draw_forecast == "oracle"
     assert Scenario(mode="no_dr").draw_forecast == "oracle"
     assert Scenario(mode="mpc", draw_forecast="oracle").draw_forecast == "oracle"  # the labelled option
+
+
+def test_simulate_refuses_a_real_time_shed_without_the_guard():
+    from typer.testing import CliRunner
+
+    from pvdr.cli import app
+
+    res = CliRunner().invoke(app, ["simulate", "--pv-shed", "realtime", "--no-guard", "--days", "1"])
+    assert res.exit_code == 2
+    assert "pv_shed realtime needs the guard" in res.output and "Traceback" not in res.output

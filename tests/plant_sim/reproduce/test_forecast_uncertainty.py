@@ -17,8 +17,9 @@ def test_the_tasks_cover_every_seed_demand_and_mode_beside_perfect():
     assert len(tasks) == 3 * len(sweeps.DEMANDS) * per
     first = [dict(t.scenario) for t in tasks[:per]]
     assert first[0]["mode"] == "perfect" and first[0]["draw_forecast"] == "oracle"
-    got = [(f["mode"], f.get("uncertainty", "deterministic")) for f in first[1:]]
+    got = [(f["mode"], f.get("uncertainty", "deterministic"), f.get("pv_shed")) for f in first[1:]]
     assert got == list(sweeps.UNCERTAINTY_RUNS.values())
+    assert dict(tasks[per - 1].scenario)["pv_shed"] == "realtime"  # the ablation names its shed
     assert {dict(t.scenario)["seed"] for t in tasks} == {0, 1, 2}
     assert dict(tasks[per].scenario)["draw_forecast"] == "learned"
     assert len(set(tasks)) == len(tasks)  # every run distinct
@@ -61,7 +62,7 @@ def test_rows_are_the_seed_mean_and_spread_of_the_increase_over_perfect():
     entry = sweeps.forecast_uncertainty_entry(
         {"70": rows, "hosting_capacity": rows}, {"70": 70.0, "hosting_capacity": 45.5}
     )
-    assert set(entry) == {*sweeps.UNCERTAINTY_RUNS, "penetration_pct"}
+    assert set(entry) == {*sweeps.UNCERTAINTY_RUNS, "penetration_pct", "target_70"}
     assert set(entry["scenario_mpc"]) == {"70", "hosting_capacity"}
     assert set(entry["robust_mpc"]["70"]) == {"known", "learned"}
 
@@ -79,3 +80,42 @@ def test_the_report_section_lists_every_mode_or_says_it_did_not_run():
     for label in ("day-ahead", "scenario MPC", "chance-constrained MPC", "robust MPC", "learned"):
         assert label in text
     assert "+4.17 %" in text and text.count("| 70.00 % |") == 2 * len(sweeps.UNCERTAINTY_RUNS)
+
+
+def _rows(shed_cost: dict[str, tuple[float, float]]) -> dict:
+    """Rows of :func:`sweeps.uncertainty_rows` with the given mean (shed, cost) increase per mode [%]."""
+    return {
+        name: {
+            d: {
+                "energy_shed_increase_pct": {"mean": shed_cost[name][0]},
+                "total_cost_increase_pct": {"mean": shed_cost[name][1]},
+            }
+            for d in sweeps.DEMANDS
+        }
+        for name in shed_cost
+    }
+
+
+def test_the_target_takes_the_least_shed_among_the_modes_that_cost_no_more_than_mpc():
+    base = {"mpc": (4.0, 2.0), "day_ahead": (1.0, 0.5), "mpc_realtime_shed": (0.0, 0.0)}
+    # robust sheds least but costs more than MPC; chance halves MPC's shed at a cost equal to MPC's
+    rows = _rows(base | {"scenario_mpc": (3.0, 1.0), "chance_mpc": (2.0, 2.0), "robust_mpc": (1.0, 2.5)})
+    t = sweeps.uncertainty_target(rows, "learned")
+    assert t["best_mode"] == "chance_mpc" and t["met"]
+    assert t["best_energy_shed_increase_pct"] == 2.0 and t["mpc_energy_shed_increase_pct"] == 4.0
+    # more than half of MPC's shed increase: missed (day-ahead and the ablation are not candidates)
+    rows = _rows(base | {"scenario_mpc": (2.1, 1.0), "chance_mpc": (3.0, 2.0), "robust_mpc": (1.0, 2.5)})
+    t = sweeps.uncertainty_target(rows, "known")
+    assert t["best_mode"] == "scenario_mpc" and not t["met"]
+    # none costs no more than MPC
+    rows = _rows(base | {"scenario_mpc": (0.0, 2.1), "chance_mpc": (0.0, 3.0), "robust_mpc": (0.0, 2.5)})
+    t = sweeps.uncertainty_target(rows, "known")
+    assert t["best_mode"] is None and not t["met"]
+    text = "\n".join(
+        uncertainty_section(
+            {"forecast_uncertainty": {"target_70": {"known": t}, "penetration_pct": {}, "mpc": {"70": {
+                "known": {"seeds": [0]}}}, "days_simulated": 7, "blocks": []}},
+            {"mpc_vs_perfect": {"energy_shed_increase_pct": 4.17, "total_cost_increase_pct": 1.07}},
+        )
+    )  # fmt: skip
+    assert "**missed**, no uncertainty-aware mode costs no more than MPC (MPC +4.00 % / +2.00 %)" in text
