@@ -256,7 +256,12 @@ class ControllerClient(FeederUpsert):
         r = self._request(
             "POST",
             f"/v1/feeders/{feeder_id}/control-requests",
-            json=request.model_dump(mode="json", exclude_none=True),
+            # the default shed mode is left out, so a service that does not know the field accepts it
+            json=request.model_dump(
+                mode="json",
+                exclude_none=True,
+                exclude={"pv_shed_mode"} if request.pv_shed_mode == "planned" else None,
+            ),
             headers={"Idempotency-Key": key},
         )
         self.last_replayed = r.headers.get("Idempotent-Replayed") == "true"

@@ -13,14 +13,19 @@ import hashlib
 from api.problems import Conflict
 from api.schemas import ControlRequestCreate
 
+#: Optional request fields left out of the content hash at these values, so a request that does not use
+#: them hashes as the same request without the fields.
+_HASHED_IF_NOT = {"uncertainty": None, "pv_shed_mode": "planned"}
+
 
 def request_sha256(body: ControlRequestCreate) -> str:
     """Hex SHA-256 of the request's content: the start in UTC, then the body in field order.
 
-    The deadline is left out; the start is taken in UTC, so one hour written with different offsets is
-    one request.
+    The deadline is left out, and the fields of ``_HASHED_IF_NOT`` at their default; the start is taken
+    in UTC, so one hour written with different offsets is one request.
     """
-    canon = body.model_dump_json(exclude={"deadline_s", "interval_start"})
+    unused = {name for name, default in _HASHED_IF_NOT.items() if getattr(body, name) == default}
+    canon = body.model_dump_json(exclude={"deadline_s", "interval_start", *unused})
     start_iso = body.interval_start.astimezone(dt.UTC).isoformat()
     return hashlib.sha256(f"{start_iso}|{canon}".encode()).hexdigest()
 

@@ -674,6 +674,10 @@ class PvForecast(ApiModel):
     )
 
 
+#: Who sheds the PV: the controller's commands (``planned``) or the plant's real-time guard (``realtime``).
+PvShedMode = Literal["planned", "realtime"]
+
+
 class UncertaintyRequest(ApiModel):
     """How the controller plans with the PV forecasts' spread (the point forecast alone by default)."""
 
@@ -778,7 +782,7 @@ class ControlRequestCreate(ApiModel):
         description="Optional: plan with the PV forecasts' spread (scenarios, a quantile or the upper "
         "bound). Absent: deterministic, on p_kw alone.",
     )
-    pv_shed: Literal["planned", "realtime"] = Field(
+    pv_shed_mode: PvShedMode = Field(
         default="planned",
         description="planned: the PV commands carry the plan's shed (ramp setpoints, on_off groups off). "
         "realtime: the PV commands curtail nothing and the plan's shed_kw is only its expected recourse; "
@@ -798,7 +802,8 @@ class PvCommand(ApiModel):
     setpoint_kw: list[float | None] = Field(
         description="Maximum output per step [kW]; null = not curtailed, 0 for a group switched off. A "
         "ramp group's limit is the PV the step was planned against (the forecast's p_peak_kw where given or "
-        "derived from the feeder's spike margin, else p_kw) minus the planned shed."
+        "derived from the feeder's spike margin, else p_kw) minus the planned shed; null throughout with "
+        "pv_shed_mode realtime."
     )
     off: list[bool] = Field(description="Group switched off whole in the step (on_off groups).")
 
@@ -850,6 +855,11 @@ class PlanPublic(ApiModel):
     p_transformer_kw: list[float]
     grid_limits: list[GridLimitPlan] = Field(
         default_factory=list, description="The controller mode's grid limits (empty in mode `transformer`)."
+    )
+    pv_shed_mode: PvShedMode = Field(
+        default="planned",
+        description="The request's pv_shed_mode: planned (the PV commands carry shed_kw) or realtime (they "
+        "curtail nothing; shed_kw is the shed the plan expects of the plant's guard).",
     )
 
 

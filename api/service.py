@@ -265,7 +265,7 @@ class Service:
             diag=diag,
             control_request_id=uuid.uuid4().hex,
             created_at=now_utc(),
-            pv_shed=prep.body.pv_shed,
+            pv_shed_mode=prep.body.pv_shed_mode,
         )
 
     def store_control(

@@ -300,13 +300,13 @@ def simulate(
         int, typer.Option(help="PV scenarios sent with each forecast (uncertainty scenario and chance).")
     ] = N_SCENARIOS_DEFAULT,
     chance_level: Annotated[float, typer.Option(help="Quantile level of uncertainty chance [-].")] = 0.9,
-    pv_shed: Annotated[
+    pv_shed_mode: Annotated[
         str | None,
         typer.Option(
             help="Who sheds the PV: planned (the controller's commands carry its plan's shed) or realtime "
             "(the commands curtail nothing, the guard sheds what the realised PV needs, heaters first). "
-            "Default: realtime for an uncertainty mode other than deterministic with the guard on, else "
-            "planned (docs/controller.md).",
+            "Default: realtime for an uncertainty mode other than deterministic in modes mpc and day_ahead "
+            "with the guard on, else planned (docs/controller.md).",
             show_default=False,
         ),
     ] = None,
@@ -378,7 +378,7 @@ def simulate(
             uncertainty=uncertainty,
             n_scenarios=scenarios,
             chance_level=chance_level,
-            pv_shed=pv_shed,
+            pv_shed_mode=pv_shed_mode,
         )
     )
 
@@ -421,7 +421,7 @@ class SimulateOptions:
     uncertainty: str = "deterministic"
     n_scenarios: int = N_SCENARIOS_DEFAULT
     chance_level: float = 0.9
-    pv_shed: str | None = None
+    pv_shed_mode: str | None = None
 
 
 def _head_limits(text: str | None) -> tuple[float, ...]:
@@ -530,7 +530,7 @@ def run_simulation(o: SimulateOptions) -> None:
             uncertainty=o.uncertainty,
             n_scenarios=o.n_scenarios,
             chance_level=o.chance_level,
-            pv_shed=o.pv_shed,
+            pv_shed_mode=o.pv_shed_mode,
         )
     except (PlantSimError, ValueError, OSError) as exc:
         raise _fail(str(exc)) from None
@@ -559,7 +559,7 @@ def run_simulation(o: SimulateOptions) -> None:
     summary = summarise(result, feeder.has_ewh)
     summary["controller"] = o.controller_url or "in-process"
     summary["plan_pv"] = o.plan_pv
-    summary["pv_shed"] = loop.sc.pv_shed
+    summary["pv_shed_mode"] = loop.sc.pv_shed_mode
     summary["pv_spike_margin_kw_per_kwp"] = loop.pv_spike_margin_kw_per_kwp
     if o.out is not None:
         write_results(result, summary, o.out)

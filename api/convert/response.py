@@ -116,7 +116,7 @@ def control_response(
     diag: s.Diagnostics,
     control_request_id: str,
     created_at: dt.datetime,
-    pv_shed: str = "planned",
+    pv_shed_mode: s.PvShedMode = "planned",
 ) -> s.ControlResponse:
     """The answer: the first hour's commands and the plan to midnight of ``schedule``.
 
@@ -125,7 +125,7 @@ def control_response(
     interval_start : the request's start of the hour (aware, as the request gave it).
     schedule : the chosen schedule over the problem's N steps.
     created_at : the answer's creation time (aware).
-    pv_shed : ``"planned"``: the PV commands carry the schedule's shed; ``"realtime"``: they curtail
+    pv_shed_mode : ``"planned"``: the PV commands carry the schedule's shed; ``"realtime"``: they curtail
         nothing (the plant's real-time guard sheds), the plan keeps the schedule's shed as its expectation.
     """
     n = problem.n_steps
@@ -147,7 +147,7 @@ def control_response(
         fc = np.asarray(problem.pv_groups[j].p_forecast_kw, dtype=float)
         peak = problem.pv_groups[j].p_peak_kw
         sh = np.clip(shed[j], 0.0, fc)
-        curtailed = (sh > SHED_EPS_KW) & (pv_shed == "planned")
+        curtailed = (sh > SHED_EPS_KW) & (pv_shed_mode == "planned")
         if pg.control == "ramp":
             # the power limit that holds the plan at the PV it was planned against (the peak where given)
             left = round6_list((fc if peak is None else np.asarray(peak, dtype=float)) - sh)
@@ -172,6 +172,7 @@ def control_response(
         pv=pv_plans,
         p_transformer_kw=round6_list(schedule.p_transformer_kw),
         grid_limits=grid_limit_plans(problem, schedule),
+        pv_shed_mode=pv_shed_mode,
     )
     commands = s.CommandSet(
         interval_period=s.IntervalPeriod(start=interval_start, duration=s.iso_duration(h * s.STEP_MIN)),

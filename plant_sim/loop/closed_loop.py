@@ -89,8 +89,8 @@ MODES = ("perfect", "day_ahead", "mpc", "no_dr")
 PLAN_PV = ("mean", "peak", "margin")
 #: How the controller plans with the PV forecast's spread (``Scenario.uncertainty``).
 UNCERTAINTY_MODES: tuple[str, ...] = get_args(UncertaintyRequest.model_fields["mode"].annotation)
-#: Who sheds the PV (``Scenario.pv_shed``): the controller's commands or the plant's real-time guard.
-PV_SHED: tuple[str, ...] = get_args(ControlRequestCreate.model_fields["pv_shed"].annotation)
+#: Who sheds the PV (``Scenario.pv_shed_mode``): the controller's commands or the plant's real-time guard.
+PV_SHED_MODES: tuple[str, ...] = get_args(ControlRequestCreate.model_fields["pv_shed_mode"].annotation)
 ControllerModeName = Literal["transformer", "feeder_heads", "voltage"]
 
 
@@ -145,12 +145,11 @@ class Scenario:
         ``robust``. In modes ``mpc`` and ``day_ahead`` each request then carries ``n_scenarios`` PV
         scenarios and the upper bound of the error model around the forecast
         (:mod:`plant_sim.forecast.scenarios`); ``chance_level`` is the quantile level of ``chance``.
-    pv_shed : who sheds the PV, one of :data:`PV_SHED`: ``planned`` (the controller's PV commands carry its
-        plan's shed, the paper's) or ``realtime`` (the commands curtail nothing; the real-time guard sheds
-        what the realised PV needs, heaters first: the recourse the uncertainty-aware plans assume). Needs
-        the guard. ``None`` (default): ``realtime`` for an uncertainty-aware mode (``uncertainty`` not
-        ``deterministic``) of ``mpc`` or ``day_ahead`` with the guard on, else ``planned``; after
-        construction it holds the name.
+    pv_shed_mode : who sheds the PV, one of :data:`PV_SHED_MODES`: ``planned`` (the controller's PV
+        commands carry its plan's shed, the paper's) or ``realtime`` (the commands curtail nothing; the
+        real-time guard sheds what the realised PV needs, heaters first: the recourse the uncertainty-aware
+        plans assume). Needs the guard. ``None`` (default): ``realtime`` when :attr:`plans_with_spread`
+        and the guard is on, else ``planned``; after construction it holds the name.
     """
 
     mode: str = "mpc"
@@ -179,7 +178,7 @@ class Scenario:
     uncertainty: str = "deterministic"
     n_scenarios: int = N_SCENARIOS_DEFAULT
     chance_level: float = 0.9
-    pv_shed: str | None = None
+    pv_shed_mode: str | None = None
     forecast: ForecastParams = field(default_factory=ForecastParams)
     ewh: EwhParams = field(default_factory=EwhParams)
     guard_params: GuardParams = field(default_factory=GuardParams)
@@ -220,13 +219,13 @@ class Scenario:
             problems.append(f"n_scenarios must be an integer in [1, 50], got {self.n_scenarios!r}")
         if not (np.isfinite(self.chance_level) and 0.5 <= self.chance_level <= 1.0):
             problems.append(f"chance_level must be in [0.5, 1], got {self.chance_level!r}")
-        if self.pv_shed is None:  # the uncertainty-aware plans assume the shed is the realised recourse
-            aware = self.uncertainty != "deterministic" and self.mode in ("mpc", "day_ahead")
-            object.__setattr__(self, "pv_shed", "realtime" if aware and self.guard else "planned")
-        if self.pv_shed not in PV_SHED:
-            problems.append(f"pv_shed must be one of {list(PV_SHED)}, got {self.pv_shed!r}")
-        elif self.pv_shed == "realtime" and not self.guard:
-            problems.append("pv_shed realtime needs the guard (the plant's real-time shed)")
+        if self.pv_shed_mode is None:  # the uncertainty-aware plans assume the shed is the realised recourse
+            realtime = self.plans_with_spread and self.guard
+            object.__setattr__(self, "pv_shed_mode", "realtime" if realtime else "planned")
+        if self.pv_shed_mode not in PV_SHED_MODES:
+            problems.append(f"pv_shed_mode must be one of {list(PV_SHED_MODES)}, got {self.pv_shed_mode!r}")
+        elif self.pv_shed_mode == "realtime" and not self.guard:
+            problems.append("pv_shed_mode realtime needs the guard (the plant's real-time shed)")
         if self.plan_pv not in PLAN_PV:
             problems.append(f"plan_pv must be one of {list(PLAN_PV)}, got {self.plan_pv!r}")
         margin = self.pv_spike_margin_kw_per_kwp
@@ -242,6 +241,12 @@ class Scenario:
             problems.append("guard_limit feeder_heads needs p_min_head_kw (one limit per feeder head)")
         if problems:
             raise ValueError("; ".join(problems))
+
+    @property
+    def plans_with_spread(self) -> bool:
+        """Whether the controller is sent the forecast's spread: an uncertainty-aware mode of ``mpc`` or
+        ``day_ahead`` (the other modes know the PV or ignore it)."""
+        return self.uncertainty != "deterministic" and self.mode in ("mpc", "day_ahead")
 
 
 def interleave(order: np.ndarray, n_groups: int) -> tuple[np.ndarray, ...]:
@@ -485,7 +490,7 @@ class ClosedLoop:
         if self.peak_from_minutes:  # the actual largest minute of each step (>= the step mean sent)
             peak = np.asarray(pv_perfect_peak(actual, step, sc.forecast)).reshape(fc.shape)
             peak = np.minimum(peak, np.maximum(group_kwp[None, :], fc))  # the service's bound
-        spread = sc.uncertainty != "deterministic" and sc.mode in ("mpc", "day_ahead")
+        spread = sc.plans_with_spread
         scen = upper = None
         if spread:  # what the forecaster knows of its errors, from the forecast alone
             scen = pv_scenarios(fc, step, sc.seed, d, sc.n_scenarios, sc.forecast, p_cap_kw=group_kwp)
@@ -521,7 +526,7 @@ class ClosedLoop:
             uncertainty=UncertaintyRequest.model_validate({"mode": sc.uncertainty, "level": sc.chance_level})
             if spread
             else None,
-            pv_shed="realtime" if sc.pv_shed == "realtime" else "planned",
+            pv_shed_mode="realtime" if sc.pv_shed_mode == "realtime" else "planned",
         )
 
     def _draws(self, mean_day_kwh: np.ndarray, d: int) -> np.ndarray:

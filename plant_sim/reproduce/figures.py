@@ -205,6 +205,7 @@ UNCERTAINTY_LABELS = {
     "chance_mpc": ("chance-constrained MPC", "D"),
     "robust_mpc": ("robust MPC", "v"),
     "mpc_realtime_shed": ("MPC, real-time shed (ablation)", "P"),
+    "perfect_realtime_shed": ("perfect, real-time shed", "*"),
 }
 
 

@@ -693,13 +693,17 @@ def uncertainty_section(r: dict, paper: dict) -> list[str]:
                     f"{e['solve_seconds_per_request']:.3f} |"
                 )
     p = paper["mpc_vs_perfect"]
+    lines.append("")
+    if "mpc_realtime_shed" in fu:
+        lines += [
+            "The uncertainty-aware modes leave the PV shed to the plant's real-time guard (the recourse "
+            "their plans assume); deterministic MPC and day-ahead command the shed of their plan, as the "
+            "paper's controller does. *MPC, real-time shed* is deterministic MPC with the guard's shed (the "
+            "gain of the shed alone) and *perfect, real-time shed* the perfect-forecast plan with it (the "
+            "reference of the same shed).",
+            "",
+        ]
     lines += [
-        "",
-        "The uncertainty-aware modes leave the PV shed to the plant's real-time guard (the recourse their "
-        "plans assume); deterministic MPC and day-ahead command the shed of their plan, as the paper's "
-        "controller does. *MPC, real-time shed* is deterministic MPC with the guard's shed: the gain of the "
-        "shed alone.",
-        "",
         f"Paper (MPC, 70 %): shed +{p['energy_shed_increase_pct']:.2f} %, "
         f"cost +{p['total_cost_increase_pct']:.2f} %.",
         "",
@@ -722,6 +726,13 @@ def uncertainty_section(r: dict, paper: dict) -> list[str]:
             f"{_fmt(t['best_energy_shed_increase_pct'], '+.2f')} % / "
             f"{_fmt(t['best_total_cost_increase_pct'], '+.2f')} % against {mpc} (shed / cost increase)."
         )
+        same = t.get("best_over_perfect_realtime_shed_pct")
+        if same is not None:
+            lines.append(
+                f"  Over the perfect plan with the same real-time shed: {label} sheds "
+                f"{_fmt(same, '+.2f')} %, deterministic MPC "
+                f"{_fmt(t['mpc_realtime_shed_over_perfect_realtime_shed_pct'], '+.2f')} %."
+            )
     if fu.get("target_70"):
         lines.append("")
     return lines

@@ -61,7 +61,7 @@ SCENARIO_FIELDS = (
     "uncertainty",
     "n_scenarios",
     "chance_level",
-    "pv_shed",
+    "pv_shed_mode",
 )
 
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]

@@ -374,9 +374,10 @@ def forecast_rows(penetration: float, seeds: Sequence[int], results: Sequence[Re
 
 # ------------------------------------------------------------------- Table II per uncertainty mode
 #: The modes of the forecast-uncertainty comparison: results.json name -> (closed-loop mode, uncertainty,
-#: ``Scenario.pv_shed``; ``None``: its default, ``planned`` for the deterministic modes and ``realtime`` for
-#: the uncertainty-aware ones). ``mpc_realtime_shed`` is deterministic MPC with the real-time shed of the
-#: uncertainty-aware modes: what of their gain the shed alone brings.
+#: ``Scenario.pv_shed_mode``; ``None``: its default, ``planned`` for the deterministic modes and ``realtime``
+#: for the uncertainty-aware ones). ``mpc_realtime_shed`` is deterministic MPC with the real-time shed of
+#: the uncertainty-aware modes (what of their gain the shed alone brings), ``perfect_realtime_shed`` the
+#: perfect-forecast plan with it (the reference of the same shed).
 UNCERTAINTY_RUNS: dict[str, tuple[str, str, str | None]] = {
     "day_ahead": ("day_ahead", "deterministic", None),
     "mpc": ("mpc", "deterministic", None),
@@ -384,6 +385,7 @@ UNCERTAINTY_RUNS: dict[str, tuple[str, str, str | None]] = {
     "chance_mpc": ("mpc", "chance", None),
     "robust_mpc": ("mpc", "robust", None),
     "mpc_realtime_shed": ("mpc", "deterministic", "realtime"),
+    "perfect_realtime_shed": ("perfect", "deterministic", "realtime"),
 }
 #: The uncertainty-aware modes of :data:`UNCERTAINTY_RUNS`.
 UNCERTAINTY_AWARE = ("scenario_mpc", "chance_mpc", "robust_mpc")
@@ -402,7 +404,7 @@ def uncertainty_tasks(
                 loop(blocks, base, mode="perfect", penetration=penetration, seed=s, draw_forecast=draws)
             )
             for mode, unc, shed in UNCERTAINTY_RUNS.values():
-                extra = {} if shed is None else {"pv_shed": shed}
+                extra = {} if shed is None else {"pv_shed_mode": shed}
                 tasks.append(
                     loop(
                         blocks,
@@ -483,6 +485,13 @@ def uncertainty_target(rows: dict[str, dict[str, Any]], demand: str) -> dict[str
             fits[n] = sh
     best = min(fits, key=fits.__getitem__) if fits else None
     best_shed = None if best is None else fits[best]
+
+    def over_same_shed(name: str | None) -> float | None:
+        """``name``'s mean shed over the perfect plan's with the real-time shed [%]."""
+        ref = rows.get("perfect_realtime_shed", {}).get(demand, {}).get("energy_shed_kwh")
+        got = None if name is None else rows[name][demand].get("energy_shed_kwh")
+        return None if ref is None or got is None else increase_pct(got, ref)
+
     return {
         "best_mode": best,
         "best_energy_shed_increase_pct": best_shed,
@@ -490,4 +499,8 @@ def uncertainty_target(rows: dict[str, dict[str, Any]], demand: str) -> dict[str
         "mpc_energy_shed_increase_pct": mpc_shed,
         "mpc_total_cost_increase_pct": mpc_cost,
         "met": bool(best_shed is not None and mpc_shed is not None and best_shed <= 0.5 * mpc_shed),
+        "best_over_perfect_realtime_shed_pct": over_same_shed(best),
+        "mpc_realtime_shed_over_perfect_realtime_shed_pct": over_same_shed(
+            "mpc_realtime_shed" if "mpc_realtime_shed" in rows else None
+        ),
     }

@@ -122,10 +122,10 @@ def _sunny(hour: int) -> dict:
 
 
 def test_realtime_shed_commands_no_curtailment_and_keeps_the_plan(feeder) -> None:
-    """``pv_shed: realtime`` answers the same plan, with PV commands that curtail nothing (the plant's
+    """``pv_shed_mode: realtime`` answers the same plan, with PV commands that curtail nothing (the plant's
     real-time guard sheds); the default commands the plan's shed."""
     planned = feeder.client.post(URL, json=_sunny(10), headers=feeder.h())
-    body = _sunny(10) | {"pv_shed": "realtime"}
+    body = _sunny(10) | {"pv_shed_mode": "realtime"}
     realtime = feeder.client.post(URL.replace("f1", "f2"), json=body, headers=feeder.h())
     assert planned.status_code == 201 and realtime.status_code == 201, (planned.text, realtime.text)
     a, b = planned.json(), realtime.json()
@@ -136,5 +136,54 @@ def test_realtime_shed_commands_no_curtailment_and_keeps_the_plan(feeder) -> Non
     for c in b["commands"]["pv"]:
         assert all(x is None for x in c["setpoint_kw"]) and not any(c["off"])
     assert all(x is None for g in b["plan"]["pv"] for x in g["setpoint_kw"])
-    bad = feeder.client.post(URL, json=_sunny(11) | {"pv_shed": "later"}, headers=feeder.h())
-    assert "#/pv_shed" in _issues(bad)
+    bad = feeder.client.post(URL, json=_sunny(11) | {"pv_shed_mode": "later"}, headers=feeder.h())
+    assert "#/pv_shed_mode" in _issues(bad)
+
+
+def test_the_safe_rule_under_realtime_shed_curtails_nothing_and_says_so() -> None:
+    """A fallback answer (the safe rule, no solver outcome) renders the same way as an optimum."""
+    from api.convert.response import control_response, diagnostics
+    from api.decision import decide
+    from tests.api.helpers import CREATED
+    from tests.api.helpers import feeder as stored_feeder
+
+    body = s.ControlRequestCreate.model_validate(_sunny(12))
+    p = built(body).problem
+    decision = decide(p, None, None)
+    answers = {
+        mode: control_response(
+            feeder_id="f1",
+            interval_start=body.interval_start,
+            cfg=stored_feeder(),
+            problem=p,
+            schedule=decision.schedule,
+            diag=diagnostics(p, decision, None, 5.0, [], ["ewh-a", "ewh-b"]),
+            control_request_id="rid",
+            created_at=CREATED,
+            pv_shed_mode=mode,
+        )
+        for mode in ("planned", "realtime")
+    }
+    planned, realtime = answers["planned"], answers["realtime"]
+    assert planned.plan.pv_shed_mode == "planned" and realtime.plan.pv_shed_mode == "realtime"
+    assert any(x is not None for c in planned.commands.pv for x in c.setpoint_kw)  # the safe rule sheds
+    assert all(x is None for c in realtime.commands.pv for x in c.setpoint_kw)
+    assert [g.shed_kw for g in realtime.plan.pv] == [g.shed_kw for g in planned.plan.pv]
+
+
+def test_the_shed_mode_is_content_and_its_default_hashes_as_a_request_without_it(feeder) -> None:
+    import datetime as dt
+    import hashlib
+
+    from api.idempotency import request_sha256
+
+    body = s.ControlRequestCreate.model_validate(control_body(8))
+    realtime = body.model_copy(update={"pv_shed_mode": "realtime"})
+    assert request_sha256(realtime) != request_sha256(body)
+    canon = body.model_dump_json(exclude={"deadline_s", "interval_start", "uncertainty", "pv_shed_mode"})
+    start = body.interval_start.astimezone(dt.UTC).isoformat()
+    assert request_sha256(body) == hashlib.sha256(f"{start}|{canon}".encode()).hexdigest()
+    first = feeder.client.post(URL, json=control_body(9), headers=feeder.h())
+    assert first.status_code == 201, first.text
+    again = feeder.client.post(URL, json=control_body(9) | {"pv_shed_mode": "realtime"}, headers=feeder.h())
+    assert again.status_code == 409, again.text  # the same hour, other content

@@ -31,7 +31,11 @@ class _Recording:
 
 
 def _run(
-    uncertainty: str, hours_days: int = 1, mode: str = "mpc", pv_shed: str | None = None, day: int = JUNE_DAY
+    uncertainty: str,
+    hours_days: int = 1,
+    mode: str = "mpc",
+    pv_shed_mode: str | None = None,
+    day: int = JUNE_DAY,
 ):
     from api.inprocess import in_process_client
     from plant_sim.grid.feeder_io import load_reference_feeder
@@ -42,8 +46,8 @@ def _run(
     year = load_reference_year()
     sc = Scenario(
         mode=mode, penetration=0.7, p_min_kw=-86.0, start_day=day, n_days=hours_days,
-        feeder_id=f"unc-{uncertainty}-{mode}-{pv_shed}", uncertainty=uncertainty, n_scenarios=4, seed=3,
-        pv_shed=pv_shed,
+        feeder_id=f"unc-{uncertainty}-{mode}-{pv_shed_mode}", uncertainty=uncertainty, n_scenarios=4, seed=3,
+        pv_shed_mode=pv_shed_mode,
     )  # fmt: skip
     feeder = load_reference_feeder()
     with in_process_client() as c:
@@ -56,7 +60,7 @@ def _run(
 
 @pytest.mark.parametrize("uncertainty", ["scenario", "chance", "robust"])
 def test_each_mode_gets_its_spread_and_runs_a_day(uncertainty: str) -> None:
-    rec, summ, kwp = _run(uncertainty)
+    rec, summ, kwp = _run(uncertainty, day=SUNNY_JULY_DAY)
     assert len(rec.requests) == 24
     req = rec.requests[8]
     assert req.uncertainty is not None and req.uncertainty.mode == uncertainty
@@ -66,7 +70,7 @@ def test_each_mode_gets_its_spread_and_runs_a_day(uncertainty: str) -> None:
     # the spread is the forecast's alone: the same as drawing it from the sent forecast
     p_kw = np.array([fc.p_kw for fc in req.pv_forecasts]).T
     got = np.array([fc.p_scenarios_kw for fc in req.pv_forecasts]).transpose(1, 2, 0)
-    np.testing.assert_allclose(pv_scenarios(p_kw, 48, 3, JUNE_DAY, 4, p_cap_kw=kwp), got, rtol=1e-12)
+    np.testing.assert_allclose(pv_scenarios(p_kw, 48, 3, SUNNY_JULY_DAY, 4, p_cap_kw=kwp), got, rtol=1e-12)
     upper = np.array([fc.p_upper_kw for fc in req.pv_forecasts]).T
     np.testing.assert_allclose(upper, pv_upper_bound(p_kw, 48, p_cap_kw=kwp), rtol=1e-12)
     routes = {r.diagnostics.route for r in rec.responses}
@@ -76,11 +80,12 @@ def test_each_mode_gets_its_spread_and_runs_a_day(uncertainty: str) -> None:
     assert summ["unmet_hot_water_kwh"] == 0.0
     assert summ["violation_minutes"] == 0
     _assert_shed_in_real_time(rec, summ)
+    assert summ["energy_shed_realtime_kwh"] > 10.0  # the day's shed, all the guard's
 
 
 def _assert_shed_in_real_time(rec: _Recording, summ: dict) -> None:
     """Every request asks for the real-time shed, no answer curtails, p_min holds (the guard's work)."""
-    assert all(r.pv_shed == "realtime" for r in rec.requests)
+    assert all(r.pv_shed_mode == "realtime" for r in rec.requests)
     for resp in rec.responses:
         for c in resp.commands.pv:
             assert all(x is None for x in c.setpoint_kw) and not any(c.off)
@@ -89,7 +94,7 @@ def _assert_shed_in_real_time(rec: _Recording, summ: dict) -> None:
 
 
 def test_deterministic_mpc_sheds_in_real_time_when_asked() -> None:
-    rec, summ, _ = _run("deterministic", pv_shed="realtime", day=SUNNY_JULY_DAY)
+    rec, summ, _ = _run("deterministic", pv_shed_mode="realtime", day=SUNNY_JULY_DAY)
     assert all(r.uncertainty is None for r in rec.requests)
     _assert_shed_in_real_time(rec, summ)
     assert max(max(p.shed_kw) for r in rec.responses for p in r.plan.pv) > 1.0  # the plan expects shed
@@ -113,22 +118,22 @@ def test_bad_scenario_settings_are_refused() -> None:
         Scenario(n_scenarios=0)
     with pytest.raises(ValueError, match="chance_level"):
         Scenario(chance_level=0.2)
-    with pytest.raises(ValueError, match="pv_shed"):
-        Scenario(pv_shed="later")
-    with pytest.raises(ValueError, match="pv_shed realtime needs the guard"):
-        Scenario(pv_shed="realtime", guard=False)
+    with pytest.raises(ValueError, match="pv_shed_mode"):
+        Scenario(pv_shed_mode="later")
+    with pytest.raises(ValueError, match="pv_shed_mode realtime needs the guard"):
+        Scenario(pv_shed_mode="realtime", guard=False)
 
 
 def test_the_uncertainty_aware_modes_shed_in_real_time_by_default() -> None:
     from plant_sim.loop.closed_loop import Scenario
 
     for unc in ("scenario", "chance", "robust"):
-        assert Scenario(mode="mpc", uncertainty=unc).pv_shed == "realtime"
-        assert Scenario(mode="day_ahead", uncertainty=unc).pv_shed == "realtime"
-        assert Scenario(mode="mpc", uncertainty=unc, guard=False).pv_shed == "planned"  # nobody to shed
-        assert Scenario(mode="perfect", uncertainty=unc).pv_shed == "planned"  # the reference ignores it
-    assert Scenario(mode="mpc").pv_shed == "planned"  # the paper's
-    assert Scenario(mode="mpc", uncertainty="scenario", pv_shed="planned").pv_shed == "planned"
+        assert Scenario(mode="mpc", uncertainty=unc).pv_shed_mode == "realtime"
+        assert Scenario(mode="day_ahead", uncertainty=unc).pv_shed_mode == "realtime"
+        assert Scenario(mode="mpc", uncertainty=unc, guard=False).pv_shed_mode == "planned"  # nobody to shed
+        assert Scenario(mode="perfect", uncertainty=unc).pv_shed_mode == "planned"  # the reference ignores it
+    assert Scenario(mode="mpc").pv_shed_mode == "planned"  # the paper's
+    assert Scenario(mode="mpc", uncertainty="scenario", pv_shed_mode="planned").pv_shed_mode == "planned"
 
 
 def test_forecast_modes_learn_the_demand_by_default_and_the_references_know_it() -> None:
@@ -146,6 +151,6 @@ def test_simulate_refuses_a_real_time_shed_without_the_guard():
 
     from pvdr.cli import app
 
-    res = CliRunner().invoke(app, ["simulate", "--pv-shed", "realtime", "--no-guard", "--days", "1"])
+    res = CliRunner().invoke(app, ["simulate", "--pv-shed-mode", "realtime", "--no-guard", "--days", "1"])
     assert res.exit_code == 2
-    assert "pv_shed realtime needs the guard" in res.output and "Traceback" not in res.output
+    assert "pv_shed_mode realtime needs the guard" in res.output and "Traceback" not in res.output

@@ -17,9 +17,9 @@ def test_the_tasks_cover_every_seed_demand_and_mode_beside_perfect():
     assert len(tasks) == 3 * len(sweeps.DEMANDS) * per
     first = [dict(t.scenario) for t in tasks[:per]]
     assert first[0]["mode"] == "perfect" and first[0]["draw_forecast"] == "oracle"
-    got = [(f["mode"], f.get("uncertainty", "deterministic"), f.get("pv_shed")) for f in first[1:]]
+    got = [(f["mode"], f.get("uncertainty", "deterministic"), f.get("pv_shed_mode")) for f in first[1:]]
     assert got == list(sweeps.UNCERTAINTY_RUNS.values())
-    assert dict(tasks[per - 1].scenario)["pv_shed"] == "realtime"  # the ablation names its shed
+    assert dict(tasks[per - 1].scenario)["pv_shed_mode"] == "realtime"  # the ablation names its shed
     assert {dict(t.scenario)["seed"] for t in tasks} == {0, 1, 2}
     assert dict(tasks[per].scenario)["draw_forecast"] == "learned"
     assert len(set(tasks)) == len(tasks)  # every run distinct
