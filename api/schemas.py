@@ -244,6 +244,7 @@ EXAMPLE_PLAN: JsonDict = {
     ],
     "p_transformer_kw": [12.0, 12.0, 12.0, 12.0, 21.0, 21.0],
     "grid_limits": [],
+    "pv_shed_mode": "planned",
 }
 EXAMPLE_CONTROL_RESPONSE: JsonDict = {
     "control_request_id": EXAMPLE_PLAN["control_request_id"],
