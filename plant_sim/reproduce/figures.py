@@ -216,7 +216,7 @@ def plot_forecast_uncertainty(results: dict, path: Path) -> Path:
     fig = Figure(figsize=(6.4 * len(pens), 4.8))
     axes = fig.subplots(1, len(pens), squeeze=False)[0]
     for ax, (key, pct) in zip(axes, pens.items(), strict=True):
-        for mode, (label, marker) in UNCERTAINTY_LABELS.items():
+        for i, (mode, (label, marker)) in enumerate(UNCERTAINTY_LABELS.items()):
             if mode not in fu:
                 continue
             for demand, fill in (("known", "full"), ("learned", "none")):
@@ -226,7 +226,7 @@ def plot_forecast_uncertainty(results: dict, path: Path) -> Path:
                     continue
                 ax.errorbar(
                     x["mean"], y["mean"], xerr=x["std"], yerr=y["std"], marker=marker, fillstyle=fill,
-                    linestyle="none", capsize=3, label=f"{label}, {demand} demand",
+                    color=f"C{i}", linestyle="none", capsize=3, label=f"{label}, {demand} demand",
                 )  # fmt: skip
         ax.axhline(0.0, color="0.6", lw=0.8)
         ax.axvline(0.0, color="0.6", lw=0.8)
