@@ -47,8 +47,9 @@ from controller.result import SolveResult, SolveStatus
 from controller.uncertainty import UncertaintyMode
 
 #: Quantile levels of the scenarios whose planned-against curves give ``scenario`` mode's candidate plans
-#: (beside the point forecast) [-].
-CANDIDATE_LEVELS = (0.5, 0.75, 0.9, 1.0)
+#: (beside the point forecast) [-]. Lower levels plan against curves close to the point forecast's, and
+#: their plans changed no closed-loop result measured (docs/decisions.md).
+CANDIDATE_LEVELS = (0.9, 1.0)
 
 
 def scenario_problems(problem: ControlProblem) -> list[ControlProblem]:
