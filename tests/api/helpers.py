@@ -57,9 +57,12 @@ def answer(
     decision: Decision | None = None,
     outcome: RunOutcome | None = None,
     control_request_id: str = "rid",
+    body: s.ControlRequestCreate | None = None,
+    pv_shed_mode: s.PvShedMode = "planned",
 ) -> s.ControlResponse:
-    """The test feeder's answer to the request of ``hour`` (default: solver not run, the safe rule)."""
-    body = request(hour)
+    """The test feeder's answer to the request of ``hour`` (default: solver not run, the safe rule), or to
+    ``body`` where given."""
+    body = body if body is not None else request(hour)
     p = built(body).problem
     decision = decision if decision is not None else decide(p, None, None)
     return control_response(
@@ -71,4 +74,5 @@ def answer(
         diag=diagnostics(p, decision, outcome, 5.0, [], ["ewh-a", "ewh-b"]),
         control_request_id=control_request_id,
         created_at=CREATED,
+        pv_shed_mode=pv_shed_mode,
     )

@@ -142,28 +142,10 @@ def test_realtime_shed_commands_no_curtailment_and_keeps_the_plan(feeder) -> Non
 
 def test_the_safe_rule_under_realtime_shed_curtails_nothing_and_says_so() -> None:
     """A fallback answer (the safe rule, no solver outcome) renders the same way as an optimum."""
-    from api.convert.response import control_response, diagnostics
-    from api.decision import decide
-    from tests.api.helpers import CREATED
-    from tests.api.helpers import feeder as stored_feeder
+    from tests.api.helpers import answer
 
     body = s.ControlRequestCreate.model_validate(_sunny(12))
-    p = built(body).problem
-    decision = decide(p, None, None)
-    answers = {
-        mode: control_response(
-            feeder_id="f1",
-            interval_start=body.interval_start,
-            cfg=stored_feeder(),
-            problem=p,
-            schedule=decision.schedule,
-            diag=diagnostics(p, decision, None, 5.0, [], ["ewh-a", "ewh-b"]),
-            control_request_id="rid",
-            created_at=CREATED,
-            pv_shed_mode=mode,
-        )
-        for mode in ("planned", "realtime")
-    }
+    answers = {mode: answer(12, body=body, pv_shed_mode=mode) for mode in ("planned", "realtime")}
     planned, realtime = answers["planned"], answers["realtime"]
     assert planned.plan.pv_shed_mode == "planned" and realtime.plan.pv_shed_mode == "realtime"
     assert any(x is not None for c in planned.commands.pv for x in c.setpoint_kw)  # the safe rule sheds
