@@ -48,6 +48,7 @@ from api.schemas import (
     PvForecast,
     PvGroupConfig,
     UncertaintyRequest,
+    unused_fields,
 )
 
 #: The request and answer types and the errors a plant needs besides :class:`ControllerApi`: the
@@ -256,12 +257,8 @@ class ControllerClient(FeederUpsert):
         r = self._request(
             "POST",
             f"/v1/feeders/{feeder_id}/control-requests",
-            # the default shed mode is left out, so a service that does not know the field accepts it
-            json=request.model_dump(
-                mode="json",
-                exclude_none=True,
-                exclude={"pv_shed_mode"} if request.pv_shed_mode == "planned" else None,
-            ),
+            # unused optional fields are left out, so a service that does not know them accepts the request
+            json=request.model_dump(mode="json", exclude_none=True, exclude=unused_fields(request)),
             headers={"Idempotency-Key": key},
         )
         self.last_replayed = r.headers.get("Idempotent-Replayed") == "true"

@@ -11,21 +11,17 @@ import datetime as dt
 import hashlib
 
 from api.problems import Conflict
-from api.schemas import ControlRequestCreate
-
-#: Optional request fields left out of the content hash at these values, so a request that does not use
-#: them hashes as the same request without the fields.
-_HASHED_IF_NOT = {"uncertainty": None, "pv_shed_mode": "planned"}
+from api.schemas import ControlRequestCreate, unused_fields
 
 
 def request_sha256(body: ControlRequestCreate) -> str:
     """Hex SHA-256 of the request's content: the start in UTC, then the body in field order.
 
-    The deadline is left out, and the fields of ``_HASHED_IF_NOT`` at their default; the start is taken
-    in UTC, so one hour written with different offsets is one request.
+    The deadline is left out, and the optional fields the request leaves unused
+    (:func:`api.schemas.unused_fields`); the start is taken in UTC, so one hour written with different
+    offsets is one request.
     """
-    unused = {name for name, default in _HASHED_IF_NOT.items() if getattr(body, name) == default}
-    canon = body.model_dump_json(exclude={"deadline_s", "interval_start", *unused})
+    canon = body.model_dump_json(exclude={"deadline_s", "interval_start", *unused_fields(body)})
     start_iso = body.interval_start.astimezone(dt.UTC).isoformat()
     return hashlib.sha256(f"{start_iso}|{canon}".encode()).hexdigest()
 

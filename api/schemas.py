@@ -722,6 +722,16 @@ class FeederHeadMeasurement(ApiModel):
     p_kw: Kw = Field(description="Mean power flowing into the feeder over the last hour [kW].")
 
 
+#: Optional request fields at the value that leaves them unused: left out of the content hash and of what
+#: the client sends, so a request that does not use them is the same request to a service without them.
+UNUSED_AT: dict[str, object] = {"uncertainty": None, "pv_shed_mode": "planned"}
+
+
+def unused_fields(body: ControlRequestCreate) -> set[str]:
+    """The fields of :data:`UNUSED_AT` that ``body`` leaves unused."""
+    return {name for name, value in UNUSED_AT.items() if getattr(body, name) == value}
+
+
 class ControlRequestCreate(ApiModel):
     """The hourly control request: measurements at the start of the hour and forecasts to midnight."""
 

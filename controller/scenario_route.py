@@ -132,10 +132,16 @@ def _recourse_shed_kw(pp: Prepared, on: np.ndarray) -> np.ndarray:
     return pp.pv_kw * frac[None, :]
 
 
+def _closed_form(pp: Prepared) -> bool:
+    """Whether a plan's cheapest shed on ``pp`` is :func:`_recourse_shed_kw` (no grid rows, no on/off
+    groups)."""
+    return pp.rows.n_rows == 0 and not pp.pv_on_off.any()
+
+
 def recourse_shed_kw(pp: Prepared, on: np.ndarray, options: SolverOptions) -> np.ndarray:
     """(S, N) the cheapest PV shed of heater plan ``on`` on ``pp`` [kW]: in closed form without grid rows
     and on/off groups, else by HiGHS with the heaters fixed (zeros if that run finds nothing)."""
-    if pp.rows.n_rows == 0 and not pp.pv_on_off.any():
+    if _closed_form(pp):
         return _recourse_shed_kw(pp, on)
     model, out = _fixed_plan_run(pp, on, options)
     return plan_of(model, out.x)[1] if out.x is not None else np.zeros((pp.s, pp.n))
@@ -155,7 +161,7 @@ def _fixed_plan_run(pp: Prepared, on: np.ndarray, options: SolverOptions):
 
 def _fixed_plan_cost(pp: Prepared, on: np.ndarray, options: SolverOptions) -> float:
     """Objective plus penalties of plan ``on`` on ``pp`` with the PV shed chosen optimally [EUR]."""
-    if pp.rows.n_rows == 0 and not pp.pv_on_off.any():
+    if _closed_form(pp):
         return float(sum(_cost_parts(pp, on, _recourse_shed_kw(pp, on))))
     _, out = _fixed_plan_run(pp, on, options)
     return float(out.objective) if out.x is not None else math.inf
