@@ -74,7 +74,7 @@ def row_of(summary: dict[str, Any], curtailment_limit_pct: float) -> dict[str, A
     """The table's row of one year's summary (energies [kWh], rise [p.u.], shares [%], times [s])."""
     sources = summary.get("decision_sources", {})
     return {
-        "penetration_pct": float(summary["penetration_pct"]),
+        "penetration_pct": round(float(summary["penetration_pct"]), 6),
         "violation_minutes": int(summary["violation_minutes"]),
         "max_voltage_rise_pu": float(summary["max_voltage_rise_pu"]),
         "energy_shed_kwh": float(summary["energy_shed_kwh"]),
@@ -162,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         print(
             f"| {r['penetration_pct']:.2f} | {r['violation_minutes']} | {r['max_voltage_rise_pu']:.4f} "
-            f"| {r['energy_shed_kwh']:,.0f} | {r['shed_pct_of_available']:.2f} "
+            f"| {r['energy_shed_kwh']:,.1f} | {r['shed_pct_of_available']:.2f} "
             f"| {r['energy_shed_planned_kwh']:,.0f} + {r['energy_shed_realtime_kwh']:,.0f} "
             f"| {r['guard_heater_energy_kwh']:,.0f} | {r['work_limited_answers']} of {r['answers']} "
             f"| {r['wall_s']:.0f} |"
