@@ -42,8 +42,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _machine import cpu_model, git_commit
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def error_stats(err_pu: np.ndarray) -> dict[str, float | int]:
     """Statistics of ``linear - AC`` errors [p.u.]: count, max and p99 of |error|, bias, largest

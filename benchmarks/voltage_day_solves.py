@@ -23,8 +23,6 @@ import argparse
 import contextlib
 import dataclasses
 import json
-import platform
-import subprocess
 import sys
 import time
 from collections.abc import Iterator
@@ -34,6 +32,9 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _machine import cpu_model, git_commit
 
 import controller.fast_route as fast_route
 import controller.milp_model as milp_model
@@ -128,15 +129,8 @@ def main() -> None:
         problems += [p for p in got if p[2] >= args.min_seconds]
     print(f"replaying {len(problems)} of {n_all} solves twice ...", file=sys.stderr, flush=True)
     res = replay(problems, args.nodes)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout
-    cpu = next(
-        (
-            ln.split(":", 1)[1].strip()
-            for ln in Path("/proc/cpuinfo").read_text().splitlines()
-            if "model name" in ln
-        ),
-        platform.processor(),
-    )
+    commit = git_commit()
+    cpu = cpu_model()
     res["meta"] = {
         "runs": runs,
         "nodes": args.nodes,

@@ -18,7 +18,7 @@ criterion_bracket`), with any pass above a failure listed.
 Usage::
 
     .venv/bin/python benchmarks/voltage_mode_year.py                       # defaults below; table
-    #   --penetrations 45,50,60,70,75,76.67,80 (in %)  --pv-minute-model wvm  --jobs 2
+    #   --penetrations 30,35,40,45,50,55,60,70,75,76,76.67,80 (in %)  --pv-minute-model wvm  --jobs 2
     #   --curtailment-limit-pct 3  --nodes 300  --json  --out DIR (each run's summary.json kept there)
     #   --start YYYY-MM-DD --days N (a part of the year instead, e.g. to try the script)
 """
@@ -27,11 +27,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +46,14 @@ from plant_sim.inputs.pv_minute import DEFAULT_PV_MINUTE_MODEL, PV_MINUTE_MODELS
 from plant_sim.reproduce.hosting import criterion_bracket  # noqa: E402
 from plant_sim.reproduce.sweeps import DR_CRITERIA, dr_criteria, shed_pct_of_available  # noqa: E402
 
-DEFAULT_PENETRATIONS_PCT = "45,50,60,70,75,76.67,80"
+DEFAULT_PENETRATIONS_PCT = "30,35,40,45,50,55,60,70,75,76,76.67,80"
+#: Answer deadline of every controller request [s]: a wall-clock backstop; the solves end by their optimum
+#: or the work limit long before it (the slowest whole-day solves take about 15 s here).
+DEADLINE_S = 60
+
+
+class RunFailed(RuntimeError):
+    """One ``pvdr simulate`` year failed (its exit code and the tail of its stderr in the message)."""
 
 
 def run_year(
@@ -53,25 +61,34 @@ def run_year(
 ) -> dict[str, Any]:
     """One closed-loop year (or ``days`` = ``["--start", D, "--days", N]``) in voltage mode.
 
-    Returns the summary of ``pvdr simulate --json`` plus ``wall_s`` [s].
+    Returns the summary of ``pvdr simulate --json`` plus ``wall_s`` [s]; raises :class:`RunFailed`.
     """
     cmd = [sys.executable, "-m", "pvdr", "simulate", "--mode", "perfect", "--controller-mode", "voltage"]
-    cmd += ["--penetration", f"{penetration_pct / 100.0:.6f}", "--deadline-s", "60", "--json"]
+    cmd += ["--penetration", f"{penetration_pct / 100.0:.8f}", "--deadline-s", str(DEADLINE_S), "--json"]
     cmd += ["--pv-minute-model", pv_minute_model, *(days or [])]
-    env = {**os.environ, "PVDR_SOLVER_MIP_MAX_NODES": str(nodes), "PYTHONPATH": str(ROOT)}
+    path = os.pathsep.join(x for x in (str(ROOT), os.environ.get("PYTHONPATH", "")) if x)
+    env = {**os.environ, "PVDR_SOLVER_MIP_MAX_NODES": str(nodes), "PYTHONPATH": path}
     t0 = time.perf_counter()
     out = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
     wall_s = time.perf_counter() - t0
     if out.returncode != 0:
-        tail = out.stderr[-800:]
-        raise SystemExit(f"pvdr simulate at {penetration_pct:g} % failed ({out.returncode}): {tail}")
-    summary = json.loads(out.stdout)
+        raise RunFailed(
+            f"pvdr simulate at {penetration_pct:g} % failed ({out.returncode}): {out.stderr[-800:]}"
+        )
+    try:
+        summary = json.loads(out.stdout)
+    except ValueError as exc:
+        raise RunFailed(f"pvdr simulate at {penetration_pct:g} %: no JSON summary on stdout ({exc})") from exc
     summary["wall_s"] = wall_s
     return summary
 
 
 def row_of(summary: dict[str, Any], curtailment_limit_pct: float) -> dict[str, Any]:
-    """The table's row of one year's summary (energies [kWh], rise [p.u.], shares [%], times [s])."""
+    """The table's row of one year's summary (energies [kWh], rise [p.u.], shares [%], times [s]).
+
+    ``incumbent_answers`` are plans not proven optimal (the solver's incumbent at the work limit or at the
+    deadline); ``fallback_hours`` and ``missed_control_hours`` count hours without a solver plan.
+    """
     sources = summary.get("decision_sources", {})
     return {
         "penetration_pct": round(float(summary["penetration_pct"]), 6),
@@ -84,10 +101,65 @@ def row_of(summary: dict[str, Any], curtailment_limit_pct: float) -> dict[str, A
         "guard_heater_energy_kwh": float(summary["guard_heater_energy_kwh"]),
         "unmet_hot_water_kwh": float(summary["unmet_hot_water_kwh"]),
         "answers": int(sum(sources.values())),
-        "work_limited_answers": int(sources.get("incumbent", 0)),
+        "incumbent_answers": int(sources.get("incumbent", 0)),
+        "fallback_hours": int(summary.get("fallback_hours", 0)),
+        "missed_control_hours": int(summary.get("missed_control_hours", 0)),
         "wall_s": float(summary["wall_s"]),
         "criteria": dr_criteria(summary, curtailment_limit_pct),
     }
+
+
+def verdicts(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Each DR criterion over the rows: the highest pass below the lowest failure [%], and how it ends.
+
+    ``status`` is ``bracketed`` (a pass below a failure), ``capped`` (nothing failed: the capacity is at
+    least the value) or ``below_range`` (the lowest point run failed: the capacity is below it).
+    """
+    outcomes = {r["penetration_pct"]: r["criteria"] for r in rows}
+    out = {}
+    for c in DR_CRITERIA:
+        b = criterion_bracket(outcomes, c)
+        passed_below = any(p < b.hi and ok[c] for p, ok in outcomes.items())
+        status = "capped" if b.capped else ("bracketed" if passed_below else "below_range")
+        out[c] = {
+            "hosting_capacity_pct": b.value if passed_below or b.capped else None,
+            "lowest_failure_pct": None if b.capped else b.hi,
+            "status": status,
+            "passes_above_failure_pct": b.passes_above_failure,
+        }
+    return out
+
+
+def verdict_text(name: str, v: dict[str, Any]) -> str:
+    """One line of the text output for a criterion's verdict."""
+    above = (
+        f"; passes above the failure: {v['passes_above_failure_pct']} %"
+        if v["passes_above_failure_pct"]
+        else ""
+    )
+    if v["status"] == "capped":
+        return f"{name}: >= {v['hosting_capacity_pct']:g} % (every point run passed)"
+    if v["status"] == "below_range":
+        return f"{name}: < {v['lowest_failure_pct']:g} % (the lowest point run failed){above}"
+    return f"{name}: {v['hosting_capacity_pct']:g} % (lowest failure {v['lowest_failure_pct']:g} %){above}"
+
+
+def parse_penetrations(text: str) -> list[float]:
+    """``"45,50,..."`` -> sorted distinct penetrations [%]; ``ValueError`` naming the bad entry."""
+    out = set()
+    for item in text.split(","):
+        if not item.strip():
+            continue
+        try:
+            p = float(item)
+        except ValueError:
+            raise ValueError(f"{item.strip()!r} is not a number") from None
+        if not (math.isfinite(p) and p > 0):
+            raise ValueError(f"{item.strip()!r} must be a finite penetration above 0 %")
+        out.add(round(p, 6))
+    if not out:
+        raise ValueError("no penetration given")
+    return sorted(out)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,44 +175,47 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="keep each run's summary as DIR/P.json")
     args = ap.parse_args(argv)
     try:
-        pens = sorted({round(float(x), 6) for x in args.penetrations.split(",") if x.strip()})
-    except ValueError:
-        print(f"error: --penetrations: not a comma-separated list of numbers: {args.penetrations!r}")
-        return 2
-    if not pens or min(pens) <= 0 or args.jobs < 1 or args.nodes < 1:
-        print("error: need penetrations > 0 %, --jobs >= 1 and --nodes >= 1")
-        return 2
-    days = (["--start", args.start] if args.start else []) + (["--days", str(args.days)] if args.days else [])
+        pens = parse_penetrations(args.penetrations)
+    except ValueError as exc:
+        ap.error(f"--penetrations: {exc}")
+    if args.jobs < 1 or args.nodes < 1 or (args.days is not None and args.days < 1):
+        ap.error("--jobs, --nodes and --days must be at least 1")
+    if not (math.isfinite(args.curtailment_limit_pct) and args.curtailment_limit_pct >= 0):
+        ap.error("--curtailment-limit-pct must be a finite share >= 0")
+    days = (["--start", args.start] if args.start else []) + (
+        ["--days", str(args.days)] if args.days is not None else []
+    )
     t0 = time.perf_counter()
-
-    def one(p: float) -> dict[str, Any]:
-        s = run_year(p, args.pv_minute_model, args.nodes, days)
-        print(f"... {p:g} %: {s['violation_minutes']} minutes over 3 %, {s['energy_shed_kwh']:.0f} kWh shed, "
-              f"{s['wall_s']:.0f} s", file=sys.stderr, flush=True)  # fmt: skip
-        if args.out is not None:
-            args.out.mkdir(parents=True, exist_ok=True)
-            (args.out / f"{p:g}.json").write_text(json.dumps(s, indent=1))
-        return s
-
+    summaries: dict[float, dict[str, Any]] = {}
+    failures: list[str] = []
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        summaries = list(pool.map(one, pens))
-    rows = [row_of(s, args.curtailment_limit_pct) for s in summaries]
-    outcomes = {r["penetration_pct"]: r["criteria"] for r in rows}
-    brackets = {}
-    for c in DR_CRITERIA:
-        b = criterion_bracket(outcomes, c)
-        brackets[c] = {
-            "hosting_capacity_pct": b.value,
-            "lowest_failure_pct": b.hi if b.hi != float("inf") else None,
-            "passes_above_failure_pct": b.passes_above_failure,
-        }
+        futures = {pool.submit(run_year, p, args.pv_minute_model, args.nodes, days): p for p in pens}
+        for fut in as_completed(futures):
+            p = futures[fut]
+            try:
+                s = fut.result()
+            except RunFailed as exc:
+                failures.append(str(exc))
+                print(f"... {exc}", file=sys.stderr, flush=True)
+                continue
+            summaries[p] = s
+            line = (
+                f"... {p:g} %: {s['violation_minutes']} minutes over 3 %, {s['energy_shed_kwh']:.1f} kWh shed"
+            )
+            print(f"{line}, {s['wall_s']:.0f} s", file=sys.stderr, flush=True)
+            if args.out is not None:
+                args.out.mkdir(parents=True, exist_ok=True)
+                (args.out / f"{p!r}.json").write_text(json.dumps(s, indent=1))
+    rows = [row_of(summaries[p], args.curtailment_limit_pct) for p in sorted(summaries)]
     res = {
         "rows": rows,
-        "criteria": brackets,
+        "criteria": verdicts(rows) if rows else {},
+        "failed": failures,
         "meta": {
             "pv_minute_model": args.pv_minute_model,
             "curtailment_limit_pct": args.curtailment_limit_pct,
             "nodes": args.nodes,
+            "deadline_s": DEADLINE_S,
             "jobs": args.jobs,
             "start": args.start,
             "days": args.days,
@@ -151,30 +226,39 @@ def main(argv: list[str] | None = None) -> int:
     }
     if args.json:
         print(json.dumps(res, indent=1))
-        return 0
+        return 1 if failures else 0
     span = "full year" if not days else " ".join(days)
-    print(f"voltage mode, {span}, PV minute model {args.pv_minute_model}, work limit {args.nodes} nodes")
+    print(
+        f"voltage mode, {span}, PV minute model {args.pv_minute_model}, work limit {args.nodes} nodes, "
+        f"curtailment limit {args.curtailment_limit_pct:g} %"
+    )
     print(
         "| penetration [%] | minutes over 3 % | highest rise [p.u.] | PV shed [kWh] | [% of available] "
-        "| planned + guard [kWh] | guard heater energy [kWh] | work-limited answers | wall [s] |"
+        "| planned + guard [kWh] | guard heater energy [kWh] | hot water short [kWh] | incumbent answers "
+        "| fallback + missed hours | wall [s] |"
     )
-    print("|---:|---:|---:|---:|---:|---|---:|---:|---:|")
+    print("|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|")
     for r in rows:
         print(
             f"| {r['penetration_pct']:.2f} | {r['violation_minutes']} | {r['max_voltage_rise_pu']:.4f} "
             f"| {r['energy_shed_kwh']:,.1f} | {r['shed_pct_of_available']:.2f} "
             f"| {r['energy_shed_planned_kwh']:,.0f} + {r['energy_shed_realtime_kwh']:,.0f} "
-            f"| {r['guard_heater_energy_kwh']:,.0f} | {r['work_limited_answers']} of {r['answers']} "
-            f"| {r['wall_s']:.0f} |"
+            f"| {r['guard_heater_energy_kwh']:,.0f} | {r['unmet_hot_water_kwh']:.1f} "
+            f"| {r['incumbent_answers']} of {r['answers']} "
+            f"| {r['fallback_hours']} + {r['missed_control_hours']} | {r['wall_s']:.0f} |"
         )
-    for c, b in brackets.items():
-        lo_fail = b["lowest_failure_pct"]
-        hi = "no failure" if lo_fail is None else f"lowest failure {lo_fail:g} %"
-        above = f", passes above it: {b['passes_above_failure_pct']}" if b["passes_above_failure_pct"] else ""
-        print(f"{c}: {b['hosting_capacity_pct']:g} % ({hi}{above})")
+    for c, v in res["criteria"].items():
+        print(verdict_text(c, v))
+    if any(r["fallback_hours"] or r["missed_control_hours"] for r in rows):
+        print(
+            "warning: some hours ran without a solver plan (fallback or missed hours); "
+            "those years are not comparable"
+        )
+    for f in failures:
+        print(f"failed: {f}")
     m = res["meta"]
     print(f"{m['wall_s']:.0f} s in all, {args.jobs} at a time; commit {m['commit']}, {m['cpu']}")
-    return 0
+    return 1 if failures else 0
 
 
 if __name__ == "__main__":
