@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 from pathlib import Path
@@ -28,6 +27,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+from _machine import cpu_model  # noqa: E402
 
 from plant_sim.grid.feeder_geometry import rooftop_positions_m  # noqa: E402
 from plant_sim.grid.feeder_io import load_reference_feeder  # noqa: E402
@@ -61,16 +63,6 @@ def pv_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), 20150101]).spawn(2)[1])
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0)
@@ -88,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         "seed": args.seed,
         "n_days": int(day_start.size),
         "n_bus": len(sites),
-        "cpu": _cpu(),
+        "cpu": cpu_model(),
         "cloud_speed_m_per_s": {
             "mean": float(v.mean()),
             "p10_p50_p90": [float(p) for p in np.percentile(v, [10, 50, 90])],
