@@ -10,10 +10,10 @@ branch-and-bound nodes per HiGHS MIP run. Each penetration P runs as its own pro
         --penetration P --deadline-s 60 --json [--pv-minute-model M]
 
 ``--jobs`` of them at a time. It prints one row per penetration (minutes over 3 %, highest rise, PV shed in
-kWh and % of the available PV, the split planned / guard, guard heater energy, work-limited answers, wall
-time) and the three DR criteria of :mod:`plant_sim.reproduce.sweeps` over the evaluated points: for each,
-the highest passing penetration below the lowest failing one (:func:`plant_sim.reproduce.hosting.
-criterion_bracket`), with any pass above a failure listed.
+kWh and % of the available PV, the split planned / guard, guard heater energy, hot water short, incumbent
+answers, fallback and missed hours, wall time) and the three DR criteria of :mod:`plant_sim.reproduce.sweeps`
+over the evaluated points: for each, the highest passing penetration below the lowest failing one
+(:func:`plant_sim.reproduce.hosting.criterion_bracket`), with any pass above a failure listed.
 
 Usage::
 
@@ -119,7 +119,7 @@ def verdicts(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     out = {}
     for c in DR_CRITERIA:
         b = criterion_bracket(outcomes, c)
-        passed_below = any(p < b.hi and ok[c] for p, ok in outcomes.items())
+        passed_below = b.value > 0.0  # the bracket's floor (0) when no point below the failure passed
         status = "capped" if b.capped else ("bracketed" if passed_below else "below_range")
         out[c] = {
             "hosting_capacity_pct": b.value if passed_below or b.capped else None,
