@@ -320,8 +320,21 @@ GOLDEN_SMOKE = Path(__file__).resolve().parents[2] / "data" / "smoke_results.jso
 GOLDEN_QUICK = Path(__file__).resolve().parents[2] / "data" / "quick_results.json"
 
 
+def _assert_numeric_path() -> None:
+    """The golden files' floating-point path is active (tests/conftest.py): numpy without its AVX-512 targets,
+    OpenBLAS on its Haswell kernels. Without it the files' numbers need not hold on a CPU with AVX-512."""
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    from tests.conftest import NUMERIC_PATH_ENV
+
+    wrong = {k: os.environ.get(k) for k, v in NUMERIC_PATH_ENV.items() if os.environ.get(k) != v}
+    assert not wrong, f"numpy was imported before tests/conftest.py could set {sorted(wrong)}"
+    assert not __cpu_features__["X86_V4"], "numpy's AVX-512 dispatch is on (NPY_DISABLE_CPU_FEATURES ignored)"
+
+
 def _golden(path: Path, results: dict) -> dict:
     """The committed results at ``path``; ``PVDR_UPDATE_GOLDEN=1`` writes ``results`` there instead."""
+    _assert_numeric_path()
     if os.environ.get("PVDR_UPDATE_GOLDEN") == "1":
         kept = {k: v for k, v in results.items() if k != "run"}
         path.write_text(json.dumps(kept, indent=1, sort_keys=True) + "\n")
