@@ -436,7 +436,8 @@ def test_smoke_reproduction_writes_every_key_and_figure(tmp_path):
 def test_quick_reproduction_equals_the_golden_file(tmp_path):
     """The quick variant, as ``pvdr reproduce --quick --workers 2`` runs it (fresh cache, two worker
     processes), gives every number of ``tests/data/quick_results.json``. Its solves end by their optimum or
-    by the work limit, never by the wall clock, so this holds on any machine and under any load."""
+    by the work limit, never by the wall clock, so this holds on any machine on the suite's floating-point
+    path (tests/conftest.py) and under any load."""
     from plant_sim.reproduce.pipeline import MIP_MAX_NODES
     from plant_sim.reproduce.run import reproduce_to
 
