@@ -738,6 +738,18 @@ def uncertainty_section(r: dict, paper: dict) -> list[str]:
     return lines
 
 
+def _floating_point_line(path: dict[str, Any] | None) -> list[str]:
+    """The report's line on the floating-point path of the run (none if the run did not record it)."""
+    if not path:
+        return []
+    numpy = "numpy's AVX-512 loops" + (" on" if path.get("numpy_avx512") else " off")
+    blas = f"OpenBLAS kernels {path.get('openblas_coretype') or 'chosen by the CPU'}"
+    return [
+        f"- floating-point path: {numpy}, {blas} (docs/decisions.md #26: the committed numbers were computed "
+        "without AVX-512, and another path can move them)"
+    ]
+
+
 def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
     """``report.md`` in ``out`` from ``results`` (figures already drawn)."""
     r, paper = results, results["paper"]
@@ -992,6 +1004,7 @@ def write_report(results: dict, out: Path, figures: list[Path]) -> Path:
         f"- engine: {run.get('engine', '?')} with {run.get('workers', '?')} worker(s); {run['tasks_run']} "
         f"tasks run, {run['tasks_cached']} from the cache; wall time {run['wall_seconds']:.0f} s; code "
         f"version `{str(run.get('code_version', ''))[:12]}`",
+        *_floating_point_line(run.get("floating_point_path")),
         "",
     ]
     path = out / "report.md"

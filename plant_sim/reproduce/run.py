@@ -30,6 +30,25 @@ def json_safe(obj: object) -> object:
     return obj
 
 
+def floating_point_path() -> dict[str, Any]:
+    """The floating-point path this process computes on (results.json's ``run.floating_point_path``).
+
+    The closed loop's MILPs choose between equally good plans by the last bits of their inputs, so runs on
+    paths that differ there differ in their numbers (docs/decisions.md #26). Keys: ``numpy_avx512``
+    (whether numpy dispatches its loops to AVX-512 code), ``npy_disable_cpu_features`` and
+    ``openblas_coretype`` (the environment variables that choose the path, ``None`` when unset).
+    """
+    import os
+
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    return {
+        "numpy_avx512": bool(__cpu_features__.get("X86_V4", False)),
+        "npy_disable_cpu_features": os.environ.get("NPY_DISABLE_CPU_FEATURES"),
+        "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"),
+    }
+
+
 # -------------------------------------------------------------------------------------------- figures
 
 
@@ -112,6 +131,7 @@ def run_pipeline(
                 engine=eng.name if scheduler_address is None else f"dask @ {scheduler_address}",
                 workers=eng.n_workers,
                 code_version=version,
+                floating_point_path=floating_point_path(),
             )
     finally:
         if years is not None:

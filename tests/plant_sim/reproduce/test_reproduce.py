@@ -332,6 +332,23 @@ def _assert_numeric_path() -> None:
     assert not __cpu_features__["X86_V4"], "numpy's AVX-512 dispatch is on (NPY_DISABLE_CPU_FEATURES ignored)"
 
 
+def test_the_run_records_its_floating_point_path():
+    from plant_sim.reproduce.report import _floating_point_line
+    from plant_sim.reproduce.run import floating_point_path
+    from tests.conftest import NUMERIC_PATH_ENV
+
+    path = floating_point_path()
+    assert path == {
+        "numpy_avx512": False,
+        "npy_disable_cpu_features": NUMERIC_PATH_ENV["NPY_DISABLE_CPU_FEATURES"],
+        "openblas_coretype": NUMERIC_PATH_ENV["OPENBLAS_CORETYPE"],
+    }
+    assert "AVX-512 loops off, OpenBLAS kernels Haswell" in _floating_point_line(path)[0]
+    other = {"numpy_avx512": True, "npy_disable_cpu_features": None, "openblas_coretype": None}
+    assert "AVX-512 loops on, OpenBLAS kernels chosen by the CPU" in _floating_point_line(other)[0]
+    assert _floating_point_line(None) == []
+
+
 def _golden(path: Path, results: dict) -> dict:
     """The committed results at ``path``; ``PVDR_UPDATE_GOLDEN=1`` writes ``results`` there instead."""
     _assert_numeric_path()
