@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -38,8 +39,6 @@ def floating_point_path() -> dict[str, Any]:
     (whether numpy dispatches its loops to AVX-512 code), ``npy_disable_cpu_features`` and
     ``openblas_coretype`` (the environment variables that choose the path, ``None`` when unset).
     """
-    import os
-
     from numpy._core._multiarray_umath import __cpu_features__
 
     return {
@@ -97,7 +96,6 @@ def run_pipeline(
         :func:`api.inprocess.direct_client`).
     """
     import functools
-    import os
     import shutil
     import tempfile
     import time

@@ -323,13 +323,13 @@ GOLDEN_QUICK = Path(__file__).resolve().parents[2] / "data" / "quick_results.jso
 def _assert_numeric_path() -> None:
     """The golden files' floating-point path is active (tests/conftest.py): numpy without its AVX-512 targets,
     OpenBLAS on its Haswell kernels. Without it the files' numbers need not hold on a CPU with AVX-512."""
-    from numpy._core._multiarray_umath import __cpu_features__
-
+    from plant_sim.reproduce.run import floating_point_path
     from tests.conftest import NUMERIC_PATH_ENV
 
+    path = floating_point_path()
     wrong = {k: os.environ.get(k) for k, v in NUMERIC_PATH_ENV.items() if os.environ.get(k) != v}
     assert not wrong, f"numpy was imported before tests/conftest.py could set {sorted(wrong)}"
-    assert not __cpu_features__["X86_V4"], "numpy's AVX-512 dispatch is on (NPY_DISABLE_CPU_FEATURES ignored)"
+    assert not path["numpy_avx512"], "numpy's AVX-512 dispatch is on (NPY_DISABLE_CPU_FEATURES ignored)"
 
 
 def test_the_run_records_its_floating_point_path():
