@@ -25,7 +25,7 @@ import dataclasses
 import json
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,8 +42,13 @@ import controller.milp_model as milp_model
 DEFAULT_RUNS = ("0.5:2015-05-25:15", "0.7:2015-07-01:15")
 
 
-def collect(run: str, nodes: int) -> list[tuple[Any, Any, float]]:
-    """Every fast-route solve of one closed-loop run ``PEN:START:DAYS``: ``(prepared, options, seconds)``."""
+def collect(
+    run: str, nodes: int, mode_args: Sequence[str] = ("--controller-mode", "voltage")
+) -> list[tuple[Any, Any, float]]:
+    """Every fast-route solve of one closed-loop run ``PEN:START:DAYS``: ``(prepared, options, seconds)``.
+
+    ``mode_args`` are further ``pvdr simulate`` options of the run (default: controller mode ``voltage``).
+    """
     import os
 
     from typer.testing import CliRunner
@@ -63,7 +68,7 @@ def collect(run: str, nodes: int) -> list[tuple[Any, Any, float]]:
     os.environ["PVDR_SOLVER_MIP_MAX_NODES"] = str(nodes)
     fast_route.solve_fast = recording
     try:
-        args = ["simulate", "--mode", "perfect", "--controller-mode", "voltage", "--penetration", pen]
+        args = ["simulate", "--mode", "perfect", *mode_args, "--penetration", pen]
         args += ["--start", start, "--days", days, "--deadline-s", "60", "--json"]
         res = CliRunner().invoke(app, args)
         if res.exit_code != 0:
