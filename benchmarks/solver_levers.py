@@ -6,7 +6,9 @@ under the reproduction's work limit (300 branch-and-bound nodes, docs/decisions.
 collects those solves from closed-loop runs (``pvdr simulate --mode perfect``, in-process), keeps the ones
 that took at least ``--min-seconds``, and solves each again under every variant, one after the other:
 
-- ``current``: as the reproduction solves them (relative gap 1e-4, 300 nodes, HiGHS's heuristics);
+- ``current``: as the reproduction solves them (relative gap 1e-4, 300 nodes, HiGHS's heuristics, pseudo-cost
+  branching from the first node, :data:`controller.fast_route.PSEUDO_COST_OPTIONS`);
+- ``strong_branching``: HiGHS's default branching (strong branching until a pseudo-cost has 8 observations);
 - ``nodes_100``: a work limit of 100 nodes;
 - ``gap_1e-3``: a relative gap of 1e-3;
 - ``no_rins``: HiGHS's RINS sub-MIP heuristic off (``mip_heuristic_run_rins``);
@@ -17,7 +19,7 @@ penalty of any soft-row slack, EUR; lower is better) against ``current``.
 
     .venv/bin/python benchmarks/solver_levers.py             # the defaults below; --json for JSON
     #   --run KIND:PEN:START:DAYS (repeatable; KIND voltage or pv5; default: the four below)
-    #   --min-seconds 1.0 --variants current,nodes_100,gap_1e-3,no_rins,gap_1e-3_no_rins
+    #   --min-seconds 1.0 --variants current,strong_branching,nodes_100,gap_1e-3,no_rins,gap_1e-3_no_rins
 """
 
 from __future__ import annotations
@@ -53,8 +55,9 @@ DEFAULT_RUNS = (
 #: ``pvdr simulate`` options of each kind of run.
 KIND_ARGS = {"voltage": ("--controller-mode", "voltage"), "pv5": ("--pv-groups", "5")}
 #: Variant name -> (work limit [nodes], relative gap [-], further HiGHS options).
-VARIANTS: dict[str, tuple[int, float, dict[str, bool]]] = {
+VARIANTS: dict[str, tuple[int, float, dict[str, bool | int]]] = {
     "current": (300, 1e-4, {}),
+    "strong_branching": (300, 1e-4, {"mip_pscost_minreliable": 8}),
     "nodes_100": (100, 1e-4, {}),
     "gap_1e-3": (300, 1e-3, {}),
     "no_rins": (300, 1e-4, {"mip_heuristic_run_rins": False}),
@@ -64,7 +67,7 @@ REPRODUCTION_NODES = 300
 
 
 @contextlib.contextmanager
-def highs_options(extra: dict[str, bool]) -> Iterator[None]:
+def highs_options(extra: dict[str, bool | int]) -> Iterator[None]:
     """Every HiGHS run of the ``with`` block gets the options ``extra`` (name -> value) on top of its own."""
     prepared = highs_route.prepared_solver
 

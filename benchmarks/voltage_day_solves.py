@@ -6,7 +6,7 @@ collects those problems from closed-loop runs (``pvdr simulate --mode perfect --
 in-process) and solves the ones that took at least ``--min-seconds`` again, each twice, side by side:
 
 - ``current``: the code as it is (grid rows in kW-equivalents, :func:`controller.milp_model.row_scale`, and
-  pseudo-cost branching from the first node, :data:`controller.fast_route.UNEQUAL_ROW_OPTIONS`);
+  pseudo-cost branching from the first node, :data:`controller.fast_route.PSEUDO_COST_OPTIONS`);
 - ``baseline``: the rows in their own unit (p.u.) and HiGHS's default branching.
 
 Both reach optimal or work-limited answers; the table gives the wall time and the sum of the objectives
@@ -81,13 +81,13 @@ def collect(
 @contextlib.contextmanager
 def baseline() -> Iterator[None]:
     """Rows in their own unit and HiGHS's default branching, for the ``with`` block."""
-    scale, opts = milp_model.row_scale, fast_route.UNEQUAL_ROW_OPTIONS
+    scale, opts = milp_model.row_scale, fast_route.PSEUDO_COST_OPTIONS
     milp_model.row_scale = lambda rw: np.ones(rw.n_rows)
-    fast_route.UNEQUAL_ROW_OPTIONS = {}
+    fast_route.PSEUDO_COST_OPTIONS = {}
     try:
         yield
     finally:
-        milp_model.row_scale, fast_route.UNEQUAL_ROW_OPTIONS = scale, opts
+        milp_model.row_scale, fast_route.PSEUDO_COST_OPTIONS = scale, opts
 
 
 def replay(problems: list[tuple[Any, Any, float]], nodes: int) -> dict[str, Any]:

@@ -28,9 +28,11 @@ column-generation master (their duals priced in the DP) and the pruned state-gra
 of eq. (1) stay on the steps where it can bind; they hold for every integer plan whatever the other rows.
 Without a switching penalty the compact MILP writes every grid row in kW-equivalents
 (:func:`controller.milp_model.row_scale`), and when a row weighs the heaters unequally (voltage rows) it
-branches by pseudo-costs from the first node (:data:`UNEQUAL_ROW_OPTIONS`): both change how fast HiGHS gets
-there, not the optimum. The models of the switching-penalty path keep the rows in their own unit: the scaling
-is measured on the compact model only (docs/benchmarks.md, "Voltage rows without a switching penalty").
+branches by pseudo-costs from the first node (:data:`PSEUDO_COST_OPTIONS`): both change how fast HiGHS gets
+there, not the optimum. The compact MILP also branches so when a PV group is switched on and off whole
+(:func:`pseudo_cost_first`), without grid rows too. The models of the switching-penalty path keep the rows in
+their own unit: the scaling is measured on the compact model only (docs/benchmarks.md, "Voltage rows without
+a switching penalty").
 """
 
 from __future__ import annotations
@@ -61,10 +63,16 @@ COLGEN_SHARE = 0.5
 COMPACT_SHARE = 0.8
 #: Below this remaining time [s] the column-generation incumbent is returned without the final MILP.
 MIN_MILP_S = 0.05
-#: HiGHS options of the compact MILP when a grid row weighs the heaters unequally (voltage rows): branch on
-#: pseudo-costs from the first node instead of strong branching until each is reliable (docs/benchmarks.md,
-#: "Voltage rows without a switching penalty").
-UNEQUAL_ROW_OPTIONS: dict[str, float | int | bool | str] = {"mip_pscost_minreliable": 0}
+#: HiGHS options of the compact MILP when a grid row weighs the heaters unequally (voltage rows) or a PV group
+#: is switched on and off whole: branch on pseudo-costs from the first node instead of strong branching until
+#: each is reliable (docs/benchmarks.md, "Voltage rows without a switching penalty" and "Solver levers").
+PSEUDO_COST_OPTIONS: dict[str, float | int | bool | str] = {"mip_pscost_minreliable": 0}
+
+
+def pseudo_cost_first(pp: Prepared) -> bool:
+    """Whether the compact MILP of ``pp`` branches by pseudo-costs from the first node
+    (:data:`PSEUDO_COST_OPTIONS`): with voltage rows (heaters weighed unequally) or on/off PV groups."""
+    return has_unequal_rows(pp.rows) or bool(np.any(pp.pv_on_off))
 
 
 def _plan_ok(pp: Prepared, on: np.ndarray) -> bool:
@@ -153,7 +161,7 @@ def solve_fast(pp: Prepared, options: SolverOptions) -> SolveResult:
             route="fast",
             t0=t0,
             mip_max_nodes=options.mip_max_nodes,
-            highs_options=UNEQUAL_ROW_OPTIONS if has_unequal_rows(pp.rows) else None,
+            highs_options=PSEUDO_COST_OPTIONS if pseudo_cost_first(pp) else None,
         )
         if compact.has_solution:
             # optimal, or the incumbent at the compact share of the time limit: the rest of the limit is

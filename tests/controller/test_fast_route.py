@@ -53,3 +53,29 @@ def test_without_a_compact_plan_column_generation_takes_over(monkeypatch: pytest
     assert calls[:2] == ["milp", "colgen"]
     assert res.has_solution
     assert res.objective_eur == pytest.approx(0.2)  # both heaters on (test_rounding_cuts' hand case)
+
+
+def test_on_off_pv_groups_branch_by_pseudo_costs_from_the_first_node(monkeypatch: pytest.MonkeyPatch) -> None:
+    # whole PV groups switched off make the compact MILP's primal side hard: it branches by pseudo-costs from
+    # the first node (as with voltage rows), ramp-only problems without grid rows keep HiGHS's default
+    from controller.problem import PvControl
+    from tests.controller.helpers import hourly
+
+    heaters = [dict(p=5.0, cap=5.0), dict(p=2.0, cap=4.0, on=True)]
+    pv = [([10.0, 6.0, 0.0], PvControl.RAMP), ([4.0, 8.0, 0.0], PvControl.ON_OFF)]
+    on_off = prepare(hourly([50.0, 10.0, 30.0], [1, 1, 1], heaters, pv=pv, p_min_kw=-5.0))
+    ramp = prepare(hourly([50.0, 10.0, 30.0], [1, 1, 1], heaters, pv=pv[:1], p_min_kw=-5.0))
+    assert fast_route.pseudo_cost_first(on_off)
+    assert not fast_route.pseudo_cost_first(ramp)
+
+    seen: list[object] = []
+    real = fast_route.solve_model
+
+    def spy(model, *args, **kwargs):
+        seen.append(kwargs.get("highs_options"))
+        return real(model, *args, **kwargs)
+
+    monkeypatch.setattr(fast_route, "solve_model", spy)
+    res = fast_route.solve_fast(on_off, SolverOptions(time_limit_s=5.0))
+    assert res.status == SolveStatus.OPTIMAL
+    assert seen == [fast_route.PSEUDO_COST_OPTIONS]  # the compact MILP ran, with the option
