@@ -29,7 +29,6 @@ import contextlib
 import dataclasses
 import json
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -38,9 +37,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _machine import cpu_model, git_commit
-from voltage_day_solves import collect
+from voltage_day_solves import collect, timed_solve
 
-import controller.fast_route as fast_route
 import controller.highs_route as highs_route
 
 #: Closed-loop runs the solves come from: three of the quick reproduction's search days per block in
@@ -93,13 +91,7 @@ def replay(problems: list[tuple[str, Any, Any]], variants: list[str]) -> dict[st
             nodes, gap, extra = VARIANTS[name]
             opts = dataclasses.replace(options, mip_max_nodes=nodes, mip_rel_gap=gap, time_limit_s=120.0)
             with highs_options(extra):
-                t0 = time.perf_counter()
-                r = fast_route.solve_fast(pp, opts)
-                row[name] = {
-                    "seconds": time.perf_counter() - t0,
-                    "objective_eur": r.objective_eur + r.slack_penalty_eur,
-                    "status": str(r.status.value),
-                }
+                row[name] = timed_solve(pp, opts)
         rows.append(row)
     out: dict[str, Any] = {"problems": rows, "variants": {}}
     for kind in [*sorted({r["run"].split(":")[0] for r in rows}), "all"]:

@@ -90,6 +90,17 @@ def baseline() -> Iterator[None]:
         milp_model.row_scale, fast_route.PSEUDO_COST_OPTIONS = scale, opts
 
 
+def timed_solve(pp: Any, options: Any) -> dict[str, Any]:
+    """One fast-route solve: wall time [s], objective plus soft-row penalty [EUR] and status."""
+    t0 = time.perf_counter()
+    r = fast_route.solve_fast(pp, options)
+    return {
+        "seconds": time.perf_counter() - t0,
+        "objective_eur": r.objective_eur + r.slack_penalty_eur,
+        "status": str(r.status.value),
+    }
+
+
 def replay(problems: list[tuple[Any, Any, float]], nodes: int) -> dict[str, Any]:
     """Solve every problem under the current code and the baseline; times [s] and objectives [EUR]."""
     rows = []
@@ -99,13 +110,7 @@ def replay(problems: list[tuple[Any, Any, float]], nodes: int) -> dict[str, Any]
         for name in ("current", "baseline"):
             ctx = baseline() if name == "baseline" else contextlib.nullcontext()
             with ctx:
-                t0 = time.perf_counter()
-                r = fast_route.solve_fast(pp, opts)
-                row[name] = {
-                    "seconds": time.perf_counter() - t0,
-                    "objective_eur": r.objective_eur + r.slack_penalty_eur,
-                    "status": str(r.status.value),
-                }
+                row[name] = timed_solve(pp, opts)
         rows.append(row)
     out: dict[str, Any] = {"problems": rows}
     for name in ("current", "baseline"):
