@@ -40,6 +40,7 @@ from _machine import cpu_model, git_commit
 from voltage_day_solves import collect, timed_solve
 
 import controller.highs_route as highs_route
+from plant_sim.reproduce.pipeline import MIP_MAX_NODES
 
 #: Closed-loop runs the solves come from: three of the quick reproduction's search days per block in
 #: ``voltage`` mode at 70 %, and four July days with five on/off PV groups at 70 % (the full run's slowest
@@ -54,14 +55,13 @@ DEFAULT_RUNS = (
 KIND_ARGS = {"voltage": ("--controller-mode", "voltage"), "pv5": ("--pv-groups", "5")}
 #: Variant name -> (work limit [nodes], relative gap [-], further HiGHS options).
 VARIANTS: dict[str, tuple[int, float, dict[str, bool | int]]] = {
-    "current": (300, 1e-4, {}),
-    "strong_branching": (300, 1e-4, {"mip_pscost_minreliable": 8}),
+    "current": (MIP_MAX_NODES, 1e-4, {}),
+    "strong_branching": (MIP_MAX_NODES, 1e-4, {"mip_pscost_minreliable": 8}),
     "nodes_100": (100, 1e-4, {}),
-    "gap_1e-3": (300, 1e-3, {}),
-    "no_rins": (300, 1e-4, {"mip_heuristic_run_rins": False}),
-    "gap_1e-3_no_rins": (300, 1e-3, {"mip_heuristic_run_rins": False}),
+    "gap_1e-3": (MIP_MAX_NODES, 1e-3, {}),
+    "no_rins": (MIP_MAX_NODES, 1e-4, {"mip_heuristic_run_rins": False}),
+    "gap_1e-3_no_rins": (MIP_MAX_NODES, 1e-3, {"mip_heuristic_run_rins": False}),
 }
-REPRODUCTION_NODES = 300
 
 
 @contextlib.contextmanager
@@ -127,7 +127,7 @@ def main() -> None:
         if kind not in KIND_ARGS:
             raise SystemExit(f"--run {run}: KIND must be one of {', '.join(KIND_ARGS)}")
         print(f"collecting {run} ...", file=sys.stderr, flush=True)
-        got = collect(rest, REPRODUCTION_NODES, KIND_ARGS[kind])
+        got = collect(rest, MIP_MAX_NODES, KIND_ARGS[kind])
         n_all += len(got)
         problems += [(run, pp, o) for pp, o, s in got if s >= args.min_seconds]
     print(f"replaying {len(problems)} of {n_all} solves x {len(variants)} ...", file=sys.stderr, flush=True)
