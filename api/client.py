@@ -83,6 +83,16 @@ __all__ = [
 M = TypeVar("M", bound=BaseModel)
 
 
+def _json(model: BaseModel, **dump: Any) -> bytes:
+    """``model`` as a JSON request body, encoded by pydantic (``dump``: ``model_dump_json`` options).
+
+    The same document as ``json.dumps(model.model_dump(mode="json", **dump))`` (every schema rejects NaN and
+    infinity, the one place the two encoders differ), in a tenth of the time for the hourly control request
+    (about 100 kB at 00:00).
+    """
+    return model.model_dump_json(**dump).encode()
+
+
 class ControllerApi(Protocol):
     """The operations a plant needs from the controller, over HTTP (:class:`ControllerClient`) or
     in-process (:class:`api.inprocess.DirectClient`); the closed loop and the studies are typed against it.
@@ -163,14 +173,16 @@ class ControllerClient(FeederUpsert):
         method: str,
         path: str,
         *,
-        json: Any = None,
+        body: bytes | None = None,
         params: dict[str, Any] | None = None,
         headers: dict[str, str] | None = None,
     ) -> httpx.Response:
+        """One call with retries; ``body`` is a JSON document already encoded (see :func:`_json`)."""
         hdrs = {**self._headers, **(headers or {})}
         kwargs: dict[str, Any] = {"headers": hdrs, "params": params}
-        if json is not None:
-            kwargs["json"] = json
+        if body is not None:
+            hdrs["Content-Type"] = "application/json"
+            kwargs["content"] = body
         if self.timeout_s is not None:
             kwargs["timeout"] = self.timeout_s
         delay = self.backoff_s
@@ -224,11 +236,11 @@ class ControllerClient(FeederUpsert):
 
     # ------------------------------------------------------------------------------------------ feeders
     def register_feeder(self, feeder: FeederCreate) -> FeederPublic:
-        r = self._request("POST", "/v1/feeders", json=feeder.model_dump(mode="json"))
+        r = self._request("POST", "/v1/feeders", body=_json(feeder))
         return self._parse(FeederPublic, r)
 
     def update_feeder(self, feeder_id: str, config: FeederUpdate) -> FeederPublic:
-        r = self._request("PUT", f"/v1/feeders/{feeder_id}", json=config.model_dump(mode="json"))
+        r = self._request("PUT", f"/v1/feeders/{feeder_id}", body=_json(config))
         return self._parse(FeederPublic, r)
 
     def get_feeder(self, feeder_id: str) -> FeederPublic:
@@ -240,8 +252,8 @@ class ControllerClient(FeederUpsert):
 
     # ------------------------------------------------------------------------------------------ prices
     def put_prices(self, feeder_id: str, day: dt.date, price_eur_per_mwh: list[float]) -> PricesPublic:
-        body = PricesPut(price_eur_per_mwh=list(price_eur_per_mwh)).model_dump(mode="json")
-        r = self._request("PUT", f"/v1/feeders/{feeder_id}/prices/{day.isoformat()}", json=body)
+        body = _json(PricesPut(price_eur_per_mwh=list(price_eur_per_mwh)))
+        r = self._request("PUT", f"/v1/feeders/{feeder_id}/prices/{day.isoformat()}", body=body)
         return self._parse(PricesPublic, r)
 
     def get_prices(self, feeder_id: str, day: dt.date) -> PricesPublic:
@@ -258,7 +270,7 @@ class ControllerClient(FeederUpsert):
             "POST",
             f"/v1/feeders/{feeder_id}/control-requests",
             # unused optional fields are left out, so a service that does not know them accepts the request
-            json=request.model_dump(mode="json", exclude_none=True, exclude=unused_fields(request)),
+            body=_json(request, exclude_none=True, exclude=unused_fields(request)),
             headers={"Idempotency-Key": key},
         )
         self.last_replayed = r.headers.get("Idempotent-Replayed") == "true"

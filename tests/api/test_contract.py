@@ -160,6 +160,41 @@ def test_client_sends_rfc3339_with_offsets():
     contract.check_request(sent[0])
 
 
+def test_client_bodies_are_the_json_documents_of_the_models():
+    """The client encodes bodies with pydantic: each is the document ``model_dump(mode="json")`` gives."""
+    import json
+
+    from api.schemas import PricesPut, unused_fields
+
+    sent: list[httpx.Request] = []
+
+    def handler(request):
+        sent.append(request)
+        return httpx.Response(500, json={"title": "stop here", "status": 500})
+
+    client = ControllerClient(
+        httpx.Client(transport=httpx.MockTransport(handler), base_url="http://svc"), "t", retries=0
+    )
+    feeder = FeederCreate.model_validate(feeder_config("f1"))
+    request = ControlRequestCreate.model_validate(control_body(8))
+    for call in (
+        lambda: client.register_feeder(feeder),
+        lambda: client.put_prices("f1", DAY, PRICES),
+        lambda: client.control("f1", request),
+    ):
+        with pytest.raises(Exception, match="stop here|500"):
+            call()
+    expected = [
+        feeder.model_dump(mode="json"),
+        PricesPut(price_eur_per_mwh=PRICES).model_dump(mode="json"),
+        request.model_dump(mode="json", exclude_none=True, exclude=unused_fields(request)),
+    ]
+    assert [json.loads(r.content) for r in sent] == expected
+    assert all(r.headers["content-type"] == "application/json" for r in sent)
+    for r in sent:
+        contract.check_request(r)
+
+
 def test_api_key_routes_within_the_contract(checked):
     env, seen = checked
     c, h = env.client, env.h()
