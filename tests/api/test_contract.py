@@ -164,6 +164,7 @@ def test_client_bodies_are_the_json_documents_of_the_models():
     """The client encodes bodies with pydantic: each is the document ``model_dump(mode="json")`` gives."""
     import json
 
+    from api.errors import ServerError
     from api.schemas import PricesPut, unused_fields
 
     sent: list[httpx.Request] = []
@@ -182,7 +183,7 @@ def test_client_bodies_are_the_json_documents_of_the_models():
         lambda: client.put_prices("f1", DAY, PRICES),
         lambda: client.control("f1", request),
     ):
-        with pytest.raises(Exception, match="stop here|500"):
+        with pytest.raises(ServerError):
             call()
     expected = [
         feeder.model_dump(mode="json"),
