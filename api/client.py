@@ -87,8 +87,8 @@ def _json(model: BaseModel, **dump: Any) -> bytes:
     """``model`` as a JSON request body, encoded by pydantic (``dump``: ``model_dump_json`` options).
 
     The same document as ``json.dumps(model.model_dump(mode="json", **dump))`` (every schema rejects NaN and
-    infinity, the one place the two encoders differ), in a tenth of the time for the hourly control request
-    (about 100 kB at 00:00).
+    infinity, the one place the two encoders differ), written by pydantic-core without the intermediate
+    dicts; the hourly control request is about 100 kB at 00:00 (timings: docs/benchmarks.md, "Closed loop").
     """
     return model.model_dump_json(**dump).encode()
 

@@ -3,14 +3,21 @@
 from __future__ import annotations
 
 import datetime as dt
+import json
 
 import httpx
 import pytest
 
 from api.client import ControllerClient
-from api.errors import ConflictError, InvalidRequestError, NotFoundError, PermissionDeniedError
+from api.errors import (
+    ConflictError,
+    InvalidRequestError,
+    NotFoundError,
+    PermissionDeniedError,
+    ServerError,
+)
 from api.main import openapi_document
-from api.schemas import ControlRequestCreate, FeederCreate, FeederUpdate
+from api.schemas import ControlRequestCreate, FeederCreate, FeederUpdate, PricesPut, unused_fields
 from tests.api import contract
 from tests.api.conftest import DAY, PRICES, at_hour, control_body, feeder_config
 
@@ -126,7 +133,7 @@ def test_client_retries_connection_errors_then_wraps_them():
 
 
 def test_client_rejects_off_contract_answers():
-    from api.errors import ResponseFormatError, ServerError
+    from api.errors import ResponseFormatError
 
     def handler(request):
         if request.url.path.endswith("/plan"):
@@ -162,11 +169,6 @@ def test_client_sends_rfc3339_with_offsets():
 
 def test_client_bodies_are_the_json_documents_of_the_models():
     """The client encodes bodies with pydantic: each is the document ``model_dump(mode="json")`` gives."""
-    import json
-
-    from api.errors import ServerError
-    from api.schemas import PricesPut, unused_fields
-
     sent: list[httpx.Request] = []
 
     def handler(request):
