@@ -7,14 +7,16 @@ carries everything eq. (2)-(7) need. The DP over at most ``(N+1) x 2`` states pe
 it enumerates every plan implicitly, with the hard SoC limits as the count bounds ``lo <= C <= hi`` of
 :func:`controller.formulation.count_bounds` and the soft ones as state costs.
 
-All groups are solved at once, vectorised over (group, count, last state).
+All groups are solved at once: with numba the compiled pass visits only the counts each step's bounds
+allow and computes the step costs there; without it, numpy builds the step costs of every (step, group,
+count) and updates all of them per step (:mod:`controller.dp_kernels`, the same results bit for bit).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from controller.dp_kernels import backtrack, forward
+from controller.dp_kernels import COMPILED, backtrack, forward_band, forward_numpy, step_costs_numpy
 from controller.formulation import PENALTY_SOC_EUR_PER_KWH, PENALTY_TERMINAL_EUR_PER_KWH, Prepared
 
 
@@ -39,7 +41,6 @@ def solve_groups(
     """
     idx = np.arange(pp.g) if groups is None else np.asarray(groups)
     g, n = idx.size, pp.n
-    inf = np.inf
     lo = pp.lo[idx]
     hi = pp.hi[idx]
     # states are indexed by the count itself, c = C[k] in 0..n
@@ -47,26 +48,25 @@ def solve_groups(
     cc = np.arange(w)[None, :]
     e = pp.e_step_kwh[idx][:, None]
     soc0 = pp.soc0_kwh[idx][:, None]
-    soft = pp.soc_soft[idx]
     csw = pp.c_sw_eur
     on_cost = pp.p_ewh_kw[idx][:, None] * pp.price_eur_per_kwh[None, :] * pp.dt_h  # (g, n)
-    # step costs of ending step k off / on with count c, (n, g, w); inf outside the count bounds
     if extra_cost_eur is None:
-        add0 = np.zeros((n, g, 1))
-        add1 = on_cost.T[:, :, None]
+        extra0 = extra1 = np.zeros((g, n))
     else:
         extra = np.asarray(extra_cost_eur, dtype=float).reshape(g, n, 2)
-        add0 = extra[:, :, 0].T[:, :, None]
-        add1 = (on_cost + extra[:, :, 1]).T[:, :, None]
-    if soft.any():
-        soc = soc0[None] + e[None] * cc[None] - pp.cum_draw_kwh[idx, 1:].T[:, :, None]
-        pen = np.where(soft[None, :, None], PENALTY_SOC_EUR_PER_KWH * np.maximum(-soc, 0.0), 0.0)
-        add0 = add0 + pen
-        add1 = add1 + pen
-    outside = (cc[None] < lo[:, 1:].T[:, :, None]) | (cc[None] > hi[:, 1:].T[:, :, None])
-    add0 = np.where(outside, inf, add0)
-    add1 = np.where(outside, inf, add1)
-    v, from_on = forward(add0, add1, csw, pp.on_before[idx].astype(np.bool_))
+        extra0, extra1 = np.ascontiguousarray(extra[:, :, 0]), np.ascontiguousarray(extra[:, :, 1])
+    costs = (
+        on_cost, extra0, extra1, pp.soc0_kwh[idx], pp.e_step_kwh[idx],
+        np.ascontiguousarray(pp.cum_draw_kwh[idx]), np.ascontiguousarray(pp.soc_soft[idx]),
+        PENALTY_SOC_EUR_PER_KWH, np.ascontiguousarray(lo, dtype=np.int64),
+        np.ascontiguousarray(hi, dtype=np.int64),
+    )  # fmt: skip
+    on_before = np.ascontiguousarray(pp.on_before[idx], dtype=np.bool_)
+    if COMPILED:
+        # the count band only, step costs where they are needed
+        v, from_on = forward_band(*costs, csw, on_before)
+    else:
+        v, from_on = forward_numpy(*step_costs_numpy(*costs), csw, on_before)
     t_soft = pp.term_soft[idx]
     if t_soft.any():
         soc_n = soc0 + e * cc - pp.cum_draw_kwh[idx, n][:, None]

@@ -1,5 +1,6 @@
-"""The DP's loops compiled (numba) and in numpy give the same results bit for bit, and the controller
-uses the compiled ones where numba is installed (it is in the development and CI environment)."""
+"""The DP's loops compiled (numba, over the count band) and in numpy (dense) give the same results bit for
+bit, and the controller uses the compiled ones where numba is installed (it is in the development and CI
+environment)."""
 
 from __future__ import annotations
 
@@ -11,39 +12,60 @@ from controller import dp_kernels as k
 from tests.controller.test_routes_agree import problems
 
 
-def _costs(rng: np.random.Generator, n: int, g: int) -> tuple[np.ndarray, np.ndarray]:
-    """Step costs (n, g, n + 1) with random count windows set to inf, as :func:`controller.dp.solve_groups`
-    builds them."""
-    add0 = rng.normal(0.0, 1.0, (n, g, n + 1))
-    add1 = rng.normal(0.5, 1.0, (n, g, n + 1))
-    c = np.arange(n + 1)
-    lo = np.sort(rng.integers(0, n // 2 + 1, (n, g)), axis=0)
-    hi = lo + rng.integers(0, n // 2 + 2, (n, g))
-    outside = (c[None, None] < lo[:, :, None]) | (c[None, None] > hi[:, :, None])
-    return np.where(outside, np.inf, add0), np.where(outside, np.inf, add1)
+def _inputs(rng: np.random.Generator, n: int, g: int) -> tuple:
+    """Random arguments of :func:`controller.dp_kernels.forward_band_loops` (without ``csw`` and
+    ``on_before``): costs of both signs, soft and hard groups, count bands that widen, narrow, leave
+    ``0..n`` and are empty at some steps."""
+    on_cost = rng.normal(0.5, 1.0, (g, n))
+    extra0 = np.where(rng.random((g, n)) < 0.5, 0.0, rng.normal(0.0, 0.3, (g, n)))
+    extra1 = rng.normal(0.0, 0.3, (g, n))
+    soc0 = rng.uniform(0.0, 5.0, g)
+    e = rng.uniform(0.2, 1.0, g)
+    cum_draw = np.concatenate([np.zeros((g, 1)), np.cumsum(rng.uniform(0.0, 0.8, (g, n)), axis=1)], axis=1)
+    soft = rng.random(g) < 0.5
+    lo = np.sort(rng.integers(-1, n // 2 + 1, (g, n + 1)), axis=1).astype(np.int64)
+    hi = (lo + rng.integers(-1, n // 2 + 2, (g, n + 1))).astype(np.int64)
+    return on_cost, extra0, extra1, soc0, e, cum_draw, soft, 2.0, lo, hi
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(
     st.integers(1, 40),
     st.integers(1, 4),
     st.sampled_from([0.0, 0.01, 0.3]),
     st.integers(0, 2**32 - 1),
 )
-def test_compiled_and_numpy_dp_agree(n, g, csw, seed):
+def test_compiled_band_and_numpy_dp_agree(n, g, csw, seed):
+    """The compiled pass over the count band gives the dense numpy pass's values everywhere, its choices
+    inside the band (all the backtrack reads), and the same plans."""
     assert k.COMPILED  # the environment the tests run in has numba: the compiled path is what runs
     rng = np.random.default_rng(seed)
-    add0, add1 = _costs(rng, n, g)
+    args = _inputs(rng, n, g)
     on_before = rng.random(g) < 0.5
-    v_c, f_c = k.forward(add0, add1, csw, on_before)
-    v_n, f_n = k.forward_numpy(add0, add1, csw, on_before)
-    assert np.array_equal(v_c, v_n) and np.array_equal(f_c, f_n)
+    v_c, f_c = k.forward_band(*args, csw, on_before)
+    v_n, f_n = k.forward_numpy(*k.step_costs_numpy(*args), csw, on_before)
+    assert np.array_equal(v_c, v_n)
+    lo, hi = args[8], args[9]
+    c = np.arange(n + 1)
+    band = (c[None, None] >= lo[:, 1:].T[:, :, None]) & (c[None, None] <= hi[:, 1:].T[:, :, None])
+    assert np.array_equal(f_c[band], f_n[band])
+    assert not f_c[~band].any()
     flat = v_n.reshape(g, -1)
     finite = np.isfinite(flat.min(axis=1))
     best = np.argmin(flat, axis=1)
     c_end, b_end = (best // 2).astype(np.int64), (best % 2).astype(np.int64)
     if finite.all():
         assert np.array_equal(k.backtrack(f_c, c_end, b_end), k.backtrack_numpy(f_n, c_end, b_end))
+
+
+def test_the_band_pass_is_the_plain_loops_compiled():
+    """The pure-Python loops (what runs without numba if called directly) equal their compiled form."""
+    rng = np.random.default_rng(7)
+    args = _inputs(rng, 12, 3)
+    on_before = np.array([True, False, True])
+    v_c, f_c = k.forward_band(*args, 0.1, on_before)
+    v_p, f_p = k.forward_band_loops(*args, 0.1, on_before)
+    assert np.array_equal(v_c, v_p) and np.array_equal(f_c, f_p)
 
 
 @settings(max_examples=60, deadline=None)
@@ -74,7 +96,7 @@ def test_the_controller_without_numba_gives_the_same_plans(problem):
     opts = SolverOptions(route="fast", time_limit_s=20.0)
     compiled = solve(problem, opts)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(dp, "forward", k.forward_numpy)
+        mp.setattr(dp, "COMPILED", False)
         mp.setattr(dp, "backtrack", k.backtrack_numpy)
         mp.setattr(formulation, "propagate", k.propagate_numpy)
         plain = solve(problem, opts)
