@@ -77,37 +77,23 @@ def build_graph(pp: Prepared) -> StateGraph:
     tpen = PENALTY_TERMINAL_EUR_PER_KWH * np.maximum(pp.soc_term_kwh[:, None] - soc[:, -1], 0.0)
     state_cost[:, -1] += np.where(pp.term_soft[:, None], tpen, 0.0)
     on_cost = pp.p_ewh_kw[:, None] * pp.price_eur_per_kwh[None, :] * pp.dt_h
-    src_l, dst_l, grp_l, stp_l, on_l, cost_l = [], [], [], [], [], []
-    gg, cc, bb = np.meshgrid(np.arange(g), c, np.arange(2), indexing="ij")
-    for k in range(n):
-        src = nid[:, k]
-        for b_new in (0, 1):
-            c_new = cc + b_new
-            ok = (src >= 0) & (c_new < w)
-            c_cl = np.minimum(c_new, w - 1)
-            dst = nid[gg, k + 1, c_cl, b_new]
-            ok &= dst >= 0
-            if not ok.any():
-                continue
-            src_l.append(src[ok])
-            dst_l.append(dst[ok])
-            grp_l.append(gg[ok])
-            stp_l.append(np.full(int(ok.sum()), k))
-            on_l.append(np.full(int(ok.sum()), b_new == 1))
-            cost = (
-                b_new * on_cost[gg[ok], k]
-                + pp.c_sw_eur * (bb[ok] != b_new)
-                + state_cost[gg[ok], k + 1, c_cl[ok]]
-            )
-            cost_l.append(cost)
+    # every arc at once, ordered by (step, decision, group, count, last state): alive at both ends
+    src_alive = alive[:, :n]  # (G, N, W, 2)
+    dst_alive = np.zeros((2, g, n, w), dtype=bool)  # (decision, G, N, W): the node the decision leads to
+    dst_alive[0] = alive[:, 1:, :, 0]
+    dst_alive[1, :, :, :-1] = alive[:, 1:, 1:, 1]
+    ok = src_alive.transpose(1, 0, 2, 3)[:, None] & dst_alive.transpose(2, 0, 1, 3)[:, :, :, :, None]
+    stp, b_new, grp, cnt, b_old = np.nonzero(ok)  # (N, 2, G, W, 2) in C order
+    c_new = cnt + b_new
+    cost = b_new * on_cost[grp, stp] + pp.c_sw_eur * (b_old != b_new) + state_cost[grp, stp + 1, c_new]
     return StateGraph(
         n_nodes=n_nodes,
-        arc_src=np.concatenate(src_l),
-        arc_dst=np.concatenate(dst_l),
-        arc_group=np.concatenate(grp_l),
-        arc_step=np.concatenate(stp_l),
-        arc_on=np.concatenate(on_l),
-        arc_cost_eur=np.concatenate(cost_l),
+        arc_src=nid[grp, stp, cnt, b_old],
+        arc_dst=nid[grp, stp + 1, c_new, b_new],
+        arc_group=grp,
+        arc_step=stp,
+        arc_on=b_new == 1,
+        arc_cost_eur=cost,
         node_step=node_step,
     )
 
