@@ -283,41 +283,43 @@ def solve_colgen(
     seen: set[tuple[int, bytes]] = set()
 
     def add_plans(group_idx: np.ndarray, on: np.ndarray, cost: np.ndarray) -> int:
-        cs, us, cols = [], [], []
+        """Add each group's new plan as a master column (entries in ascending row order); returns how many
+        were new."""
+        cs: list[float] = []
+        rows_l: list[np.ndarray] = []
+        vals_l: list[np.ndarray] = []
         for gg, b, c in zip(group_idx, on, cost, strict=True):
             key = (int(gg), np.packbits(b).tobytes())
             if key in seen:
                 continue
             seen.add(key)
-            rows = [int(gg)]
-            vals = [1.0]
-            for i, k in enumerate(km):
-                if b[k]:
-                    rows.append(r_min0 + i)
-                    vals.append(float(pp.p_ewh_kw[gg]))
-            for j, k in enumerate(kx):
-                if b[k]:
-                    rows.append(r_max0 + j)
-                    vals.append(float(pp.p_ewh_kw[gg]))
+            p_kw = float(pp.p_ewh_kw[gg])
+            i_on = np.flatnonzero(b[km])
+            j_on = np.flatnonzero(b[kx])
             on_cut = b[cut_steps]
-            rows += cut_rows[on_cut].tolist()
-            vals += cut_coef[on_cut].tolist()
+            parts_r = [np.array([int(gg)]), r_min0 + i_on, r_max0 + j_on, cut_rows[on_cut]]
+            parts_v = [np.ones(1), np.full(i_on.size, p_kw), np.full(j_on.size, p_kw), cut_coef[on_cut]]
             if rw.n_rows:
                 gi = gidx[:, b]  # (R, steps on)
                 keep = (gi >= 0) & (ewh_grid[:, gg] != 0.0)[:, None]
-                rows += gi[keep].tolist()
-                vals += np.broadcast_to(ewh_grid[:, gg][:, None], gi.shape)[keep].tolist()
+                parts_r.append(gi[keep])
+                parts_v.append(np.broadcast_to(ewh_grid[:, gg][:, None], gi.shape)[keep])
             if n_rc:
                 hit = np.flatnonzero(rc_mem[:, gg] & b[rc_step])
-                rows += (r_rc0 + hit).tolist()
-                vals += rc_coef[hit].tolist()
+                parts_r.append(r_rc0 + hit)
+                parts_v.append(rc_coef[hit])
             cs.append(float(c))
-            us.append(
-                INF
-            )  # (<= 1 is implied by the convexity row; an explicit bound would distort the duals)
-            cols.append((rows, vals))
+            rows_l.append(np.concatenate(parts_r))
+            vals_l.append(np.concatenate(parts_v))
             plans.append((int(gg), b.copy()))
-        add_cols(cs, us, cols)
+        if cs:
+            start = np.concatenate([[0], np.cumsum([r.size for r in rows_l])])
+            a = sp.csc_matrix(
+                (np.concatenate(vals_l), np.concatenate(rows_l).astype(np.int32), start),
+                shape=(n_rows, len(cs)),
+            )
+            # no upper bound: <= 1 is implied by the convexity row; an explicit bound would distort the duals
+            h.add_cols(np.asarray(cs, dtype=float), np.zeros(len(cs)), np.full(len(cs), INF), a)
         return len(cs)
 
     for st in starts:

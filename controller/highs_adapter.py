@@ -85,9 +85,12 @@ class LinearProgram:
         return int(self.a.shape[0])
 
 
+_KINDS = (highspy.HighsVarType.kContinuous, highspy.HighsVarType.kInteger)
+
+
 def _var_types(integer: np.ndarray) -> list[highspy.HighsVarType]:
-    """HiGHS's integrality list of a (n_col,) bool array."""
-    return [highspy.HighsVarType(int(t)) for t in np.asarray(integer, dtype=np.int64)]
+    """HiGHS's integrality list of a (n_col,) bool array (the two members looked up, not built per column)."""
+    return [_KINDS[t] for t in np.asarray(integer, dtype=bool).tolist()]
 
 
 def highs_lp(lp: LinearProgram) -> highspy.HighsLp:
