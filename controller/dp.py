@@ -16,7 +16,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.dp_kernels import COMPILED, backtrack, forward_band, forward_numpy, step_costs_numpy
+from controller.dp_kernels import (
+    COMPILED,
+    BandCosts,
+    backtrack,
+    forward_band,
+    forward_numpy,
+    step_costs_numpy,
+)
 from controller.formulation import PENALTY_SOC_EUR_PER_KWH, PENALTY_TERMINAL_EUR_PER_KWH, Prepared
 
 
@@ -55,18 +62,24 @@ def solve_groups(
     else:
         extra = np.asarray(extra_cost_eur, dtype=float).reshape(g, n, 2)
         extra0, extra1 = np.ascontiguousarray(extra[:, :, 0]), np.ascontiguousarray(extra[:, :, 1])
-    costs = (
-        on_cost, extra0, extra1, pp.soc0_kwh[idx], pp.e_step_kwh[idx],
-        np.ascontiguousarray(pp.cum_draw_kwh[idx]), np.ascontiguousarray(pp.soc_soft[idx]),
-        PENALTY_SOC_EUR_PER_KWH, np.ascontiguousarray(lo, dtype=np.int64),
-        np.ascontiguousarray(hi, dtype=np.int64),
-    )  # fmt: skip
+    costs = BandCosts(
+        on_cost=on_cost,
+        extra0=extra0,
+        extra1=extra1,
+        soc0_kwh=pp.soc0_kwh[idx],
+        e_step_kwh=pp.e_step_kwh[idx],
+        cum_draw_kwh=np.ascontiguousarray(pp.cum_draw_kwh[idx]),
+        soft=np.ascontiguousarray(pp.soc_soft[idx]),
+        pen_eur_per_kwh=PENALTY_SOC_EUR_PER_KWH,
+        lo=np.ascontiguousarray(lo, dtype=np.int64),
+        hi=np.ascontiguousarray(hi, dtype=np.int64),
+    )
     on_before = np.ascontiguousarray(pp.on_before[idx], dtype=np.bool_)
     if COMPILED:
         # the count band only, step costs where they are needed
         v, from_on = forward_band(*costs, csw, on_before)
     else:
-        v, from_on = forward_numpy(*step_costs_numpy(*costs), csw, on_before)
+        v, from_on = forward_numpy(*step_costs_numpy(costs), csw, on_before)
     t_soft = pp.term_soft[idx]
     if t_soft.any():
         soc_n = soc0 + e * cc - pp.cum_draw_kwh[idx, n][:, None]

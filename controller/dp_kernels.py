@@ -13,7 +13,7 @@ The numpy versions are the reference; the tests compare the two on random inputs
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -24,6 +24,33 @@ except ImportError:  # the controller without the optional accelerator
     numba = None
 #: Whether the compiled loops are in use.
 COMPILED = numba is not None
+
+
+class BandCosts(NamedTuple):
+    """What the DP's step costs are made of, for G groups and N steps: the leading arguments of
+    :func:`forward_band_loops` (in this order) and the argument of :func:`step_costs_numpy`.
+
+    Attributes
+    ----------
+    on_cost : (G, N) cost of being on in step k [EUR].
+    extra0, extra1 : (G, N) further cost of ending step k off / on [EUR].
+    soc0_kwh, e_step_kwh : (G,) initial SoC and energy of one on-step [kWh].
+    cum_draw_kwh : (G, N+1) cumulative draw [kWh].
+    soft : (G,) bool, the group's SoC lower bound is soft.
+    pen_eur_per_kwh : penalty of a soft SoC shortfall [EUR/kWh].
+    lo, hi : (G, N+1) int64 count bounds.
+    """
+
+    on_cost: np.ndarray
+    extra0: np.ndarray
+    extra1: np.ndarray
+    soc0_kwh: np.ndarray
+    e_step_kwh: np.ndarray
+    cum_draw_kwh: np.ndarray
+    soft: np.ndarray
+    pen_eur_per_kwh: float
+    lo: np.ndarray
+    hi: np.ndarray
 
 
 def forward_band_loops(
@@ -42,10 +69,10 @@ def forward_band_loops(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The DP's forward pass over the count band ``lo[:, k+1] <= c <= hi[:, k+1]`` of each step.
 
-    ``on_cost`` (g, n) [EUR]: cost of being on in step k; ``extra0``, ``extra1`` (g, n) [EUR]: further cost
-    of ending step k off / on; the soft SoC penalty ``pen_eur_per_kwh * max(-SoC, 0)`` with
-    ``SoC = soc0_kwh + e_step_kwh * c - cum_draw_kwh[:, k+1]`` [kWh] is added where ``soft`` (g,) bool;
-    ``lo``, ``hi`` (g, n+1) int64 count bounds; ``csw`` [EUR] per switch; ``on_before`` (g,) bool.
+    The leading arguments are the fields of :class:`BandCosts` (passed one by one, as numba compiles plain
+    arrays); the soft SoC penalty ``pen_eur_per_kwh * max(-SoC, 0)`` with
+    ``SoC = soc0_kwh + e_step_kwh * c - cum_draw_kwh[:, k+1]`` [kWh] is added where ``soft``;
+    ``csw`` [EUR] per switch; ``on_before`` (g,) bool.
     Returns what :func:`forward_numpy` returns for the step costs of :func:`step_costs_numpy`: the values
     ``v`` (g, n+1, 2) at the horizon's end (``inf`` outside the band) and ``from_on`` (n, g, n+1, 2) bool,
     the latter only inside each step's band (the backtrack reads nothing else; ``False`` outside).
@@ -100,20 +127,10 @@ def forward_band_loops(
     return v, from_on
 
 
-def step_costs_numpy(
-    on_cost: np.ndarray,
-    extra0: np.ndarray,
-    extra1: np.ndarray,
-    soc0_kwh: np.ndarray,
-    e_step_kwh: np.ndarray,
-    cum_draw_kwh: np.ndarray,
-    soft: np.ndarray,
-    pen_eur_per_kwh: float,
-    lo: np.ndarray,
-    hi: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
+def step_costs_numpy(costs: BandCosts) -> tuple[np.ndarray, np.ndarray]:
     """The step costs ``add0``, ``add1`` (n, g, n+1) [EUR] of ending step k off / on with count c that
-    :func:`forward_band_loops` computes inside the band (the arguments as there), ``inf`` outside it."""
+    :func:`forward_band_loops` computes inside the band, ``inf`` outside it."""
+    on_cost, extra0, extra1, soc0_kwh, e_step_kwh, cum_draw_kwh, soft, pen_eur_per_kwh, lo, hi = costs
     n = on_cost.shape[1]
     cc = np.arange(n + 1)[None, None, :]
     add0 = extra0.T[:, :, None]
@@ -224,5 +241,5 @@ if numba is not None:
     backtrack = _compiled(backtrack_loops)
     propagate = _compiled(propagate_loops)
 else:
-    forward_band = forward_band_loops
+    forward_band = forward_band_loops  # plain Python: controller.dp runs the dense numpy pass instead
     backtrack, propagate = backtrack_numpy, propagate_numpy

@@ -12,10 +12,9 @@ from controller import dp_kernels as k
 from tests.controller.test_routes_agree import problems
 
 
-def _inputs(rng: np.random.Generator, n: int, g: int) -> tuple:
-    """Random arguments of :func:`controller.dp_kernels.forward_band_loops` (without ``csw`` and
-    ``on_before``): costs of both signs, soft and hard groups, count bands that widen, narrow, leave
-    ``0..n`` and are empty at some steps."""
+def _inputs(rng: np.random.Generator, n: int, g: int) -> k.BandCosts:
+    """Random step-cost inputs of :func:`controller.dp_kernels.forward_band_loops`: costs of both signs,
+    soft and hard groups, count bands that widen, narrow, leave ``0..n`` and are empty at some steps."""
     on_cost = rng.normal(0.5, 1.0, (g, n))
     extra0 = np.where(rng.random((g, n)) < 0.5, 0.0, rng.normal(0.0, 0.3, (g, n)))
     extra1 = rng.normal(0.0, 0.3, (g, n))
@@ -25,7 +24,7 @@ def _inputs(rng: np.random.Generator, n: int, g: int) -> tuple:
     soft = rng.random(g) < 0.5
     lo = np.sort(rng.integers(-1, n // 2 + 1, (g, n + 1)), axis=1).astype(np.int64)
     hi = (lo + rng.integers(-1, n // 2 + 2, (g, n + 1))).astype(np.int64)
-    return on_cost, extra0, extra1, soc0, e, cum_draw, soft, 2.0, lo, hi
+    return k.BandCosts(on_cost, extra0, extra1, soc0, e, cum_draw, soft, 2.0, lo, hi)
 
 
 @settings(max_examples=80, deadline=None)
@@ -43,9 +42,9 @@ def test_compiled_band_and_numpy_dp_agree(n, g, csw, seed):
     args = _inputs(rng, n, g)
     on_before = rng.random(g) < 0.5
     v_c, f_c = k.forward_band(*args, csw, on_before)
-    v_n, f_n = k.forward_numpy(*k.step_costs_numpy(*args), csw, on_before)
+    v_n, f_n = k.forward_numpy(*k.step_costs_numpy(args), csw, on_before)
     assert np.array_equal(v_c, v_n)
-    lo, hi = args[8], args[9]
+    lo, hi = args.lo, args.hi
     c = np.arange(n + 1)
     band = (c[None, None] >= lo[:, 1:].T[:, :, None]) & (c[None, None] <= hi[:, 1:].T[:, :, None])
     assert np.array_equal(f_c[band], f_n[band])
